@@ -1,0 +1,5 @@
+defaults:
+  - cluttered
+  - _self_
+name: non_cluttered
+num_clutter: 0

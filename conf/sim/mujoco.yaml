@@ -1,0 +1,12 @@
+defaults:
+  - sim_schema
+solver: mujoco        # SolverMuJoCo (mujoco_warp); `sim=steel` selects SolverSteel
+physics_hz: 250.0
+decimation: 5         # 50 Hz policy rate
+njmax: 200
+nconmax: 64
+iterations: 20
+ls_iterations: 10
+contact_gap: 0.01     # Newton's 0.1 m default costs ~17% physics speed (STACK.md)
+cuda_graph: true
+nan_guard_max_speed: 100.0

@@ -1,0 +1,4 @@
+defaults:
+  - mujoco
+  - _self_
+solver: steel         # SolverSteel (experimental in Newton 1.8)

@@ -1,0 +1,211 @@
+"""Configuration schema.
+
+YAML under ``conf/`` holds the values; these dataclasses hold the schema (field names, types and
+documentation). They are registered with Hydra's ConfigStore so that a typo in a key or an
+override fails at start instead of being silently ignored. No defaults that matter live here:
+every value a user would tune is set in YAML, and ``MISSING`` marks fields YAML must provide.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING
+
+__all__ = [
+    "CameraCfg",
+    "Config",
+    "EnvCfg",
+    "RobotCfg",
+    "RolloutCfg",
+    "SceneCfg",
+    "SimCfg",
+    "register_configs",
+]
+
+
+@dataclass
+class CameraCfg:
+    """A body-mounted pinhole depth camera (Newton ray-cast)."""
+
+    body: str = MISSING
+    """Label suffix of the body the camera is mounted on (e.g. ``link06``)."""
+    pos: list[float] = MISSING
+    """Mount position in the body frame [m]."""
+    forward: list[float] = MISSING
+    """Optical axis (viewing direction) in the body frame, need not be unit."""
+    up: list[float] = MISSING
+    """Image-up direction in the body frame (orthogonalised against ``forward``)."""
+    width: int = MISSING
+    """Image width [px]."""
+    height: int = MISSING
+    """Image height [px]."""
+    hfov_deg: float = MISSING
+    """Horizontal field of view [deg]; fx = width / 2 / tan(hfov / 2)."""
+    vfov_deg: float = MISSING
+    """Vertical field of view [deg]; fy = height / 2 / tan(vfov / 2)."""
+    min_range: float = MISSING
+    """Depth below this reads 0 (invalid) [m], as on the real sensor."""
+    max_range: float = MISSING
+    """Depth beyond this reads 0 (invalid) [m]."""
+    model: str = ""
+    """The real sensor this camera models (documentation only)."""
+
+
+@dataclass
+class RobotCfg:
+    """A mobile manipulator: SE(2) base (D6 x/y/yaw velocity drive), PD arm, one-command gripper."""
+
+    name: str = MISSING
+    usd: str = MISSING
+    """Path of the robot USD, relative to the repository root."""
+    base_body: str = MISSING
+    """Label suffix of the base (trunk) body."""
+    base_height: float = MISSING
+    """Height of the base frame above the floor while standing [m]."""
+    base_max_lin_vel: float = MISSING
+    """Action +-1 maps to this body-frame linear velocity [m/s]."""
+    base_max_yaw_rate: float = MISSING
+    """Action +-1 maps to this yaw rate [rad/s]."""
+    base_drive_kd: float = MISSING
+    """Velocity-drive gain of the D6 base joint [N s/m]."""
+    base_drive_kd_yaw: float = MISSING
+    """Velocity-drive gain of the base yaw [N m s/rad]."""
+    arm_joints: list[str] = MISSING
+    """Arm joint names in action order."""
+    arm_init: list[float] = MISSING
+    """Arm joint positions at episode start [rad]."""
+    arm_action_scale: float = MISSING
+    """Action +-1 changes the arm position target by this much per policy step [rad]."""
+    arm_stiffness: list[float] = MISSING
+    """PD position gains per arm joint [N m/rad]."""
+    arm_damping: list[float] = MISSING
+    """PD damping per arm joint [N m s/rad]."""
+    arm_effort_limit: list[float] = MISSING
+    """Torque limits per arm joint [N m]."""
+    arm_armature: float = MISSING
+    """Rotor armature added to every arm joint [kg m^2] (stabilises light distal links)."""
+    gripper_joint: str = MISSING
+    gripper_open: float = MISSING
+    """Gripper joint position when open [rad]."""
+    gripper_closed: float = MISSING
+    """Gripper joint position when closed [rad]."""
+    gripper_stiffness: float = MISSING
+    gripper_damping: float = MISSING
+    gripper_effort_limit: float = MISSING
+    grasp_body: str = MISSING
+    """Body that carries the grasp frame (``grasp_offset`` in it)."""
+    grasp_offset: list[float] = MISSING
+    """Grasp point (between the fingertips) in ``grasp_body`` coordinates [m]."""
+    cameras: dict[str, CameraCfg] = field(default_factory=dict)
+    """Depth cameras by name; ``gripper`` and ``head`` are expected by the task."""
+    expected_mass: dict[str, float] = field(default_factory=dict)
+    """Published masses [kg] the asset is checked against (documentation + tests)."""
+
+
+@dataclass
+class SceneCfg:
+    """Procedural scene: a receptacle with the target (and clutter), floor obstacles, robot spawn."""
+
+    name: str = MISSING
+    objects: list[str] = MISSING
+    """Object pool (names under assets/usd/objects/)."""
+    num_clutter: int = MISSING
+    """Other objects on the receptacle besides the target (0 = non-cluttered)."""
+    receptacle_kinds: list[str] = MISSING
+    """Subset of table, counter, shelf."""
+    receptacle_height: list[float] = MISSING
+    """[min, max] height of the top surface [m]."""
+    receptacle_size_x: list[float] = MISSING
+    """[min, max] full length of the top [m]."""
+    receptacle_size_y: list[float] = MISSING
+    """[min, max] full depth of the top [m]."""
+    num_obstacles: list[int] = MISSING
+    """[min, max] number of floor obstacles (inclusive)."""
+    obstacle_size: list[float] = MISSING
+    """[min, max] full side length of an obstacle box [m]."""
+    obstacle_height: list[float] = MISSING
+    """[min, max] obstacle height [m]."""
+    robot_distance: list[float] = MISSING
+    """[min, max] distance of the robot base from the target in the floor plane [m]."""
+    robot_clearance: float = MISSING
+    """Radius of the robot's footprint kept free of receptacle and obstacles at spawn [m]."""
+    object_gap: float = MISSING
+    """Minimum gap between object footprints when placing clutter [m]."""
+    edge_margin: float = MISSING
+    """Objects keep this distance from the edge of the top [m]."""
+    drop_height: float = MISSING
+    """Objects spawn this far above the top surface and settle [m]."""
+    episodes_per_world: int = MISSING
+    """Episodes pre-generated per world; resets cycle through them on the device."""
+
+
+@dataclass
+class SimCfg:
+    solver: str = MISSING
+    """``mujoco`` (SolverMuJoCo, default) or ``steel`` (SolverSteel, experimental)."""
+    physics_hz: float = MISSING
+    decimation: int = MISSING
+    """Physics steps per policy step."""
+    njmax: int = MISSING
+    """MuJoCo constraint rows per world."""
+    nconmax: int = MISSING
+    """MuJoCo contacts per world."""
+    iterations: int = MISSING
+    ls_iterations: int = MISSING
+    contact_gap: float = MISSING
+    """Collision detection margin [m]."""
+    cuda_graph: bool = MISSING
+    """Capture the physics substeps and rendering as CUDA graphs (CUDA only)."""
+    nan_guard_max_speed: float = MISSING
+    """A joint speed above this (or any non-finite value) counts as a blow-up [m/s or rad/s]."""
+
+
+@dataclass
+class EnvCfg:
+    num_envs: int | None = None
+    """Worlds; null picks a default for the device (``num_envs_cpu`` / ``num_envs_cuda``)."""
+    num_envs_cpu: int = MISSING
+    num_envs_cuda: int = MISSING
+    episode_length_s: float = MISSING
+    """Time-out per episode [s]."""
+    settle_steps: int = MISSING
+    """Physics steps run after building so that objects rest before the first observation."""
+    cameras: bool = MISSING
+    """Render the depth cameras every policy step."""
+
+
+@dataclass
+class RolloutCfg:
+    steps: int = MISSING
+    """Policy steps of random actions."""
+    out: str | None = None
+    """Output folder; null uses the Hydra run folder."""
+    image_worlds: int = MISSING
+    """Worlds whose gripper and head depth are written as PNG."""
+    image_every: int = MISSING
+    """Write images every this many steps (and at the last one)."""
+
+
+@dataclass
+class Config:
+    device: str = MISSING
+    """``auto`` (CUDA when present), ``cpu``, ``cuda`` or ``cuda:N``."""
+    seed: int = MISSING
+    robot: RobotCfg = MISSING
+    scene: SceneCfg = MISSING
+    sim: SimCfg = MISSING
+    env: EnvCfg = MISSING
+    rollout: RolloutCfg | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def register_configs() -> None:
+    """Register the schemas so YAML files can name them in their defaults lists."""
+    cs = ConfigStore.instance()
+    cs.store(name="config_schema", node=Config)
+    cs.store(group="robot", name="robot_schema", node=RobotCfg)
+    cs.store(group="scene", name="scene_schema", node=SceneCfg)
+    cs.store(group="sim", name="sim_schema", node=SimCfg)

@@ -1,0 +1,335 @@
+"""The vectorized mobile-manipulation world: actions in, physics, resets, depth out.
+
+One policy step = ``sim.decimation`` physics steps at ``sim.physics_hz``, then the blow-up guard,
+time-outs and resets of the affected worlds, then the depth cameras. Everything stays on the
+device; on CUDA the physics substeps and the camera render are replayed as CUDA graphs. State is
+exposed as zero-copy torch views (see the attributes documented in ``__init__``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+import warp as wp
+
+import newton
+from gamma_newton.config import Config
+from gamma_newton.sensors.depth import DepthCameras
+from gamma_newton.sim import kernels
+from gamma_newton.sim.world import BuiltWorld, build_world
+
+__all__ = ["MobileManipEnv", "resolve_device", "resolve_num_envs"]
+
+
+def resolve_device(device: str) -> str:
+    """``auto`` -> ``cuda:0`` when Warp sees a CUDA device, else ``cpu``; others are checked."""
+    if device == "auto":
+        return "cuda:0" if wp.is_cuda_available() else "cpu"
+    if device.startswith("cuda"):
+        if not wp.is_cuda_available():
+            raise ValueError(f"device={device} but no CUDA device is available; use device=cpu or device=auto")
+        return "cuda:0" if device == "cuda" else device
+    if device != "cpu":
+        raise ValueError(f"unknown device {device!r}; use auto, cpu, cuda or cuda:N")
+    return device
+
+
+def resolve_num_envs(cfg: Config, device: str) -> int:
+    n = cfg.env.num_envs
+    if n is None:
+        n = cfg.env.num_envs_cuda if device.startswith("cuda") else cfg.env.num_envs_cpu
+    if int(n) < 1:
+        raise ValueError(f"env.num_envs must be a positive number of worlds, got {n}")
+    return int(n)
+
+
+class MobileManipEnv:
+    """N mobile manipulators in procedurally generated rooms, stepped together.
+
+    Args:
+        cfg: The composed configuration (see ``gamma_newton.config.Config``).
+        device: Overrides ``cfg.device`` when given.
+    """
+
+    def __init__(self, cfg: Config, *, device: str | None = None):
+        self.cfg = cfg
+        self.device = resolve_device(device or cfg.device)
+        self.num_envs = resolve_num_envs(cfg, self.device)
+        wp.set_device(self.device)
+        with wp.ScopedDevice(self.device):
+            self.world: BuiltWorld = build_world(cfg, self.num_envs, self.device)
+        model = self.world.model
+        self.model = model
+        lay = self.world.layout
+        n = self.num_envs
+        self.n_arm = len(cfg.robot.arm_joints)
+        self.num_actions = 3 + self.n_arm + 1
+        """Action layout: base vx, vy, yaw rate (body frame), arm residuals, gripper (> 0 closes)."""
+        self.physics_dt = 1.0 / float(cfg.sim.physics_hz)
+        self.decimation = int(cfg.sim.decimation)
+        if self.decimation < 1:
+            raise ValueError(f"sim.decimation must be >= 1, got {self.decimation}")
+        self.step_dt = self.physics_dt * self.decimation
+        self.max_episode_length = int(math.ceil(cfg.env.episode_length_s / self.step_dt))
+
+        d = self.device
+        i32 = lambda a: wp.array(np.ascontiguousarray(a, dtype=np.int32), dtype=wp.int32, device=d)  # noqa: E731
+        self._base_q_idx = i32(lay.base_q_idx)
+        self._base_qd_idx = i32(lay.base_qd_idx)
+        self._arm_q_idx = i32(lay.arm_q_idx)
+        self._grip_q_idx = i32(lay.grip_q_idx)
+        self._obj_q_idx = i32(lay.obj_q_idx)
+        self._q_world_start = i32(lay.q_world_start)
+        self._qd_world_start = i32(lay.qd_world_start)
+        self._arm_lower = wp.array(lay.arm_lower, dtype=wp.float32, device=d)
+        self._arm_upper = wp.array(lay.arm_upper, dtype=wp.float32, device=d)
+        self._arm_init = wp.array(np.asarray(cfg.robot.arm_init, dtype=np.float32), dtype=wp.float32, device=d)
+        self._articulation_world = wp.array(model.articulation_world.numpy().astype(np.int32), dtype=wp.int32, device=d)
+
+        episodes = self.world.episodes
+        e = len(episodes[0])
+        k = len(self.world.scenes[0].object_names)
+        self._bank_size = e
+        self._bank_robot = wp.array(np.array([[ep.robot_pose for ep in row] for row in episodes], dtype=np.float32), dtype=wp.float32, device=d)
+        self._bank_objects = wp.array(
+            np.array([[ep.object_poses for ep in row] for row in episodes], dtype=np.float32).reshape(n, e, k, 7), dtype=wp.float32, device=d
+        )
+        self._bank_goal = wp.array(np.array([[ep.p_goal for ep in row] for row in episodes], dtype=np.float32), dtype=wp.float32, device=d)
+        self._bank_target = wp.array(np.array([[ep.target_slot for ep in row] for row in episodes], dtype=np.int32), dtype=wp.int32, device=d)
+        # The world starts in episode 0; a reset advances the slot first, so start at E - 1.
+        self._episode_slot = wp.array(np.zeros(n, dtype=np.int32), dtype=wp.int32, device=d)
+        self._p_goal = wp.array(np.array([row[0].p_goal for row in episodes], dtype=np.float32), dtype=wp.vec3, device=d)
+        self._target_slot = wp.array(np.array([row[0].target_slot for row in episodes], dtype=np.int32), dtype=wp.int32, device=d)
+
+        self._actions = wp.zeros((n, self.num_actions), dtype=wp.float32, device=d)
+        self._reset_mask = wp.zeros(n, dtype=wp.int32, device=d)
+        self._blown_up = wp.zeros(n, dtype=wp.int32, device=d)
+        self._blowup_count = wp.zeros(1, dtype=wp.int32, device=d)
+        self._articulation_mask = wp.zeros(model.articulation_count, dtype=wp.bool, device=d)
+        self._solver_world_mask = wp.zeros(n + 1, dtype=wp.bool, device=d)
+
+        self.state_0 = model.state()
+        self.state_1 = model.state()
+        self.control = model.control()
+        self._make_solver()
+        self.cameras = DepthCameras(model, dict(cfg.robot.cameras), lay.camera_body_idx) if cfg.env.cameras else None
+
+        # Zero-copy torch views.
+        t = wp.to_torch
+        self.actions = t(self._actions)
+        """(N, A) float32, written by :meth:`step`."""
+        self.p_goal = t(self._p_goal)
+        """(N, 3) target location [m] (world frame), part of the world state."""
+        self.target_slot = t(self._target_slot)
+        """(N,) int32 object slot of the target."""
+        self.reset_mask = t(self._reset_mask)
+        """(N,) int32: worlds reset in the last step (time-out or blow-up)."""
+        self.blown_up = t(self._blown_up)
+        """(N,) int32: worlds whose state blew up in the last step."""
+        self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=self.device)
+        self.nan_resets = 0
+        """Worlds reset because of a non-finite or runaway state, since construction (host count)."""
+        self._lay = lay
+        self._lay_t = {
+            "base_q": torch.as_tensor(lay.base_q_idx, dtype=torch.long, device=self.device),
+            "base_qd": torch.as_tensor(lay.base_qd_idx, dtype=torch.long, device=self.device),
+            "arm_q": torch.as_tensor(lay.arm_q_idx, dtype=torch.long, device=self.device),
+            "arm_qd": torch.as_tensor(lay.arm_qd_idx, dtype=torch.long, device=self.device),
+            "grip_q": torch.as_tensor(lay.grip_q_idx, dtype=torch.long, device=self.device),
+            "grip_qd": torch.as_tensor(lay.grip_qd_idx, dtype=torch.long, device=self.device),
+        }
+        self._graph_physics = None
+        self._graph_cameras = None
+        self._settle()
+
+    # ----------------------------------------------------------------------------------------- #
+    def _make_solver(self) -> None:
+        sim = self.cfg.sim
+        model = self.model
+        self.collision_pipeline = None
+        if sim.solver == "mujoco":
+            self.solver = newton.solvers.SolverMuJoCo(
+                model, njmax=sim.njmax, nconmax=sim.nconmax, iterations=sim.iterations, ls_iterations=sim.ls_iterations,
+                cone="elliptic", impratio=10.0,
+            )
+            max_contacts = self.solver.get_max_contact_count()
+        elif sim.solver == "steel":
+            self.solver = newton.solvers.SolverSteel(model, articulation_constraint_max=128)
+            max_contacts = None
+        else:
+            raise ValueError(f"unknown sim.solver {sim.solver!r}; available: mujoco, steel")
+        self.collision_pipeline = newton.CollisionPipeline(model, rigid_contact_max=max_contacts, soft_contact_max=0)
+        self.contacts = self.collision_pipeline.contacts()
+        self._uses_newton_contacts = sim.solver != "mujoco"
+        self.contact_sensor = newton.sensors.SensorContact(
+            model, sensing_bodies=self._lay_bodies(), measure_total=True, request_contact_attributes=False
+        )
+        self.observables = self.solver.observables(contacts=self.contacts, kinds=self.contact_sensor.solver_observable_kinds)
+
+    def _lay_bodies(self) -> list[int]:
+        return [int(b) for b in self.world.layout.robot_body_idx.ravel()]
+
+    # ----------------------------------------------------------------------------------------- #
+    def _physics(self) -> None:
+        for i in range(self.decimation):
+            self.state_0.clear_forces()
+            if self._uses_newton_contacts:
+                self.collision_pipeline.collide(self.state_0, self.contacts)
+            self.solver.step(self.state_0, self.state_1, self.control, self.contacts, self.physics_dt, observables=self.observables)
+            self.state_0, self.state_1 = self.state_1, self.state_0
+        if self.decimation % 2 == 1:
+            # Graph replay needs the same buffers to be "current" after every step.
+            self.state_1.assign(self.state_0)
+            self.state_0, self.state_1 = self.state_1, self.state_0
+
+    def _run_physics(self) -> None:
+        if self._graph_physics is not None:
+            wp.capture_launch(self._graph_physics)
+        else:
+            self._physics()
+
+    def _render(self) -> None:
+        if self.cameras is None:
+            return
+        if self._graph_cameras is not None:
+            wp.capture_launch(self._graph_cameras)
+        else:
+            self.cameras.render(self.state_0)
+
+    def _capture(self) -> None:
+        if not (self.device.startswith("cuda") and self.cfg.sim.cuda_graph):
+            return
+        with wp.ScopedCapture(device=self.device) as capture:
+            self._physics()
+        self._graph_physics = capture.graph
+        if self.cameras is not None:
+            with wp.ScopedCapture(device=self.device) as capture:
+                self.cameras.render(self.state_0)
+            self._graph_cameras = capture.graph
+
+    def _settle(self) -> None:
+        """Let objects come to rest on their receptacles before the first step."""
+        newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0)
+        self.control.joint_target_qd.zero_()
+        steps = max(int(self.cfg.env.settle_steps), 0)
+        saved = self.decimation
+        for _ in range(steps // saved):
+            self._physics()
+        self._capture()
+        self._render()
+
+    # ----------------------------------------------------------------------------------------- #
+    def step(self, actions: torch.Tensor) -> None:
+        """Advance all worlds by one policy step with ``actions`` (N, A) in [-1, 1]."""
+        self.actions.copy_(actions)
+        wp.launch(
+            kernels.apply_actions, dim=self.num_envs,
+            inputs=[self._actions, self._base_q_idx, self._base_qd_idx, self._arm_q_idx, self._grip_q_idx,
+                    self._arm_lower, self._arm_upper, self.state_0.joint_q, float(self.cfg.robot.base_max_lin_vel),
+                    float(self.cfg.robot.base_max_yaw_rate), float(self.cfg.robot.arm_action_scale),
+                    float(self.cfg.robot.gripper_open), float(self.cfg.robot.gripper_closed)],
+            outputs=[self.control.joint_target_q, self.control.joint_target_qd],
+        )
+        self._run_physics()
+        wp.launch(
+            kernels.check_worlds, dim=self.num_envs,
+            inputs=[self.state_0.joint_q, self.state_0.joint_qd, self._q_world_start, self._qd_world_start,
+                    float(self.cfg.sim.nan_guard_max_speed)],
+            outputs=[self._blown_up, self._blowup_count],
+        )
+        self.episode_length_buf += 1
+        timed_out = self.episode_length_buf >= self.max_episode_length
+        self.reset_mask.copy_((timed_out | (self.blown_up != 0)).to(torch.int32))
+        self._reset_masked()
+        self._render()
+
+    def reset(self, env_ids: torch.Tensor | None = None) -> None:
+        """Start the next episode in the given worlds (all when ``None``) without touching the others."""
+        mask = torch.zeros(self.num_envs, dtype=torch.int32, device=self.device)
+        if env_ids is None:
+            mask[:] = 1
+        else:
+            mask[env_ids] = 1
+        self.reset_mask.copy_(mask)
+        self._reset_masked()
+        self._render()
+
+    def _reset_masked(self) -> None:
+        """Reset the worlds flagged in ``reset_mask`` (device-side; no host sync)."""
+        wp.launch(
+            kernels.reset_worlds, dim=self.num_envs,
+            inputs=[self._reset_mask, self._bank_size, self._base_q_idx, self._arm_q_idx, self._grip_q_idx,
+                    self._obj_q_idx, self._qd_world_start, self._bank_robot, self._bank_objects, self._bank_goal,
+                    self._bank_target, self._arm_init, float(self.cfg.robot.gripper_open), self._episode_slot],
+            outputs=[self.state_0.joint_q, self.state_0.joint_qd, self.control.joint_target_q,
+                     self.control.joint_target_qd, self._p_goal, self._target_slot],
+        )
+        self._solver_world_mask.zero_()
+        wp.launch(
+            kernels.world_mask_to_articulation_mask, dim=self.model.articulation_count,
+            inputs=[self._reset_mask, self._articulation_world],
+            outputs=[self._articulation_mask, self._solver_world_mask],
+        )
+        newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0, mask=self._articulation_mask)
+        self.solver.reset(self.state_0, self._solver_world_mask, flags=newton.StateFlags.NONE)
+        self.episode_length_buf.masked_fill_(self.reset_mask.bool(), 0)
+
+    # ----------------------------------------------------------------------------------------- #
+    def nan_reset_count(self) -> int:
+        """Worlds reset after a blow-up since construction (reads one int from the device)."""
+        return int(self._blowup_count.numpy()[0])
+
+    @property
+    def joint_q(self) -> torch.Tensor:
+        """(total coords,) float32 view of the current joint coordinates."""
+        return wp.to_torch(self.state_0.joint_q)
+
+    @property
+    def joint_qd(self) -> torch.Tensor:
+        return wp.to_torch(self.state_0.joint_qd)
+
+    @property
+    def body_q(self) -> torch.Tensor:
+        """(bodies, 7) float32 world poses (xyz + quat xyzw)."""
+        return wp.to_torch(self.state_0.body_q)
+
+    def base_pose(self) -> torch.Tensor:
+        """(N, 3) base x, y [m], yaw [rad]."""
+        return self.joint_q[self._lay_t["base_q"]]
+
+    def base_velocity(self) -> torch.Tensor:
+        """(N, 3) world-frame base vx, vy [m/s], yaw rate [rad/s]."""
+        return self.joint_qd[self._lay_t["base_qd"]]
+
+    def arm_q(self) -> torch.Tensor:
+        """(N, n_arm) arm joint positions [rad]."""
+        return self.joint_q[self._lay_t["arm_q"]]
+
+    def arm_target(self) -> torch.Tensor:
+        return wp.to_torch(self.control.joint_target_q)[self._lay_t["arm_q"]]
+
+    def gripper_q(self) -> torch.Tensor:
+        """(N,) gripper joint position [rad]."""
+        return self.joint_q[self._lay_t["grip_q"]]
+
+    def object_poses(self) -> torch.Tensor:
+        """(N, K, 7) object body poses."""
+        idx = torch.as_tensor(self._lay.obj_body_idx, dtype=torch.long, device=self.device)
+        return self.body_q[idx]
+
+    def robot_contact_force(self) -> torch.Tensor:
+        """(N, bodies per robot, 3) total contact force on each robot body from everything [N]."""
+        force = wp.to_torch(self.contact_sensor.total_force)
+        return force.view(self.num_envs, -1, 3)
+
+    def update_contact_sensor(self) -> None:
+        self.contact_sensor.update(self.state_0, self.contacts, observables=self.observables)
+
+    @property
+    def depth(self) -> torch.Tensor:
+        """(camera, N, H, W) depth [m]; camera order = ``cameras.names``."""
+        if self.cameras is None:
+            raise RuntimeError("cameras are off (env.cameras=false)")
+        return self.cameras.depth

@@ -1,0 +1,287 @@
+"""Build N mobile-manipulation worlds into one Newton model.
+
+Every world has the same body and joint layout (robot + one free body per object slot), which is
+what SolverMuJoCo's batched worlds require; what differs per world is geometry: the receptacle and
+obstacle boxes (static shapes) and which mesh sits in each object slot. See ``sim/scene.py`` for
+what is fixed per world and what changes per episode.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+import newton
+from gamma_newton.assets import asset_path, load_object_index, load_object_mesh, mesh_volume, resolve_object_pool
+from gamma_newton.config import Config, RobotCfg
+from gamma_newton.sim.scene import Episode, Scene, make_episode, make_scene
+
+__all__ = ["BuiltWorld", "RobotLayout", "build_robot_builder", "build_world"]
+
+
+@dataclass
+class RobotLayout:
+    """Per-world absolute indices into Newton's flat joint arrays (host numpy, int32)."""
+
+    base_q_idx: np.ndarray  # (N, 3) x, y, yaw coordinates of the D6 base joint
+    base_qd_idx: np.ndarray  # (N, 3)
+    arm_q_idx: np.ndarray  # (N, n_arm)
+    arm_qd_idx: np.ndarray  # (N, n_arm)
+    grip_q_idx: np.ndarray  # (N,)
+    grip_qd_idx: np.ndarray  # (N,)
+    obj_q_idx: np.ndarray  # (N, K) start of each object's free-joint coordinates
+    obj_body_idx: np.ndarray  # (N, K)
+    q_world_start: np.ndarray  # (N + 1,)
+    qd_world_start: np.ndarray  # (N + 1,)
+    base_body_idx: np.ndarray  # (N,)
+    grasp_body_idx: np.ndarray  # (N,)
+    robot_body_idx: np.ndarray  # (N, bodies per robot)
+    arm_lower: np.ndarray  # (n_arm,) [rad]
+    arm_upper: np.ndarray  # (n_arm,)
+    camera_body_idx: dict[str, np.ndarray]  # name -> (N,)
+
+
+@dataclass
+class BuiltWorld:
+    model: newton.Model
+    layout: RobotLayout
+    scenes: list[Scene]
+    episodes: list[list[Episode]]
+    """episodes[w][k]: the k-th pre-generated episode of world w."""
+    robot_dof_names: list[str]
+
+
+def _d6_base_joint(robot: RobotCfg) -> dict:
+    cfg = newton.ModelBuilder.JointDofConfig
+    velocity = newton.JointTargetMode.VELOCITY
+    return dict(
+        joint_type=newton.JointType.D6,
+        linear_axes=[
+            cfg(axis=(1, 0, 0), target_ke=0.0, target_kd=robot.base_drive_kd, actuator_mode=velocity),
+            cfg(axis=(0, 1, 0), target_ke=0.0, target_kd=robot.base_drive_kd, actuator_mode=velocity),
+        ],
+        angular_axes=[
+            cfg(axis=(0, 0, 1), target_ke=0.0, target_kd=robot.base_drive_kd_yaw, actuator_mode=velocity),
+        ],
+    )
+
+
+def _suffix(label: str) -> str:
+    return label.rsplit("/", 1)[-1]
+
+
+def build_robot_builder(robot: RobotCfg) -> newton.ModelBuilder:
+    """One robot: the USD articulation on a D6 (x, y, yaw) base joint, drives set from config."""
+    path = asset_path(robot.usd)
+    builder = newton.ModelBuilder()
+    newton.solvers.SolverMuJoCo.register_custom_attributes(builder)
+    builder.add_usd(
+        str(path),
+        xform=wp.transform((0.0, 0.0, robot.base_height), wp.quat_identity()),
+        base_joint=_d6_base_joint(robot),
+        load_sites=False,
+        hide_collision_shapes=True,
+        skip_mesh_approximation=True,
+    )
+    names = [_suffix(label) for label in builder.joint_label]
+    for expected in [*robot.arm_joints, robot.gripper_joint]:
+        if expected not in names:
+            raise ValueError(f"{path}: joint {expected!r} not found; joints in the asset: {names}")
+    n_arm = len(robot.arm_joints)
+    for key in ("arm_init", "arm_stiffness", "arm_damping", "arm_effort_limit"):
+        if len(getattr(robot, key)) != n_arm:
+            raise ValueError(f"robot.{key} has {len(getattr(robot, key))} entries, expected {n_arm} (one per arm joint)")
+    position = int(newton.JointTargetMode.POSITION)
+    for j, name in enumerate(robot.arm_joints):
+        joint = names.index(name)
+        dof = builder.joint_qd_start[joint]
+        coord = builder.joint_q_start[joint]
+        lo, hi = builder.joint_limit_lower[dof], builder.joint_limit_upper[dof]
+        if not lo <= robot.arm_init[j] <= hi:
+            raise ValueError(f"robot.arm_init[{j}]={robot.arm_init[j]} is outside {name}'s limits [{lo:.3f}, {hi:.3f}]")
+        builder.joint_target_ke[dof] = robot.arm_stiffness[j]
+        builder.joint_target_kd[dof] = robot.arm_damping[j]
+        builder.joint_effort_limit[dof] = robot.arm_effort_limit[j]
+        builder.joint_armature[dof] = robot.arm_armature
+        builder.joint_target_mode[dof] = position
+        builder.joint_q[coord] = robot.arm_init[j]
+        builder.joint_target_q[coord] = robot.arm_init[j]
+    joint = names.index(robot.gripper_joint)
+    dof, coord = builder.joint_qd_start[joint], builder.joint_q_start[joint]
+    builder.joint_target_ke[dof] = robot.gripper_stiffness
+    builder.joint_target_kd[dof] = robot.gripper_damping
+    builder.joint_effort_limit[dof] = robot.gripper_effort_limit
+    builder.joint_armature[dof] = robot.arm_armature
+    builder.joint_target_mode[dof] = position
+    builder.joint_q[coord] = robot.gripper_open
+    builder.joint_target_q[coord] = robot.gripper_open
+    return builder
+
+
+def _object_density(name: str, mass: float, vertices: np.ndarray, indices: np.ndarray, half: tuple) -> float:
+    volume = mesh_volume(vertices, indices)
+    box = 8.0 * half[0] * half[1] * half[2]
+    if not volume > 0.05 * box:  # open or inverted mesh: fall back to half its box
+        volume = 0.5 * box
+    return mass / volume
+
+
+def _pose(p, q) -> wp.transform:
+    return wp.transform(wp.vec3(*[float(v) for v in p]), wp.quat(*[float(v) for v in q]))
+
+
+def build_world(cfg: Config, num_envs: int, device: str) -> BuiltWorld:
+    """Build ``num_envs`` worlds for ``cfg`` on ``device`` (scenes from ``cfg.seed``)."""
+    if num_envs < 1:
+        raise ValueError(f"env.num_envs must be >= 1, got {num_envs}")
+    robot_builder = build_robot_builder(cfg.robot)
+    index = load_object_index()
+    pool = resolve_object_pool(list(cfg.scene.objects))
+    infos = {name: index[name].info for name in index}
+    meshes: dict[str, newton.Mesh] = {}
+    densities: dict[str, float] = {}
+    for name in pool:
+        vertices, indices = load_object_mesh(name)
+        meshes[name] = newton.Mesh(vertices, indices)
+        densities[name] = _object_density(name, index[name].mass, vertices, indices, infos[name].half_extents)
+
+    n_episodes = int(cfg.scene.episodes_per_world)
+    if n_episodes < 1:
+        raise ValueError(f"scene.episodes_per_world must be >= 1, got {n_episodes}")
+    scenes = [make_scene(cfg.scene, infos, pool, cfg.seed, w) for w in range(num_envs)]
+    episodes = [[make_episode(cfg.scene, s, infos, cfg.seed, k) for k in range(n_episodes)] for s in scenes]
+
+    builder = newton.ModelBuilder()
+    newton.solvers.SolverMuJoCo.register_custom_attributes(builder)
+    builder.rigid_gap = cfg.sim.contact_gap
+    shape_cfg = newton.ModelBuilder.ShapeConfig(gap=cfg.sim.contact_gap, mu=0.8)
+    static_cfg = newton.ModelBuilder.ShapeConfig(gap=cfg.sim.contact_gap, mu=0.8)
+    for w, scene in enumerate(scenes):
+        first = episodes[w][0]
+        builder.begin_world(label=f"world{w}")
+        base = first.robot_pose
+        builder.add_builder(
+            robot_builder,
+            xform=wp.transform((0.0, 0.0, 0.0), wp.quat_identity()),
+        )
+        for slot, name in enumerate(scene.object_names):
+            body = builder.add_body(xform=_pose(first.object_poses[slot, :3], first.object_poses[slot, 3:]), label=f"object{slot}")
+            obj_cfg = newton.ModelBuilder.ShapeConfig(gap=cfg.sim.contact_gap, mu=0.8, density=densities[name])
+            builder.add_shape_mesh(body, mesh=meshes[name], cfg=obj_cfg, label=f"object{slot}_{name}")
+        for i, box in enumerate(scene.receptacle_boxes):
+            builder.add_shape_box(
+                -1, xform=_pose(box.center, (0.0, 0.0, math.sin(box.yaw / 2), math.cos(box.yaw / 2))),
+                hx=box.half_extents[0], hy=box.half_extents[1], hz=box.half_extents[2], cfg=static_cfg,
+                label=f"receptacle{i}",
+            )
+        for i, box in enumerate(scene.obstacles):
+            builder.add_shape_box(
+                -1, xform=_pose(box.center, (0.0, 0.0, math.sin(box.yaw / 2), math.cos(box.yaw / 2))),
+                hx=box.half_extents[0], hy=box.half_extents[1], hz=box.half_extents[2], cfg=static_cfg,
+                label=f"obstacle{i}",
+            )
+        builder.end_world()
+        # The robot's base coordinates are joint_q, not the builder xform: write the spawn pose.
+    builder.add_ground_plane(cfg=shape_cfg)
+
+    layout, dof_names = _layout(builder, cfg, num_envs, len(scenes[0].object_names))
+    q = np.asarray(builder.joint_q, dtype=np.float64)
+    for w in range(num_envs):
+        q[layout.base_q_idx[w]] = episodes[w][0].robot_pose
+    builder.joint_q = q.tolist()
+    model = builder.finalize(device=device)
+    return BuiltWorld(model=model, layout=layout, scenes=scenes, episodes=episodes, robot_dof_names=dof_names)
+
+
+def _layout(builder: newton.ModelBuilder, cfg: Config, n: int, n_slots: int) -> tuple[RobotLayout, list[str]]:
+    robot = cfg.robot
+    joint_world = np.asarray(builder.joint_world)
+    joint_names = [_suffix(label) for label in builder.joint_label]
+    body_world = np.asarray(builder.body_world)
+    body_names = [_suffix(label) for label in builder.body_label]
+    q_start = np.asarray(builder.joint_q_start)
+    qd_start = np.asarray(builder.joint_qd_start)
+    joint_child = np.asarray(builder.joint_child)
+    joint_parent = np.asarray(builder.joint_parent)
+
+    def joint_in(w: int, name: str) -> int:
+        hits = np.flatnonzero((joint_world == w) & (np.array(joint_names) == name))
+        if len(hits) != 1:
+            raise ValueError(f"world {w}: expected one joint {name!r}, found {len(hits)}")
+        return int(hits[0])
+
+    def body_in(w: int, name: str) -> int:
+        hits = np.flatnonzero((body_world == w) & (np.array(body_names) == name))
+        if len(hits) != 1:
+            raise ValueError(f"world {w}: expected one body {name!r}, found {len(hits)} (bodies: {sorted(set(body_names))})")
+        return int(hits[0])
+
+    base_joint_in_world = []
+    for w in range(n):
+        base_body = body_in(w, robot.base_body)
+        hits = np.flatnonzero(joint_child == base_body)
+        if len(hits) != 1 or joint_parent[hits[0]] != -1:
+            raise ValueError(f"world {w}: the base body {robot.base_body!r} must hang from the world by the D6 joint")
+        base_joint_in_world.append(int(hits[0]))
+    n_arm = len(robot.arm_joints)
+    arm_j = np.array([[joint_in(w, name) for name in robot.arm_joints] for w in range(n)])
+    grip_j = np.array([joint_in(w, robot.gripper_joint) for w in range(n)])
+    obj_b = np.array([[body_in(w, f"object{k}") for k in range(n_slots)] for w in range(n)])
+    obj_j = np.array([[int(np.flatnonzero(joint_child == b)[0]) for b in row] for row in obj_b])
+
+    # World ranges in the flat arrays: worlds are added one after another, so each is contiguous.
+    q_count = len(builder.joint_q)
+    qd_count = len(builder.joint_qd)
+    q_world_start = np.zeros(n + 1, dtype=np.int32)
+    qd_world_start = np.zeros(n + 1, dtype=np.int32)
+    for w in range(n):
+        joints = np.flatnonzero(joint_world == w)
+        q_world_start[w] = q_start[joints[0]]
+        qd_world_start[w] = qd_start[joints[0]]
+    q_world_start[n] = q_count
+    qd_world_start[n] = qd_count
+
+    robot_bodies = []
+    for w in range(n):
+        base_body = body_in(w, robot.base_body)
+        # The robot's bodies: the base and every descendant through joints of its articulation.
+        members = [base_body]
+        frontier = [base_body]
+        while frontier:
+            parent = frontier.pop()
+            for c in joint_child[joint_parent == parent]:
+                members.append(int(c))
+                frontier.append(int(c))
+        robot_bodies.append(sorted(members))
+    base_dofs = np.array([qd_start[j] + np.arange(3) for j in base_joint_in_world], dtype=np.int32)
+    base_coords = np.array([q_start[j] + np.arange(3) for j in base_joint_in_world], dtype=np.int32)
+    arm_dofs0 = [qd_start[j] for j in arm_j[0]]
+    lower = np.asarray(builder.joint_limit_lower, dtype=np.float32)[arm_dofs0]
+    upper = np.asarray(builder.joint_limit_upper, dtype=np.float32)[arm_dofs0]
+    camera_bodies = {
+        name: np.array([body_in(w, cam.body) for w in range(n)], dtype=np.int32) for name, cam in robot.cameras.items()
+    }
+    dof_names = ["base_x", "base_y", "base_yaw", *robot.arm_joints, robot.gripper_joint]
+    layout = RobotLayout(
+        base_q_idx=base_coords,
+        base_qd_idx=base_dofs,
+        arm_q_idx=q_start[arm_j].astype(np.int32),
+        arm_qd_idx=qd_start[arm_j].astype(np.int32),
+        grip_q_idx=q_start[grip_j].astype(np.int32),
+        grip_qd_idx=qd_start[grip_j].astype(np.int32),
+        obj_q_idx=q_start[obj_j].astype(np.int32),
+        obj_body_idx=obj_b.astype(np.int32),
+        q_world_start=q_world_start,
+        qd_world_start=qd_world_start,
+        base_body_idx=np.array([body_in(w, robot.base_body) for w in range(n)], dtype=np.int32),
+        grasp_body_idx=np.array([body_in(w, robot.grasp_body) for w in range(n)], dtype=np.int32),
+        robot_body_idx=np.array(robot_bodies, dtype=np.int32),
+        arm_lower=lower,
+        arm_upper=upper,
+        camera_body_idx=camera_bodies,
+    )
+    assert n_arm == layout.arm_q_idx.shape[1]
+    return layout, dof_names
