@@ -75,10 +75,33 @@ def load_mesh(src: Source, rel: str) -> trimesh.Trimesh:
     return m
 
 
+def cluster(m: trimesh.Trimesh, cell: float) -> trimesh.Trimesh:
+    """Vertex clustering on a grid of `cell` metres (welds triangle soups so QEM can collapse them)."""
+    q = np.floor(m.vertices / cell).astype(np.int64)
+    _, inv = np.unique(q, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    n = int(inv.max()) + 1
+    cnt = np.bincount(inv, minlength=n).astype(float)
+    v = np.stack([np.bincount(inv, weights=m.vertices[:, i], minlength=n) for i in range(3)], 1) / cnt[:, None]
+    f = inv[m.faces]
+    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
+    _, idx = np.unique(np.sort(f, axis=1), axis=0, return_index=True)
+    return trimesh.Trimesh(v, f[np.sort(idx)], process=True)
+
+
 def decimate(m: trimesh.Trimesh, max_faces: int) -> trimesh.Trimesh:
+    """Quadric decimation (fast-simplification); CAD triangle soups with many open borders do not
+    collapse below ~15 %, so weld by vertex clustering at growing cell sizes until the target fits."""
     if len(m.faces) > max_faces:
-        m = m.simplify_quadric_decimation(face_count=max_faces)
-        m = trimesh.Trimesh(m.vertices, m.faces, process=True)
+        ext = float((m.bounds[1] - m.bounds[0]).max())
+        best = None
+        for frac in (0.0, 0.004, 0.008, 0.012, 0.016, 0.024, 0.032, 0.048, 0.064):
+            c = cluster(m, ext * frac) if frac > 0 else m
+            d = c.simplify_quadric_decimation(face_count=max_faces) if len(c.faces) > max_faces else c
+            best = trimesh.Trimesh(d.vertices, d.faces, process=True)
+            if len(best.faces) <= max_faces * 1.05:
+                break
+        m = best
     m.remove_unreferenced_vertices()
     return m
 
@@ -149,7 +172,14 @@ def set_xform(prim, pos=(0, 0, 0), quat=None):
         x.AddOrientOp(UsdGeom.XformOp.PrecisionFloat).Set(Gf.Quatf(*[float(v) for v in quat]))
 
 
+def ensure_scope(stage, path):
+    parent = Sdf.Path(path).GetParentPath()
+    if parent.name in ("visuals", "collisions") and not stage.GetPrimAtPath(parent):
+        UsdGeom.Scope.Define(stage, parent)
+
+
 def write_mesh(stage, path, m: trimesh.Trimesh, color, pos=(0, 0, 0), quat=None):
+    ensure_scope(stage, path)
     mesh = UsdGeom.Mesh.Define(stage, path)
     v = np.round(np.asarray(m.vertices), 5).astype(np.float32)
     f = np.asarray(m.faces, dtype=np.int32)
@@ -164,6 +194,7 @@ def write_mesh(stage, path, m: trimesh.Trimesh, color, pos=(0, 0, 0), quat=None)
 
 
 def add_box(stage, path, center, size, quat=None):
+    ensure_scope(stage, path)
     cube = UsdGeom.Cube.Define(stage, path)
     cube.CreateSizeAttr(1.0)
     x = UsdGeom.Xformable(cube)
@@ -181,6 +212,7 @@ def add_capsule(stage, path, p0, p1, radius):
     p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
     d = p1 - p0
     L = float(np.linalg.norm(d))
+    ensure_scope(stage, path)
     cap = UsdGeom.Capsule.Define(stage, path)
     cap.CreateAxisAttr(UsdGeom.Tokens.z)
     cap.CreateRadiusAttr(r5(radius))
@@ -410,7 +442,7 @@ def build_robot(rm: Source, out_dir: Path, info: dict):
     add_box(stage, "/b1z1/gripper_mover/collisions/moving_jaw", (0.065, 0.0075, 0), (0.07, 0.033, 0.072))
 
     # joints
-    jroot = UsdGeom.Scope.Define(stage, "/b1z1/joints")
+    UsdGeom.Scope.Define(stage, "/b1z1/joints")
     for name, parent, child, axis, lo, hi, fmax in Z1_JOINTS:
         j = UsdPhysics.RevoluteJoint.Define(stage, f"/b1z1/joints/{name}")
         j.CreateBody0Rel().SetTargets([Sdf.Path(f"/b1z1/{parent}")])
@@ -546,7 +578,8 @@ def build_objects(srcs: dict, out_dir: Path, info: dict):
 def write_licenses(rm: Source, rs: Source, pb: Source):
     OUT_ROBOT.mkdir(parents=True, exist_ok=True)
     (OUT_ROBOT / "LICENSE-robosuite-models-MIT").write_bytes(rm.read(rm.find("robosuite_models-1.0.0.dist-info/LICENSE")))
-    (OUT_ROBOT / "LICENSE-Unitree-BSD-3-Clause").write_text(UNITREE_BSD3)
+    (OUT_ROBOT / "LICENSE-Unitree-BSD-3-Clause").write_bytes(
+        UNITREE_HEADER.encode() + rm.read(f"{RM_ROOT}/robots/h1/LICENSE"))
     lic = OUT_OBJ / "LICENSES"
     lic.mkdir(parents=True, exist_ok=True)
     (lic / "robosuite-LICENSE").write_bytes(rs.read(rs.find("robosuite-1.5.2.dist-info/licenses/LICENSE")))
@@ -554,37 +587,13 @@ def write_licenses(rm: Source, rs: Source, pb: Source):
     (lic / "pybullet_data-domino-license.txt").write_bytes(pb.read("pybullet_data/domino/license.txt"))
 
 
-UNITREE_BSD3 = """The Unitree B1 and Z1 meshes (OBJ conversions of Unitree's unitree_ros / z1_ros description
-meshes, redistributed in robosuite-models 1.0.0) are provided by Unitree Robotics under the
-BSD 3-Clause License:
+UNITREE_HEADER = """Unitree Robotics BSD 3-Clause notice for the Unitree B1 / Z1 / Z1-gripper meshes used in
+b1z1.usda (decimated OBJ meshes from robosuite-models 1.0.0, originally from Unitree's
+unitree_ros / z1 description packages). robosuite-models ships no separate licence file beside
+its B1/Z1 meshes; the text below is Unitree's BSD-3-Clause licence exactly as robosuite-models
+1.0.0 ships it for its other Unitree model (robosuite_models/assets/robots/h1/LICENSE).
 
-BSD 3-Clause License
-
-Copyright (c) 2016-2023, Unitree Robotics Co., Ltd.
-All rights reserved.
-
-Redistribution and use in source and binary forms, with or without modification, are permitted
-provided that the following conditions are met:
-
-1. Redistributions of source code must retain the above copyright notice, this list of conditions
-   and the following disclaimer.
-
-2. Redistributions in binary form must reproduce the above copyright notice, this list of
-   conditions and the following disclaimer in the documentation and/or other materials provided
-   with the distribution.
-
-3. Neither the name of the copyright holder nor the names of its contributors may be used to
-   endorse or promote products derived from this software without specific prior written
-   permission.
-
-THIS SOFTWARE IS PROVIDED BY THE COPYRIGHT HOLDERS AND CONTRIBUTORS "AS IS" AND ANY EXPRESS OR
-IMPLIED WARRANTIES, INCLUDING, BUT NOT LIMITED TO, THE IMPLIED WARRANTIES OF MERCHANTABILITY AND
-FITNESS FOR A PARTICULAR PURPOSE ARE DISCLAIMED. IN NO EVENT SHALL THE COPYRIGHT HOLDER OR
-CONTRIBUTORS BE LIABLE FOR ANY DIRECT, INDIRECT, INCIDENTAL, SPECIAL, EXEMPLARY, OR CONSEQUENTIAL
-DAMAGES (INCLUDING, BUT NOT LIMITED TO, PROCUREMENT OF SUBSTITUTE GOODS OR SERVICES; LOSS OF USE,
-DATA, OR PROFITS; OR BUSINESS INTERRUPTION) HOWEVER CAUSED AND ON ANY THEORY OF LIABILITY, WHETHER
-IN CONTRACT, STRICT LIABILITY, OR TORT (INCLUDING NEGLIGENCE OR OTHERWISE) ARISING IN ANY WAY OUT
-OF THE USE OF THIS SOFTWARE, EVEN IF ADVISED OF THE POSSIBILITY OF SUCH DAMAGE.
+----------------------------------------------------------------------------------------------
 """
 
 

@@ -17,9 +17,12 @@ import warp as wp
 import newton
 from gamma_newton.assets import asset_path, load_object_index, load_object_mesh, mesh_volume, resolve_object_pool
 from gamma_newton.config import Config, RobotCfg
-from gamma_newton.sim.scene import Episode, Scene, make_episode, make_scene
+from gamma_newton.sim.scene import Box, Episode, Scene, make_episode, make_scene
 
-__all__ = ["BuiltWorld", "RobotLayout", "build_robot_builder", "build_world"]
+__all__ = ["BuiltWorld", "ROBOT_COLLISION_GROUP", "RobotLayout", "build_robot_builder", "build_world"]
+
+ROBOT_COLLISION_GROUP = -2
+"""Newton collision group of every robot shape: collides with all shapes except the robot's own."""
 
 
 @dataclass
@@ -86,6 +89,11 @@ def build_robot_builder(robot: RobotCfg) -> newton.ModelBuilder:
         hide_collision_shapes=True,
         skip_mesh_approximation=True,
     )
+    # The robot does not collide with itself: one negative collision group (collides with
+    # everything but itself) replaces the per-pair filters, which SolverMuJoCo's mask compiler
+    # cannot fit into 32 bits once worlds carry different object meshes.
+    builder.shape_collision_group = [ROBOT_COLLISION_GROUP] * builder.shape_count
+    builder.shape_collision_filter_pairs.clear()
     names = [_suffix(label) for label in builder.joint_label]
     for expected in [*robot.arm_joints, robot.gripper_joint]:
         if expected not in names:
@@ -154,6 +162,7 @@ def build_world(cfg: Config, num_envs: int, device: str) -> BuiltWorld:
     scenes = [make_scene(cfg.scene, infos, pool, cfg.seed, w) for w in range(num_envs)]
     episodes = [[make_episode(cfg.scene, s, infos, cfg.seed, k) for k in range(n_episodes)] for s in scenes]
 
+    max_obstacles = int(cfg.scene.num_obstacles[1])
     builder = newton.ModelBuilder()
     newton.solvers.SolverMuJoCo.register_custom_attributes(builder)
     builder.rigid_gap = cfg.sim.contact_gap
@@ -177,7 +186,11 @@ def build_world(cfg: Config, num_envs: int, device: str) -> BuiltWorld:
                 hx=box.half_extents[0], hy=box.half_extents[1], hz=box.half_extents[2], cfg=static_cfg,
                 label=f"receptacle{i}",
             )
-        for i, box in enumerate(scene.obstacles):
+        # SolverMuJoCo needs the same non-mesh shapes in every world: unused obstacle slots are
+        # parked as tiny boxes under the floor, where no ray and no body reaches them.
+        parked = Box((0.0, 0.0, -1.0), (0.01, 0.01, 0.01), 0.0)
+        slots = list(scene.obstacles) + [parked] * (max_obstacles - len(scene.obstacles))
+        for i, box in enumerate(slots):
             builder.add_shape_box(
                 -1, xform=_pose(box.center, (0.0, 0.0, math.sin(box.yaw / 2), math.cos(box.yaw / 2))),
                 hx=box.half_extents[0], hy=box.half_extents[1], hz=box.half_extents[2], cfg=static_cfg,

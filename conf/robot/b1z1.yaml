@@ -1,0 +1,57 @@
+# Unitree B1 quadruped (legs held in the standing pose, base driven in SE(2)) + Unitree Z1 arm and
+# gripper. The asset and the numbers' sources: assets/usd/b1z1/README.md and docs/ASSETS.md.
+defaults:
+  - robot_schema
+name: b1z1
+usd: assets/usd/b1z1/b1z1.usda
+base_body: trunk
+base_height: 0.465127       # trunk origin above the floor with the feet on it (asset customData)
+base_max_lin_vel: 1.0       # [m/s]
+base_max_yaw_rate: 1.0      # [rad/s]
+base_drive_kd: 4000.0       # velocity drive of the D6 x/y joint [N s/m]
+base_drive_kd_yaw: 1500.0   # [N m s/rad]
+arm_joints: [joint1, joint2, joint3, joint4, joint5, joint6]
+arm_init: [0.0, 1.2, -1.3, 0.1, 0.0, 0.0]   # arm raised, gripper looking ahead and down
+arm_action_scale: 0.05      # [rad per policy step at |a| = 1]
+arm_stiffness: [200.0, 300.0, 300.0, 100.0, 60.0, 30.0]
+arm_damping: [10.0, 15.0, 15.0, 5.0, 3.0, 1.5]
+arm_effort_limit: [33.0, 33.0, 33.0, 33.0, 33.0, 12.0]   # Unitree Z1 joint torques [N m]
+arm_armature: 0.01
+gripper_joint: jointGripper
+gripper_open: -1.0
+gripper_closed: 0.0
+gripper_stiffness: 40.0
+gripper_damping: 2.0
+gripper_effort_limit: 20.0
+grasp_body: link06
+grasp_offset: [0.15, 0.0, 0.0]
+cameras:
+  gripper:
+    # Intel RealSense D415 depth (the paper's gripper camera): 65 x 40 deg depth FOV.
+    model: Intel RealSense D415
+    body: link06
+    pos: [0.03, 0.0, 0.06]
+    forward: [1.0, 0.0, 0.0]   # along the gripper's approach axis
+    up: [0.0, 0.0, 1.0]
+    width: 64
+    height: 64
+    hfov_deg: 65.0
+    vfov_deg: 40.0
+    min_range: 0.05            # real D415 min-Z is ~0.16 m at 424x240; kept low so the fingers show
+    max_range: 10.0
+  head:
+    # Azure Kinect DK depth, NFOV unbinned mode (the paper's head camera): 75 x 65 deg, 0.5-3.86 m.
+    model: Azure Kinect DK (NFOV unbinned)
+    body: trunk
+    pos: [0.36, 0.0, 0.06]
+    forward: [0.94, 0.0, -0.342]   # pitched down 20 deg
+    up: [0.0, 0.0, 1.0]
+    width: 64
+    height: 64
+    hfov_deg: 75.0
+    vfov_deg: 65.0
+    min_range: 0.5
+    max_range: 3.86
+expected_mass:
+  b1: 62.6          # Unitree's published B1 mass (ASSETS.md); the per-link b1.urdf values sum to 59.65
+  z1_with_gripper: 5.22   # arm 4.42 + gripper 0.80

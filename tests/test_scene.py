@@ -1,0 +1,85 @@
+"""Procedural scene and episode generation (host side, no simulation)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gamma_newton.assets import load_object_index, resolve_object_pool
+from gamma_newton.sim.scene import RECEPTACLE_BOX_COUNT, _disc_hits_box, make_episode, make_scene
+
+
+@pytest.fixture(scope="module")
+def objects():
+    return {name: asset.info for name, asset in load_object_index().items()}
+
+
+def test_ships_at_least_eight_distinct_objects(objects):
+    assert len(objects) >= 8
+    for info in objects.values():
+        assert all(0.005 < h < 0.3 for h in info.half_extents), info
+
+
+def test_same_seed_same_scene_and_episode(cfg, objects):
+    pool = resolve_object_pool(list(cfg.scene.objects))
+    for w in range(5):
+        a, b = make_scene(cfg.scene, objects, pool, 7, w), make_scene(cfg.scene, objects, pool, 7, w)
+        assert a == b
+        ea, eb = make_episode(cfg.scene, a, objects, 7, 3), make_episode(cfg.scene, b, objects, 7, 3)
+        np.testing.assert_array_equal(ea.object_poses, eb.object_poses)
+        np.testing.assert_array_equal(ea.robot_pose, eb.robot_pose)
+        assert ea.target_slot == eb.target_slot
+    # ... and a different seed gives a different scene.
+    assert make_scene(cfg.scene, objects, pool, 7, 0) != make_scene(cfg.scene, objects, pool, 8, 0)
+
+
+def test_scene_ranges_and_layout(cfg, objects):
+    pool = resolve_object_pool(list(cfg.scene.objects))
+    kinds = set()
+    for w in range(60):
+        s = make_scene(cfg.scene, objects, pool, 1, w)
+        kinds.add(s.receptacle_kind)
+        assert cfg.scene.receptacle_height[0] <= s.top_height <= cfg.scene.receptacle_height[1]
+        assert len(s.receptacle_boxes) == RECEPTACLE_BOX_COUNT
+        top = s.receptacle_boxes[0]
+        assert top.center[2] + top.half_extents[2] == pytest.approx(s.top_height)
+        # Nothing of the receptacle rises above its top surface.
+        assert max(b.center[2] + b.half_extents[2] for b in s.receptacle_boxes) <= s.top_height + 1e-9
+        assert cfg.scene.num_obstacles[0] <= len(s.obstacles) <= cfg.scene.num_obstacles[1]
+        assert len(s.object_names) == 1 + cfg.scene.num_clutter
+    assert kinds == set(cfg.scene.receptacle_kinds)
+
+
+def test_episode_placement_robot_distance_and_clearance(cfg, objects):
+    pool = resolve_object_pool(list(cfg.scene.objects))
+    for w in range(30):
+        s = make_scene(cfg.scene, objects, pool, 2, w)
+        for k in range(3):
+            ep = make_episode(cfg.scene, s, objects, 2, k)
+            assert ep.object_placed[ep.target_slot]
+            placed = np.flatnonzero(ep.object_placed)
+            assert len(placed) >= 0.8 * len(s.object_names), "most clutter should fit on the receptacle"
+            # Placed objects stand on the top, inside it, with disjoint footprints.
+            for i in placed:
+                assert ep.object_poses[i, 2] == pytest.approx(s.top_height + cfg.scene.drop_height)
+                c, sn = np.cos(-s.receptacle_yaw), np.sin(-s.receptacle_yaw)
+                x, y = ep.object_poses[i, :2]
+                lx, ly = c * x - sn * y, sn * x + c * y
+                r = objects[s.object_names[i]].footprint_radius
+                assert abs(lx) + r <= s.top_half_extents[0] + 1e-9 and abs(ly) + r <= s.top_half_extents[1] + 1e-9
+                for j in placed:
+                    if j > i:
+                        d = np.linalg.norm(ep.object_poses[i, :2] - ep.object_poses[j, :2])
+                        rj = objects[s.object_names[j]].footprint_radius
+                        assert d >= r + rj
+            d = np.linalg.norm(ep.robot_pose[:2] - ep.p_goal[:2])
+            assert cfg.scene.robot_distance[0] <= d <= cfg.scene.robot_distance[1]
+            for box in (*s.obstacles,):
+                assert not _disc_hits_box(*ep.robot_pose[:2], cfg.scene.robot_clearance, box)
+            q = ep.object_poses[:, 3:]
+            np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
+
+
+def test_unknown_object_name_lists_the_shipped_ones():
+    with pytest.raises(ValueError, match="shipped objects: .*can"):
+        resolve_object_pool(["can", "no_such_object"])
