@@ -14,9 +14,10 @@ def objects():
     return {name: asset.info for name, asset in load_object_index().items()}
 
 
-def test_ships_at_least_eight_distinct_objects(objects):
-    assert len(objects) >= 8
-    for info in objects.values():
+def test_ships_at_least_eight_distinct_objects(cfg, objects):
+    pool = resolve_object_pool(list(cfg.scene.objects))
+    assert len(set(pool)) >= 8
+    for info in (objects[name] for name in pool):
         assert all(0.005 < h < 0.3 for h in info.half_extents), info
 
 

@@ -11,27 +11,27 @@ base_max_yaw_rate: 1.0      # [rad/s]
 base_drive_kd: 4000.0       # velocity drive of the D6 x/y joint [N s/m]
 base_drive_kd_yaw: 1500.0   # [N m s/rad]
 arm_joints: [joint1, joint2, joint3, joint4, joint5, joint6]
-arm_init: [0.0, 1.2, -1.3, 0.1, 0.0, 0.0]   # arm raised, gripper looking ahead and down
+arm_init: [0.0, 1.2, -1.0, 0.5, 0.0, 0.0]   # arm raised, gripper pitched 40 deg down (pitch = q2 + q3 + q4)
 arm_action_scale: 0.05      # [rad per policy step at |a| = 1]
 arm_stiffness: [200.0, 300.0, 300.0, 100.0, 60.0, 30.0]
 arm_damping: [10.0, 15.0, 15.0, 5.0, 3.0, 1.5]
 arm_effort_limit: [33.0, 33.0, 33.0, 33.0, 33.0, 12.0]   # Unitree Z1 joint torques [N m]
 arm_armature: 0.01
 gripper_joint: jointGripper
-gripper_open: -1.0
+gripper_open: -1.5          # jointGripper: 0 = closed, -1.571 = fully open (79 mm jaw gap)
 gripper_closed: 0.0
 gripper_stiffness: 40.0
 gripper_damping: 2.0
 gripper_effort_limit: 20.0
 grasp_body: link06
-grasp_offset: [0.15, 0.0, 0.0]
+grasp_offset: [0.170, -0.009, 0.0]   # fingertip centre when closed, link06 frame (docs/ASSETS.md)
 cameras:
   gripper:
     # Intel RealSense D415 depth (the paper's gripper camera): 65 x 40 deg depth FOV.
     model: Intel RealSense D415
     body: link06
-    pos: [0.03, 0.0, 0.06]
-    forward: [1.0, 0.0, 0.0]   # along the gripper's approach axis
+    pos: [0.07, 0.0, 0.055]      # on top of the gripper stator
+    forward: [0.966, 0.0, -0.259]   # along the approach axis (+x), pitched 15 deg down so the fingertips show
     up: [0.0, 0.0, 1.0]
     width: 64
     height: 64
@@ -43,8 +43,8 @@ cameras:
     # Azure Kinect DK depth, NFOV unbinned mode (the paper's head camera): 75 x 65 deg, 0.5-3.86 m.
     model: Azure Kinect DK (NFOV unbinned)
     body: trunk
-    pos: [0.36, 0.0, 0.06]
-    forward: [0.94, 0.0, -0.342]   # pitched down 20 deg
+    pos: [0.495, 0.0, 0.03]       # front of the B1 head
+    forward: [0.940, 0.0, -0.342]   # pitched down 20 deg
     up: [0.0, 0.0, 1.0]
     width: 64
     height: 64

@@ -1,7 +1,7 @@
 defaults:
   - scene_schema
 name: cluttered
-objects: ["*"]     # every object under assets/usd/objects (index.yaml); or a list of names
+objects: [bottle, bread, can, cereal, lemon, milk, mug, duck, teddy]   # household objects of assets/usd/objects; ["*"] = all shipped
 num_clutter: 10       # "approximately 10 objects on each receptacle" (paper, Sec. VI)
 receptacle_kinds: [table, counter, shelf]
 receptacle_height: [0.4, 1.0]

@@ -62,6 +62,7 @@ def _d6_base_joint(robot: RobotCfg) -> dict:
     velocity = newton.JointTargetMode.VELOCITY
     return dict(
         joint_type=newton.JointType.D6,
+        label="base_se2",
         linear_axes=[
             cfg(axis=(1, 0, 0), target_ke=0.0, target_kd=robot.base_drive_kd, actuator_mode=velocity),
             cfg(axis=(0, 1, 0), target_ke=0.0, target_kd=robot.base_drive_kd, actuator_mode=velocity),
