@@ -15,5 +15,5 @@ env:
   num_envs_cpu: 4
   num_envs_cuda: 4096
   episode_length_s: 20.0
-  settle_steps: 100
+  settle_steps: 250   # 1 s of physics after building: clutter comes to rest before the first step
   cameras: true

@@ -8,3 +8,4 @@ rollout:
   out: null           # null = the Hydra run folder
   image_worlds: 2
   image_every: 25
+  policy: random      # random | approach (scripted drive up to the target)

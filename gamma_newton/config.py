@@ -155,6 +155,8 @@ class SimCfg:
     """MuJoCo contacts per world."""
     iterations: int = MISSING
     ls_iterations: int = MISSING
+    multiccd: bool = MISSING
+    """Several contact points per convex-convex pair (MuJoCo multiccd); one point lets objects rock."""
     contact_gap: float = MISSING
     """Collision detection margin [m]."""
     cuda_graph: bool = MISSING
@@ -187,6 +189,8 @@ class RolloutCfg:
     """Worlds whose gripper and head depth are written as PNG."""
     image_every: int = MISSING
     """Write images every this many steps (and at the last one)."""
+    policy: str = MISSING
+    """``random`` (uniform actions) or ``approach`` (scripted: face and drive up to the target)."""
 
 
 @dataclass

@@ -55,14 +55,22 @@ def main(cfg: DictConfig) -> None:
                 save_depth_png(depth[c, w], path, max_range=float(cfg.robot.cameras[name].max_range))
                 images.append(str(path))
 
+    if cfg.rollout.policy == "approach":
+        from gamma_newton.envs.scripted import approach_actions
+
+        next_actions = lambda step: approach_actions(env)  # noqa: E731
+    elif cfg.rollout.policy == "random":
+        next_actions = lambda step: actions[step]  # noqa: E731
+    else:
+        raise ValueError(f"unknown rollout.policy {cfg.rollout.policy!r}; available: random, approach")
     # One untimed step absorbs first-call costs (kernel loads, graph warm-up).
-    env.step(actions[0])
+    env.step(next_actions(0))
     torch.cuda.synchronize() if env.device.startswith("cuda") else None
     start = time.perf_counter()
     timed = 0
-    with tqdm(total=cfg.rollout.steps - 1, unit="step", desc="rollout") as bar:
+    with tqdm(total=cfg.rollout.steps - 1, unit="step", desc="rollout", mininterval=1.0) as bar:
         for step in range(1, cfg.rollout.steps):
-            env.step(actions[step])
+            env.step(next_actions(step))
             timed += 1
             if step % cfg.rollout.image_every == 0 or step == cfg.rollout.steps - 1:
                 if env.device.startswith("cuda"):
@@ -71,7 +79,7 @@ def main(cfg: DictConfig) -> None:
                 snapshot(step)
                 start += time.perf_counter() - pause  # image writing is not simulator time
             bar.update(1)
-            bar.set_postfix(env_steps_per_s=f"{timed * env.num_envs / max(time.perf_counter() - start, 1e-9):.0f}")
+            bar.set_postfix(env_steps_per_s=f"{timed * env.num_envs / max(time.perf_counter() - start, 1e-9):.0f}", refresh=False)
     if env.device.startswith("cuda"):
         torch.cuda.synchronize()
     wall = time.perf_counter() - start
@@ -91,6 +99,7 @@ def main(cfg: DictConfig) -> None:
         "device": env.device,
         "solver": cfg.sim.solver,
         "scene": cfg.scene.name,
+        "policy": cfg.rollout.policy,
         "build_s": build_s,
         "images": images,
         "config": OmegaConf.to_container(cfg, resolve=True),

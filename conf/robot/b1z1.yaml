@@ -11,14 +11,14 @@ base_max_yaw_rate: 1.0      # [rad/s]
 base_drive_kd: 4000.0       # velocity drive of the D6 x/y joint [N s/m]
 base_drive_kd_yaw: 1500.0   # [N m s/rad]
 arm_joints: [joint1, joint2, joint3, joint4, joint5, joint6]
-arm_init: [0.0, 1.2, -1.0, 0.5, 0.0, 0.0]   # arm raised, gripper pitched 40 deg down (pitch = q2 + q3 + q4)
+arm_init: [0.0, 1.2, -1.0, 0.3, 0.0, 0.0]   # arm raised, gripper pitched 29 deg down (pitch = q2 + q3 + q4)
 arm_action_scale: 0.05      # [rad per policy step at |a| = 1]
 arm_stiffness: [200.0, 300.0, 300.0, 100.0, 60.0, 30.0]
 arm_damping: [10.0, 15.0, 15.0, 5.0, 3.0, 1.5]
 arm_effort_limit: [33.0, 33.0, 33.0, 33.0, 33.0, 12.0]   # Unitree Z1 joint torques [N m]
 arm_armature: 0.01
 gripper_joint: jointGripper
-gripper_open: -1.5          # jointGripper: 0 = closed, -1.571 = fully open (79 mm jaw gap)
+gripper_open: -1.2          # jointGripper: 0 = closed, -1.571 = fully open (79 mm jaw gap)
 gripper_closed: 0.0
 gripper_stiffness: 40.0
 gripper_damping: 2.0
@@ -30,7 +30,7 @@ cameras:
     # Intel RealSense D415 depth (the paper's gripper camera): 65 x 40 deg depth FOV.
     model: Intel RealSense D415
     body: link06
-    pos: [0.07, 0.0, 0.055]      # on top of the gripper stator
+    pos: [0.05, 0.0, 0.09]       # on a bracket 5 cm above the gripper (its top is at z = 0.0425)
     forward: [0.966, 0.0, -0.259]   # along the approach axis (+x), pitched 15 deg down so the fingertips show
     up: [0.0, 0.0, 1.0]
     width: 64

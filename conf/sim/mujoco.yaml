@@ -7,6 +7,7 @@ njmax: 200
 nconmax: 64
 iterations: 20
 ls_iterations: 10
+multiccd: true        # mesh-on-box contacts need several points, or resting objects rock
 contact_gap: 0.01     # Newton's 0.1 m default costs ~17% physics speed (STACK.md)
 cuda_graph: true
 nan_guard_max_speed: 100.0

@@ -152,7 +152,7 @@ class MobileManipEnv:
         if sim.solver == "mujoco":
             self.solver = newton.solvers.SolverMuJoCo(
                 model, njmax=sim.njmax, nconmax=sim.nconmax, iterations=sim.iterations, ls_iterations=sim.ls_iterations,
-                cone="elliptic", impratio=10.0,
+                cone="elliptic", impratio=10.0, enable_multiccd=sim.multiccd,
             )
             max_contacts = self.solver.get_max_contact_count()
         elif sim.solver == "steel":

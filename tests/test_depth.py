@@ -1,0 +1,84 @@
+"""Depth cameras against analytic answers: a box wall at a known distance in front of a camera."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import warp as wp
+
+import newton
+from gamma_newton.config import CameraCfg
+from gamma_newton.sensors.depth import DepthCameras, camera_mount_transform, pinhole_intrinsics
+
+W, H = 48, 32
+DIST = 1.5  # distance from the camera to the wall's front face [m]
+HALF = 0.4  # the wall's half size in y and z [m]
+
+
+def _camera(**kw) -> CameraCfg:
+    base = dict(body="cam", pos=[0.0, 0.0, 0.0], forward=[1.0, 0.0, 0.0], up=[0.0, 0.0, 1.0], width=W, height=H,
+                hfov_deg=70.0, vfov_deg=50.0, min_range=0.1, max_range=5.0, model="test")
+    base.update(kw)
+    return CameraCfg(**base)
+
+
+def _scene(cam: CameraCfg, body_yaw: float = 0.0):
+    """One world: a camera body at the origin (yawed) and a wall DIST ahead along its +x, plus a
+    small marker box above the wall centre."""
+    builder = newton.ModelBuilder()
+    builder.begin_world()
+    q = wp.quat(0.0, 0.0, math.sin(body_yaw / 2), math.cos(body_yaw / 2))
+    body = builder.add_body(xform=wp.transform((0.0, 0.0, 1.0), q), mass=1.0, label="cam")
+    c, s = math.cos(body_yaw), math.sin(body_yaw)
+    center = (c * (DIST + 0.05), s * (DIST + 0.05), 1.0)
+    builder.add_shape_box(-1, xform=wp.transform(center, q), hx=0.05, hy=HALF, hz=HALF, label="wall")
+    builder.end_world()
+    model = builder.finalize(device="cpu")
+    state = model.state()
+    newton.eval_fk(model, model.joint_q, model.joint_qd, state)
+    cams = DepthCameras(model, {"c": cam}, {"c": np.array([body])})
+    cams.render(state)
+    return cams.depth[0, 0].numpy()
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.7, -2.1])
+def test_box_wall_depth_matches_pinhole_geometry(yaw):
+    cam = _camera()
+    depth = _scene(cam, body_yaw=yaw)
+    fx, fy, cx, cy = pinhole_intrinsics(cam)
+    # Pixel centres (u + 0.5, v + 0.5) whose ray meets the wall's front face.
+    u = (np.arange(W) + 0.5 - cx) / fx  # tan of the horizontal angle, +u = image right
+    v = (np.arange(H) + 0.5 - cy) / fy  # +v = image down
+    hits = (np.abs(v)[:, None] * DIST < HALF) & (np.abs(u)[None, :] * DIST < HALF)
+    margin = (np.abs(np.abs(v)[:, None] * DIST - HALF) < 0.02) | (np.abs(np.abs(u)[None, :] * DIST - HALF) < 0.02)
+    sure = ~margin
+    # Forward depth is the distance along the optical axis: DIST for every pixel on the wall.
+    np.testing.assert_allclose(depth[hits & sure], DIST, atol=1e-4)
+    assert np.all(depth[~hits & sure] == 0.0), "rays past the wall see nothing (invalid = 0)"
+    assert hits.sum() > 100
+
+
+def test_image_up_is_world_up_and_range_limits():
+    """A camera pitched up sees the wall in the lower image half; out-of-range reads 0."""
+    pitch = math.radians(12.0)
+    depth = _scene(_camera(forward=[math.cos(pitch), 0.0, math.sin(pitch)]))
+    rows = np.flatnonzero((depth > 0).any(axis=1))
+    assert rows.min() > 0 and rows.max() == H - 1, "wall should fill the bottom rows when looking up"
+    far = _scene(_camera(max_range=1.4))
+    assert np.all(far == 0.0)
+    near = _scene(_camera(min_range=1.6))
+    assert np.all(near == 0.0)
+
+
+def test_mount_transform_looks_along_forward():
+    cam = _camera(forward=[0.0, 1.0, 0.0], up=[0.0, 0.0, 1.0], pos=[0.1, 0.2, 0.3])
+    tf = camera_mount_transform(cam)
+    # Newton cameras look along their local -Z.
+    look = wp.quat_rotate(tf.q, wp.vec3(0.0, 0.0, -1.0))
+    up = wp.quat_rotate(tf.q, wp.vec3(0.0, 1.0, 0.0))
+    np.testing.assert_allclose(np.array(look), [0.0, 1.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(np.array(up), [0.0, 0.0, 1.0], atol=1e-6)
+    with pytest.raises(ValueError, match="parallel"):
+        camera_mount_transform(_camera(forward=[0.0, 0.0, 1.0], up=[0.0, 0.0, 2.0]))
