@@ -15,6 +15,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
 __all__ = [
+    "BenchCfg",
     "CameraCfg",
     "Config",
     "EnvCfg",
@@ -194,6 +195,15 @@ class RolloutCfg:
 
 
 @dataclass
+class BenchCfg:
+    steps: int = MISSING
+    """Timed policy steps per mode."""
+    warmup: int = MISSING
+    """Untimed steps before each mode (graph warm-up)."""
+    out: str | None = None
+
+
+@dataclass
 class Config:
     device: str = MISSING
     """``auto`` (CUDA when present), ``cpu``, ``cuda`` or ``cuda:N``."""
@@ -203,6 +213,7 @@ class Config:
     sim: SimCfg = MISSING
     env: EnvCfg = MISSING
     rollout: RolloutCfg | None = None
+    bench: BenchCfg | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
 

@@ -98,7 +98,7 @@ class MobileManipEnv:
         )
         self._bank_goal = wp.array(np.array([[ep.p_goal for ep in row] for row in episodes], dtype=np.float32), dtype=wp.float32, device=d)
         self._bank_target = wp.array(np.array([[ep.target_slot for ep in row] for row in episodes], dtype=np.int32), dtype=wp.int32, device=d)
-        # The world starts in episode 0; a reset advances the slot first, so start at E - 1.
+        # Every world starts in its episode 0; a reset advances the slot first.
         self._episode_slot = wp.array(np.zeros(n, dtype=np.int32), dtype=wp.int32, device=d)
         self._p_goal = wp.array(np.array([row[0].p_goal for row in episodes], dtype=np.float32), dtype=wp.vec3, device=d)
         self._target_slot = wp.array(np.array([row[0].target_slot for row in episodes], dtype=np.int32), dtype=wp.int32, device=d)
@@ -115,6 +115,8 @@ class MobileManipEnv:
         self.control = model.control()
         self._make_solver()
         self.cameras = DepthCameras(model, dict(cfg.robot.cameras), lay.camera_body_idx) if cfg.env.cameras else None
+        self.render_cameras = self.cameras is not None
+        """Render depth every step; switch off at run time to step physics only (depth then goes stale)."""
 
         # Zero-copy torch views.
         t = wp.to_torch
@@ -191,7 +193,7 @@ class MobileManipEnv:
             self._physics()
 
     def _render(self) -> None:
-        if self.cameras is None:
+        if self.cameras is None or not self.render_cameras:
             return
         if self._graph_cameras is not None:
             wp.capture_launch(self._graph_cameras)

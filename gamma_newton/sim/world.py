@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import warp as wp
+from omegaconf import OmegaConf
 
 import newton
 from gamma_newton.assets import asset_path, load_object_index, load_object_mesh, mesh_volume, resolve_object_pool
@@ -138,6 +139,14 @@ def _object_density(name: str, mass: float, vertices: np.ndarray, indices: np.nd
     return mass / volume
 
 
+def _mesh_mass_properties(mesh: newton.Mesh, density: float) -> tuple[float, wp.vec3, wp.mat33]:
+    """(mass [kg], centre of mass [m], inertia about it [kg m^2]) of a solid mesh body."""
+    scratch = newton.ModelBuilder()
+    body = scratch.add_body()
+    scratch.add_shape_mesh(body, mesh=mesh, cfg=newton.ModelBuilder.ShapeConfig(density=density))
+    return float(scratch.body_mass[body]), wp.vec3(scratch.body_com[body]), wp.mat33(scratch.body_inertia[body])
+
+
 def _pose(p, q) -> wp.transform:
     return wp.transform(wp.vec3(*[float(v) for v in p]), wp.quat(*[float(v) for v in q]))
 
@@ -151,17 +160,21 @@ def build_world(cfg: Config, num_envs: int, device: str) -> BuiltWorld:
     pool = resolve_object_pool(list(cfg.scene.objects))
     infos = {name: index[name].info for name in index}
     meshes: dict[str, newton.Mesh] = {}
-    densities: dict[str, float] = {}
+    mass_props: dict[str, tuple] = {}
     for name in pool:
         vertices, indices = load_object_mesh(name)
         meshes[name] = newton.Mesh(vertices, indices)
-        densities[name] = _object_density(name, index[name].mass, vertices, indices, infos[name].half_extents)
+        density = _object_density(name, index[name].mass, vertices, indices, infos[name].half_extents)
+        mass_props[name] = _mesh_mass_properties(meshes[name], density)
+    # Plain dataclass: attribute access on an OmegaConf node costs microseconds, and scene
+    # generation reads the config in its inner loops.
+    scene_cfg = OmegaConf.to_object(cfg.scene) if OmegaConf.is_config(cfg.scene) else cfg.scene
 
     n_episodes = int(cfg.scene.episodes_per_world)
     if n_episodes < 1:
         raise ValueError(f"scene.episodes_per_world must be >= 1, got {n_episodes}")
-    scenes = [make_scene(cfg.scene, infos, pool, cfg.seed, w) for w in range(num_envs)]
-    episodes = [[make_episode(cfg.scene, s, infos, cfg.seed, k) for k in range(n_episodes)] for s in scenes]
+    scenes = [make_scene(scene_cfg, infos, pool, cfg.seed, w) for w in range(num_envs)]
+    episodes = [[make_episode(scene_cfg, s, infos, cfg.seed, k) for k in range(n_episodes)] for s in scenes]
 
     max_obstacles = int(cfg.scene.num_obstacles[1])
     builder = newton.ModelBuilder()
@@ -169,6 +182,8 @@ def build_world(cfg: Config, num_envs: int, device: str) -> BuiltWorld:
     builder.rigid_gap = cfg.sim.contact_gap
     shape_cfg = newton.ModelBuilder.ShapeConfig(gap=cfg.sim.contact_gap, mu=0.8)
     static_cfg = newton.ModelBuilder.ShapeConfig(gap=cfg.sim.contact_gap, mu=0.8)
+    # Mass properties were computed once per mesh (above); density 0 skips recomputing them.
+    object_cfg = newton.ModelBuilder.ShapeConfig(gap=cfg.sim.contact_gap, mu=0.8, density=0.0)
     for w, scene in enumerate(scenes):
         first = episodes[w][0]
         builder.begin_world(label=f"world{w}")
@@ -178,9 +193,12 @@ def build_world(cfg: Config, num_envs: int, device: str) -> BuiltWorld:
             xform=wp.transform((0.0, 0.0, 0.0), wp.quat_identity()),
         )
         for slot, name in enumerate(scene.object_names):
-            body = builder.add_body(xform=_pose(first.object_poses[slot, :3], first.object_poses[slot, 3:]), label=f"object{slot}")
-            obj_cfg = newton.ModelBuilder.ShapeConfig(gap=cfg.sim.contact_gap, mu=0.8, density=densities[name])
-            builder.add_shape_mesh(body, mesh=meshes[name], cfg=obj_cfg, label=f"object{slot}_{name}")
+            mass, com, inertia = mass_props[name]
+            body = builder.add_body(
+                xform=_pose(first.object_poses[slot, :3], first.object_poses[slot, 3:]),
+                mass=mass, com=com, inertia=inertia, lock_inertia=True, label=f"object{slot}",
+            )
+            builder.add_shape_mesh(body, mesh=meshes[name], cfg=object_cfg, label=f"object{slot}_{name}")
         for i, box in enumerate(scene.receptacle_boxes):
             builder.add_shape_box(
                 -1, xform=_pose(box.center, (0.0, 0.0, math.sin(box.yaw / 2), math.cos(box.yaw / 2))),
@@ -221,40 +239,54 @@ def _layout(builder: newton.ModelBuilder, cfg: Config, n: int, n_slots: int) -> 
     joint_child = np.asarray(builder.joint_child)
     joint_parent = np.asarray(builder.joint_parent)
 
+    joints_by_key: dict[tuple[int, str], list[int]] = {}
+    for j, (w, name) in enumerate(zip(joint_world.tolist(), joint_names)):
+        joints_by_key.setdefault((w, name), []).append(j)
+    bodies_by_key: dict[tuple[int, str], list[int]] = {}
+    for b, (w, name) in enumerate(zip(body_world.tolist(), body_names)):
+        bodies_by_key.setdefault((w, name), []).append(b)
+
     def joint_in(w: int, name: str) -> int:
-        hits = np.flatnonzero((joint_world == w) & (np.array(joint_names) == name))
+        hits = joints_by_key.get((w, name), [])
         if len(hits) != 1:
             raise ValueError(f"world {w}: expected one joint {name!r}, found {len(hits)}")
-        return int(hits[0])
+        return hits[0]
 
     def body_in(w: int, name: str) -> int:
-        hits = np.flatnonzero((body_world == w) & (np.array(body_names) == name))
+        hits = bodies_by_key.get((w, name), [])
         if len(hits) != 1:
             raise ValueError(f"world {w}: expected one body {name!r}, found {len(hits)} (bodies: {sorted(set(body_names))})")
-        return int(hits[0])
+        return hits[0]
+
+    child_joints: dict[int, list[int]] = {}
+    for j, parent in enumerate(joint_parent.tolist()):
+        child_joints.setdefault(parent, []).append(j)
+    joint_of_child = {int(c): j for j, c in enumerate(joint_child.tolist())}
 
     base_joint_in_world = []
     for w in range(n):
         base_body = body_in(w, robot.base_body)
-        hits = np.flatnonzero(joint_child == base_body)
-        if len(hits) != 1 or joint_parent[hits[0]] != -1:
+        joint = joint_of_child.get(base_body)
+        if joint is None or joint_parent[joint] != -1:
             raise ValueError(f"world {w}: the base body {robot.base_body!r} must hang from the world by the D6 joint")
-        base_joint_in_world.append(int(hits[0]))
+        base_joint_in_world.append(joint)
     n_arm = len(robot.arm_joints)
     arm_j = np.array([[joint_in(w, name) for name in robot.arm_joints] for w in range(n)])
     grip_j = np.array([joint_in(w, robot.gripper_joint) for w in range(n)])
     obj_b = np.array([[body_in(w, f"object{k}") for k in range(n_slots)] for w in range(n)])
-    obj_j = np.array([[int(np.flatnonzero(joint_child == b)[0]) for b in row] for row in obj_b])
+    obj_j = np.array([[joint_of_child[int(b)] for b in row] for row in obj_b])
 
     # World ranges in the flat arrays: worlds are added one after another, so each is contiguous.
     q_count = len(builder.joint_q)
     qd_count = len(builder.joint_qd)
     q_world_start = np.zeros(n + 1, dtype=np.int32)
     qd_world_start = np.zeros(n + 1, dtype=np.int32)
+    first_joint = {}
+    for j, w in enumerate(joint_world.tolist()):
+        first_joint.setdefault(w, j)
     for w in range(n):
-        joints = np.flatnonzero(joint_world == w)
-        q_world_start[w] = q_start[joints[0]]
-        qd_world_start[w] = qd_start[joints[0]]
+        q_world_start[w] = q_start[first_joint[w]]
+        qd_world_start[w] = qd_start[first_joint[w]]
     q_world_start[n] = q_count
     qd_world_start[n] = qd_count
 
@@ -266,9 +298,9 @@ def _layout(builder: newton.ModelBuilder, cfg: Config, n: int, n_slots: int) -> 
         frontier = [base_body]
         while frontier:
             parent = frontier.pop()
-            for c in joint_child[joint_parent == parent]:
-                members.append(int(c))
-                frontier.append(int(c))
+            for j in child_joints.get(parent, []):
+                members.append(int(joint_child[j]))
+                frontier.append(int(joint_child[j]))
         robot_bodies.append(sorted(members))
     base_dofs = np.array([qd_start[j] + np.arange(3) for j in base_joint_in_world], dtype=np.int32)
     base_coords = np.array([q_start[j] + np.arange(3) for j in base_joint_in_world], dtype=np.int32)
