@@ -65,6 +65,7 @@ def main(cfg: DictConfig) -> None:
         results["runs"][name] = {"steps": steps, "wall_s": wall, "env_steps_per_s": steps * env.num_envs / wall,
                                  "ms_per_step": 1e3 * wall / steps}
         print(f"{name:>16}: {steps * env.num_envs / wall:12.0f} env-steps/s  ({1e3 * wall / steps:.2f} ms per step)", flush=True)
+    results["uses_cuda_graph"] = env.uses_cuda_graph
     results["nan_resets"] = env.nan_reset_count()
     results["finite"] = bool(torch.isfinite(env.joint_q).all().item())
     path = out / f"bench_env_{env.num_envs}.json"

@@ -9,6 +9,7 @@ exposed as zero-copy torch views (see the attributes documented in ``__init__``)
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import torch
@@ -203,13 +204,21 @@ class MobileManipEnv:
     def _capture(self) -> None:
         if not (self.device.startswith("cuda") and self.cfg.sim.cuda_graph):
             return
-        with wp.ScopedCapture(device=self.device) as capture:
-            self._physics()
-        self._graph_physics = capture.graph
-        if self.cameras is not None:
+        try:
             with wp.ScopedCapture(device=self.device) as capture:
-                self.cameras.render(self.state_0)
-            self._graph_cameras = capture.graph
+                self._physics()
+            self._graph_physics = capture.graph
+            if self.cameras is not None:
+                with wp.ScopedCapture(device=self.device) as capture:
+                    self.cameras.render(self.state_0)
+                self._graph_cameras = capture.graph
+        except Exception as error:  # a capture failure costs speed, not correctness
+            self._graph_physics = self._graph_cameras = None
+            warnings.warn(f"CUDA graph capture failed ({error}); stepping without graphs", stacklevel=2)
+
+    @property
+    def uses_cuda_graph(self) -> bool:
+        return self._graph_physics is not None
 
     def _settle(self) -> None:
         """Let objects come to rest on their receptacles before the first step."""
