@@ -24,7 +24,7 @@ def _camera(**kw) -> CameraCfg:
     return CameraCfg(**base)
 
 
-def _scene(cam: CameraCfg, body_yaw: float = 0.0):
+def _scene(cam: CameraCfg, body_yaw: float = 0.0, half: float = HALF):
     """One world: a camera body at the origin (yawed) and a wall DIST ahead along its +x, plus a
     small marker box above the wall centre."""
     builder = newton.ModelBuilder()
@@ -33,7 +33,7 @@ def _scene(cam: CameraCfg, body_yaw: float = 0.0):
     body = builder.add_body(xform=wp.transform((0.0, 0.0, 1.0), q), mass=1.0, label="cam")
     c, s = math.cos(body_yaw), math.sin(body_yaw)
     center = (c * (DIST + 0.05), s * (DIST + 0.05), 1.0)
-    builder.add_shape_box(-1, xform=wp.transform(center, q), hx=0.05, hy=HALF, hz=HALF, label="wall")
+    builder.add_shape_box(-1, xform=wp.transform(center, q), hx=0.05, hy=half, hz=half, label="wall")
     builder.end_world()
     model = builder.finalize(device="cpu")
     state = model.state()
@@ -82,3 +82,10 @@ def test_mount_transform_looks_along_forward():
     np.testing.assert_allclose(np.array(up), [0.0, 0.0, 1.0], atol=1e-6)
     with pytest.raises(ValueError, match="parallel"):
         camera_mount_transform(_camera(forward=[0.0, 0.0, 1.0], up=[0.0, 0.0, 2.0]))
+
+
+def test_range_is_along_the_optical_axis_even_at_the_image_corners():
+    """A wall filling the view just inside max_range reads valid everywhere, corners included
+    (their rays are ~30% longer than the axis distance)."""
+    depth = _scene(_camera(max_range=DIST + 0.01), half=5.0)
+    np.testing.assert_allclose(depth, DIST, atol=1e-4)

@@ -163,7 +163,12 @@ class MobileManipEnv:
             max_contacts = None
         else:
             raise ValueError(f"unknown sim.solver {sim.solver!r}; available: mujoco, steel")
-        self.collision_pipeline = newton.CollisionPipeline(model, rigid_contact_max=max_contacts, soft_contact_max=0)
+        # With SolverMuJoCo the pipeline only holds the contacts MuJoCo reports (for the contact
+        # sensor); it never runs narrow phase, so its triangle-pair buffers stay at the minimum.
+        self.collision_pipeline = newton.CollisionPipeline(
+            model, rigid_contact_max=max_contacts, soft_contact_max=0,
+            max_triangle_pairs=1_000_000 if sim.solver == "mujoco" else None,
+        )
         self.contacts = self.collision_pipeline.contacts()
         self._uses_newton_contacts = sim.solver != "mujoco"
         self.contact_sensor = newton.sensors.SensorContact(

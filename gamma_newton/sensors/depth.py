@@ -6,6 +6,7 @@ All cameras share one resolution so the output is a single ``(camera, world, H, 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -73,6 +74,7 @@ class DepthCameras:
         self._bodies = []
         self._transforms = []
         self._ranges = []
+        self._configs = []
         for i, name in enumerate(self.names):
             cam = cameras[name]
             fx, fy, cx, cy = pinhole_intrinsics(cam)
@@ -85,6 +87,14 @@ class DepthCameras:
             self._bodies.append(wp.array(body_idx[name].astype(np.int32), dtype=wp.int32, device=device))
             self._transforms.append(wp.zeros(self.num_worlds, dtype=wp.transformf, device=device))
             self._ranges.append((float(cam.min_range), float(cam.max_range)))
+            # Rays stop at the sensor's range (anything farther reads invalid anyway). max_distance
+            # is along the ray, the range along the optical axis: the corner rays are the longest.
+            corner = math.sqrt(1.0 + (cx / fx) ** 2 + (cy / fy) ** 2)
+            self._configs.append(
+                dataclasses.replace(
+                    self.sensor.default_render_config, max_distance=float(cam.max_range) * corner * 1.01, enable_particles=False
+                )
+            )
         self._views = [self._depth[i * self.num_worlds : (i + 1) * self.num_worlds] for i in range(n_cams)]
         self.depth = wp.to_torch(self._depth).view(n_cams, self.num_worlds, self.height, self.width)
         """(camera, world, H, W) float32 depth [m] along the optical axis; 0 = invalid. Zero-copy."""
@@ -104,7 +114,9 @@ class DepthCameras:
                 outputs=[self._transforms[i]],
                 device=self.model.device,
             )
-            self.sensor.update(state, self._transforms[i], self._rays[i], forward_depth_image=self._views[i])
+            self.sensor.update(
+                state, self._transforms[i], self._rays[i], forward_depth_image=self._views[i], render_config=self._configs[i]
+            )
             lo, hi = self._ranges[i]
             wp.launch(
                 depth_valid_range,
