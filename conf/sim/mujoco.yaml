@@ -6,7 +6,7 @@ decimation: 5         # 50 Hz policy rate
 njmax: 200
 nconmax: 64
 iterations: 20
-ls_iterations: 10
+ls_iterations: 15     # 10 hits the line-search limit in a few cluttered worlds per step (mujoco_warp warns)
 multiccd: true        # mesh-on-box contacts need several points, or resting objects rock
 contact_gap: 0.01     # Newton's 0.1 m default costs ~17% physics speed (STACK.md)
 cuda_graph: true
