@@ -197,3 +197,20 @@ def test_world_mask_to_articulation_mask():
               outputs=[art, solver], device=DEVICE)
     np.testing.assert_array_equal(art.numpy(), mask[art_world].astype(bool))
     np.testing.assert_array_equal(solver.numpy(), [False, True, True, False, False])
+
+
+def test_update_episodes_and_clear_match_numpy():
+    rng = np.random.default_rng(7)
+    n, max_len = 12, 50
+    lengths = rng.integers(0, max_len + 3, n).astype(np.int64)
+    blown = (rng.random(n) < 0.3).astype(np.int32)
+    expect_len = lengths + 1
+    expect_mask = ((expect_len >= max_len) | (blown != 0)).astype(np.int32)
+    arr_len = _arr(lengths, wp.int64)
+    mask = wp.full(n, 7, dtype=wp.int32, device=DEVICE)  # poisoned: every entry must be written
+    wp.launch(kernels.update_episodes, dim=n, inputs=[_arr(blown, wp.int32), max_len], outputs=[arr_len, mask], device=DEVICE)
+    np.testing.assert_array_equal(arr_len.numpy(), expect_len)
+    np.testing.assert_array_equal(mask.numpy(), expect_mask)
+    assert 0 < expect_mask.sum() < n
+    wp.launch(kernels.clear_masked_lengths, dim=n, inputs=[mask], outputs=[arr_len], device=DEVICE)
+    np.testing.assert_array_equal(arr_len.numpy(), np.where(expect_mask != 0, 0, expect_len))

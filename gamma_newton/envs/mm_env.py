@@ -255,9 +255,10 @@ class MobileManipEnv:
                     float(self.cfg.sim.nan_guard_max_speed)],
             outputs=[self._blown_up, self._blowup_count],
         )
-        self.episode_length_buf += 1
-        timed_out = self.episode_length_buf >= self.max_episode_length
-        self.reset_mask.copy_((timed_out | (self.blown_up != 0)).to(torch.int32))
+        # rsl-rl may replace episode_length_buf between steps: wrap whatever tensor is there now.
+        lengths = wp.from_torch(self.episode_length_buf, dtype=wp.int64)
+        wp.launch(kernels.update_episodes, dim=self.num_envs, inputs=[self._blown_up, self.max_episode_length],
+                  outputs=[lengths, self._reset_mask])
         self._reset_masked()
         self._render()
 
@@ -290,7 +291,8 @@ class MobileManipEnv:
         )
         newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0, mask=self._articulation_mask)
         self.solver.reset(self.state_0, self._solver_world_mask, flags=newton.StateFlags.NONE)
-        self.episode_length_buf.masked_fill_(self.reset_mask.bool(), 0)
+        wp.launch(kernels.clear_masked_lengths, dim=self.num_envs, inputs=[self._reset_mask],
+                  outputs=[wp.from_torch(self.episode_length_buf, dtype=wp.int64)])
 
     # ----------------------------------------------------------------------------------------- #
     def nan_reset_count(self) -> int:

@@ -16,6 +16,7 @@ __all__ = [
     "compose_mount_transforms",
     "depth_valid_range",
     "reset_worlds",
+    "update_episodes",
     "world_mask_to_articulation_mask",
 ]
 
@@ -190,3 +191,32 @@ def world_mask_to_articulation_mask(
     on = reset_mask[w] != 0
     articulation_mask[a] = on
     solver_world_mask[w] = on
+
+
+@wp.kernel(enable_backward=False)
+def update_episodes(
+    blown_up: wp.array[wp.int32],
+    max_episode_length: wp.int64,
+    episode_length: wp.array[wp.int64],
+    reset_mask: wp.array[wp.int32],
+):
+    """Count the step and flag worlds to reset (time-out or blow-up). Launch dim: worlds.
+
+    ``episode_length[w]`` is incremented; ``reset_mask[w]`` = 1 when it reaches
+    ``max_episode_length`` or the world blew up, else 0. The reset itself zeroes the length.
+    """
+    w = wp.tid()
+    n = episode_length[w] + wp.int64(1)
+    episode_length[w] = n
+    if n >= max_episode_length or blown_up[w] != 0:
+        reset_mask[w] = 1
+    else:
+        reset_mask[w] = 0
+
+
+@wp.kernel(enable_backward=False)
+def clear_masked_lengths(reset_mask: wp.array[wp.int32], episode_length: wp.array[wp.int64]):
+    """Zero the episode length of every reset world. Launch dim: worlds."""
+    w = wp.tid()
+    if reset_mask[w] != 0:
+        episode_length[w] = wp.int64(0)

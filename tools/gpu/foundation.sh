@@ -13,9 +13,9 @@ git log -1 --format=%H 2>/dev/null | tee "$out/commit.txt"
 for n in "$@"; do
   if [ "$mode" = bench ]; then
     python tools/bench_env.py env.num_envs="$n" bench.steps=100 bench.out="$out" hydra.run.dir="$out/hydra_$n" 2>&1 \
-      | grep -v "^Module \|linesearch\|To disable the print" | tee "$out/bench_$n.log"
+      | grep --line-buffered -v "^Module \|linesearch\|To disable the print" | tee "$out/bench_$n.log"
   else
     python tools/gpu/camera_variants.py env.num_envs="$n" hydra.run.dir="$out/hydra_cam_$n" 2>&1 \
-      | grep -v "^Module \|linesearch\|To disable the print" | tee "$out/cameras_$n.log"
+      | grep --line-buffered -v "^Module \|linesearch\|To disable the print" | tee "$out/cameras_$n.log"
   fi
 done
