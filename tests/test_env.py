@@ -252,3 +252,18 @@ def test_bad_inputs_fail_with_clear_messages():
 
     with pytest.raises(MissingConfigException, match="b1z1"):
         compose(["robot=no_such_robot"])
+
+
+def test_steel_solver_is_selectable_and_steps():
+    env = _env(["sim=steel", "env.num_envs=2", "scene=non_cluttered", "env.cameras=false", "env.settle_steps=25"])
+    assert type(env.solver).__name__ == "SolverSteel"
+    start = env.base_pose().clone()
+    actions = _idle(env)
+    actions[:, 0] = 1.0
+    for _ in range(MOTION_STEPS):
+        env.step(actions)
+    assert torch.isfinite(env.joint_q).all() and torch.isfinite(env.body_q).all()
+    yaw = start[:, 2]
+    d = env.base_pose()[:, :2] - start[:, :2]
+    forward = d[:, 0] * torch.cos(yaw) + d[:, 1] * torch.sin(yaw)
+    assert torch.all(forward > 0.05), forward
