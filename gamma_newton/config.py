@@ -192,6 +192,8 @@ class RolloutCfg:
     """Write images every this many steps (and at the last one)."""
     policy: str = MISSING
     """``random`` (uniform actions) or ``approach`` (scripted: face and drive up to the target)."""
+    image_max_depth: float = MISSING
+    """Depth drawn as the far end of the colour ramp in PNGs [m] (capped at each sensor's range)."""
 
 
 @dataclass

@@ -52,7 +52,8 @@ def main(cfg: DictConfig) -> None:
         for c, name in enumerate(env.cameras.names):
             for w in range(min(cfg.rollout.image_worlds, env.num_envs)):
                 path = out / f"depth_{name}_w{w}_s{step:04d}.png"
-                save_depth_png(depth[c, w], path, max_range=float(cfg.robot.cameras[name].max_range))
+                shown = min(float(cfg.robot.cameras[name].max_range), float(cfg.rollout.image_max_depth))
+                save_depth_png(depth[c, w], path, max_range=shown)
                 images.append(str(path))
 
     if cfg.rollout.policy == "approach":
