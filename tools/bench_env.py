@@ -18,30 +18,22 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import hydra  # noqa: E402
 import torch  # noqa: E402
-import warp as wp  # noqa: E402
-from hydra.core.hydra_config import HydraConfig  # noqa: E402
 from omegaconf import DictConfig  # noqa: E402
 
 from gamma_newton.config import register_configs  # noqa: E402
+from gamma_newton.utils.runs import run_dir, synchronize  # noqa: E402
 
 register_configs()
-
-
-def _sync(device: str) -> None:
-    wp.synchronize_device(device)
-    if device.startswith("cuda"):
-        torch.cuda.synchronize()
 
 
 @hydra.main(version_base=None, config_path="../conf", config_name="bench")
 def main(cfg: DictConfig) -> None:
     from gamma_newton.envs.mm_env import MobileManipEnv
 
-    out = Path(cfg.bench.out) if cfg.bench.out else Path(HydraConfig.get().runtime.output_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = run_dir(cfg.bench.out)
     t0 = time.perf_counter()
     env = MobileManipEnv(cfg)
-    _sync(env.device)
+    synchronize(env.device)
     build_s = time.perf_counter() - t0
     print(f"built {env.num_envs} worlds on {env.device} in {build_s:.1f} s (incl. settling and any kernel compile)", flush=True)
     generator = torch.Generator().manual_seed(int(cfg.seed))
@@ -56,11 +48,11 @@ def main(cfg: DictConfig) -> None:
         env.render_cameras = render
         for i in range(int(cfg.bench.warmup)):
             env.step(actions[i % steps])
-        _sync(env.device)
+        synchronize(env.device)
         start = time.perf_counter()
         for i in range(steps):
             env.step(actions[i])
-        _sync(env.device)
+        synchronize(env.device)
         wall = time.perf_counter() - start
         results["runs"][name] = {"steps": steps, "wall_s": wall, "env_steps_per_s": steps * env.num_envs / wall,
                                  "ms_per_step": 1e3 * wall / steps}

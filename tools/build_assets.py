@@ -25,7 +25,6 @@ import argparse
 import io
 import json
 import math
-import os
 import zipfile
 from pathlib import Path
 

@@ -8,7 +8,6 @@ Runs on CPU (first run compiles Warp kernels: minutes on a small CPU).
 
 from __future__ import annotations
 
-import math
 import subprocess
 import sys
 from pathlib import Path

@@ -17,12 +17,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import hydra  # noqa: E402
 import torch  # noqa: E402
-from hydra.core.hydra_config import HydraConfig  # noqa: E402
 from omegaconf import DictConfig, OmegaConf  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from gamma_newton.config import register_configs  # noqa: E402
 from gamma_newton.utils.images import save_depth_png  # noqa: E402
+from gamma_newton.utils.runs import run_dir, synchronize  # noqa: E402
 
 register_configs()
 
@@ -31,8 +31,7 @@ register_configs()
 def main(cfg: DictConfig) -> None:
     from gamma_newton.envs.mm_env import MobileManipEnv
 
-    out = Path(cfg.rollout.out) if cfg.rollout.out else Path(HydraConfig.get().runtime.output_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = run_dir(cfg.rollout.out)
     build_start = time.perf_counter()
     env = MobileManipEnv(cfg)
     build_s = time.perf_counter() - build_start
@@ -66,7 +65,7 @@ def main(cfg: DictConfig) -> None:
         raise ValueError(f"unknown rollout.policy {cfg.rollout.policy!r}; available: random, approach")
     # One untimed step absorbs first-call costs (kernel loads, graph warm-up).
     env.step(next_actions(0))
-    torch.cuda.synchronize() if env.device.startswith("cuda") else None
+    synchronize(env.device)
     start = time.perf_counter()
     timed = 0
     with tqdm(total=cfg.rollout.steps - 1, unit="step", desc="rollout", mininterval=1.0) as bar:
@@ -74,15 +73,13 @@ def main(cfg: DictConfig) -> None:
             env.step(next_actions(step))
             timed += 1
             if step % cfg.rollout.image_every == 0 or step == cfg.rollout.steps - 1:
-                if env.device.startswith("cuda"):
-                    torch.cuda.synchronize()
+                synchronize(env.device)
                 pause = time.perf_counter()
                 snapshot(step)
                 start += time.perf_counter() - pause  # image writing is not simulator time
             bar.update(1)
             bar.set_postfix(env_steps_per_s=f"{timed * env.num_envs / max(time.perf_counter() - start, 1e-9):.0f}", refresh=False)
-    if env.device.startswith("cuda"):
-        torch.cuda.synchronize()
+    synchronize(env.device)
     wall = time.perf_counter() - start
     finite = bool(torch.isfinite(env.joint_q).all().item() and torch.isfinite(env.body_q).all().item())
     summary = {

@@ -142,6 +142,7 @@ class MobileManipEnv:
             "arm_qd": torch.as_tensor(lay.arm_qd_idx, dtype=torch.long, device=self.device),
             "grip_q": torch.as_tensor(lay.grip_q_idx, dtype=torch.long, device=self.device),
             "grip_qd": torch.as_tensor(lay.grip_qd_idx, dtype=torch.long, device=self.device),
+            "obj_body": torch.as_tensor(lay.obj_body_idx, dtype=torch.long, device=self.device),
         }
         self._graph_physics = None
         self._graph_cameras = None
@@ -172,12 +173,10 @@ class MobileManipEnv:
         self.contacts = self.collision_pipeline.contacts()
         self._uses_newton_contacts = sim.solver != "mujoco"
         self.contact_sensor = newton.sensors.SensorContact(
-            model, sensing_bodies=self._lay_bodies(), measure_total=True, request_contact_attributes=False
+            model, sensing_bodies=[int(b) for b in self.world.layout.robot_body_idx.ravel()], measure_total=True,
+            request_contact_attributes=False,
         )
         self.observables = self.solver.observables(contacts=self.contacts, kinds=self.contact_sensor.solver_observable_kinds)
-
-    def _lay_bodies(self) -> list[int]:
-        return [int(b) for b in self.world.layout.robot_body_idx.ravel()]
 
     # ----------------------------------------------------------------------------------------- #
     def _physics(self) -> None:
@@ -333,9 +332,8 @@ class MobileManipEnv:
         return self.joint_q[self._lay_t["grip_q"]]
 
     def object_poses(self) -> torch.Tensor:
-        """(N, K, 7) object body poses."""
-        idx = torch.as_tensor(self._lay.obj_body_idx, dtype=torch.long, device=self.device)
-        return self.body_q[idx]
+        """(N, K, 7) object body poses (xyz + quat xyzw), K = object slots per world."""
+        return self.body_q[self._lay_t["obj_body"]]
 
     def robot_contact_force(self) -> torch.Tensor:
         """(N, bodies per robot, 3) total contact force on each robot body from everything [N]."""

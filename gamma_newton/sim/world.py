@@ -180,18 +180,14 @@ def build_world(cfg: Config, num_envs: int, device: str) -> BuiltWorld:
     builder = newton.ModelBuilder()
     newton.solvers.SolverMuJoCo.register_custom_attributes(builder)
     builder.rigid_gap = cfg.sim.contact_gap
-    shape_cfg = newton.ModelBuilder.ShapeConfig(gap=cfg.sim.contact_gap, mu=0.8)
     static_cfg = newton.ModelBuilder.ShapeConfig(gap=cfg.sim.contact_gap, mu=0.8)
     # Mass properties were computed once per mesh (above); density 0 skips recomputing them.
     object_cfg = newton.ModelBuilder.ShapeConfig(gap=cfg.sim.contact_gap, mu=0.8, density=0.0)
     for w, scene in enumerate(scenes):
         first = episodes[w][0]
         builder.begin_world(label=f"world{w}")
-        base = first.robot_pose
-        builder.add_builder(
-            robot_builder,
-            xform=wp.transform((0.0, 0.0, 0.0), wp.quat_identity()),
-        )
+        # The robot's spawn pose lives in its D6 coordinates (written below), not in a transform.
+        builder.add_builder(robot_builder)
         for slot, name in enumerate(scene.object_names):
             mass, com, inertia = mass_props[name]
             body = builder.add_body(
@@ -216,8 +212,7 @@ def build_world(cfg: Config, num_envs: int, device: str) -> BuiltWorld:
                 label=f"obstacle{i}",
             )
         builder.end_world()
-        # The robot's base coordinates are joint_q, not the builder xform: write the spawn pose.
-    builder.add_ground_plane(cfg=shape_cfg)
+    builder.add_ground_plane(cfg=static_cfg)
 
     layout, dof_names = _layout(builder, cfg, num_envs, len(scenes[0].object_names))
     q = np.asarray(builder.joint_q, dtype=np.float64)
