@@ -19,6 +19,7 @@ __all__ = [
     "CameraCfg",
     "Config",
     "EnvCfg",
+    "GripperGeometryCfg",
     "RobotCfg",
     "RolloutCfg",
     "SceneCfg",
@@ -53,6 +54,21 @@ class CameraCfg:
     """Depth beyond this reads 0 (invalid) [m]."""
     model: str = ""
     """The real sensor this camera models (documentation only)."""
+
+
+@dataclass
+class GripperGeometryCfg:
+    """Parallel-gripper geometry in the grasp frame (x approach, y closing, z = x cross y) [m]."""
+
+    max_opening: float = MISSING
+    finger_depth: float = MISSING
+    finger_width: float = MISSING
+    finger_thickness: float = MISSING
+    palm_depth: float = MISSING
+    palm_width: float = MISSING
+    palm_height: float = MISSING
+    tip_to_grasp: float = MISSING
+    """Distance from the fingertips back to the grasp point along the approach axis."""
 
 
 @dataclass
@@ -100,6 +116,7 @@ class RobotCfg:
     """Body that carries the grasp frame (``grasp_offset`` in it)."""
     grasp_offset: list[float] = MISSING
     """Grasp point (between the fingertips) in ``grasp_body`` coordinates [m]."""
+    gripper_geometry: GripperGeometryCfg = MISSING
     cameras: dict[str, CameraCfg] = field(default_factory=dict)
     """Depth cameras by name; ``gripper`` and ``head`` are expected by the task."""
     expected_mass: dict[str, float] = field(default_factory=dict)

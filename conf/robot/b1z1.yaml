@@ -24,6 +24,17 @@ gripper_stiffness: 40.0
 gripper_damping: 2.0
 gripper_effort_limit: 20.0
 grasp_body: link06
+# Grasp frame (shared by the robot's gripper pose and every grasp pose): origin at grasp_offset in
+# grasp_body, x = approach axis (fingers point along +x), y = closing axis, z = x cross y.
+gripper_geometry:
+  max_opening: 0.079        # jaw gap fully open [m]
+  finger_depth: 0.079       # finger length along the approach axis [m]
+  finger_width: 0.072       # finger extent along the grasp frame's z [m]
+  finger_thickness: 0.027   # finger extent along the closing axis [m]
+  palm_depth: 0.077         # gripper body behind the fingers, along the approach axis [m]
+  palm_width: 0.069         # along the closing axis [m]
+  palm_height: 0.082        # along z [m]
+  tip_to_grasp: 0.030       # grasp point sits this far behind the fingertips [m]
 grasp_offset: [0.170, -0.009, 0.0]   # fingertip centre when closed, link06 frame (docs/ASSETS.md)
 cameras:
   gripper:
