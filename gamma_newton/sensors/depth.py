@@ -99,6 +99,14 @@ class DepthCameras:
         self.depth = wp.to_torch(self._depth).view(n_cams, self.num_worlds, self.height, self.width)
         """(camera, world, H, W) float32 depth [m] along the optical axis; 0 = invalid. Zero-copy."""
 
+    def depth_view(self, name: str) -> wp.array:
+        """(N, H, W) Warp view of camera ``name``'s depth (shares memory with :attr:`depth`)."""
+        return self._views[self.names.index(name)]
+
+    def transforms_view(self, name: str) -> wp.array:
+        """(N,) Warp array of camera ``name``'s world poses as of the last render."""
+        return self._transforms[self.names.index(name)]
+
     def camera_transforms(self, name: str) -> torch.Tensor:
         """(N, 7) world pose of camera ``name`` (xyz + quat xyzw) as of the last render. Zero-copy."""
         return wp.to_torch(self._transforms[self.names.index(name)])
