@@ -1,0 +1,1 @@
+"""Perception: RoI extraction, grasp predictors, ground-truth grasps."""
