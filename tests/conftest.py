@@ -12,6 +12,10 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 os.environ.setdefault("WARP_CACHE_PATH", str(Path.home() / ".cache" / "warp"))
 
+TEST_DEVICE = os.environ.get("GAMMA_TEST_DEVICE", "cpu")
+"""Device of the kernel tests: ``GAMMA_TEST_DEVICE=cuda:0 pytest tests/test_kernels.py ...`` runs
+them on a GPU (the whole-env tests always run on the CPU)."""
+
 from gamma_newton.config import register_configs  # noqa: E402
 
 register_configs()

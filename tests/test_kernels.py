@@ -8,7 +8,7 @@ import warp as wp
 
 from gamma_newton.sim import kernels
 
-DEVICE = "cpu"
+from conftest import TEST_DEVICE as DEVICE  # noqa: E402
 
 
 def _arr(a, dtype):

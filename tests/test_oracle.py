@@ -9,7 +9,7 @@ import warp as wp
 from gamma_newton.perception.grasps import GraspBatch
 from gamma_newton.perception.oracle import OraclePredictor
 
-DEVICE = "cpu"
+from conftest import TEST_DEVICE as DEVICE  # noqa: E402
 
 
 def _quat_to_mat(q):
@@ -87,7 +87,7 @@ def _nearest(ref_p, ref_q, p, q):
 def test_noise_free_oracle_returns_exactly_the_camera_facing_ground_truth(case):
     oracle, batch, _ = _predict(case)
     ref = _reference(*case[:6], oracle.facing_cos)
-    out = batch.torch()
+    out = {k: v.cpu() for k, v in batch.torch().items()}
     for w, (rp, rq, rwid, rs) in enumerate(ref):
         assert len(rp) > 0
         filled = out["score"][w].numpy() > 0
@@ -105,7 +105,7 @@ def test_noise_free_oracle_returns_exactly_the_camera_facing_ground_truth(case):
 def test_noise_and_outliers_have_the_configured_statistics(case):
     oracle, batch, _ = _predict(case, capacity=512, position_noise=0.01, rotation_noise_deg=5.0)
     ref = _reference(*case[:6], oracle.facing_cos)
-    out = batch.torch()
+    out = {k: v.cpu() for k, v in batch.torch().items()}
     errors, angles = [], []
     for w, (rp, rq, _, _) in enumerate(ref):
         for m in np.flatnonzero(out["score"][w].numpy() > 0):
@@ -119,7 +119,7 @@ def test_noise_and_outliers_have_the_configured_statistics(case):
     mean_angle = np.degrees(np.mean(angles))
     assert 3.0 < mean_angle < 5.0  # E|N(0, 5 deg)| = 4.0 deg
     _, batch, _ = _predict(case, outlier_fraction=1.0)
-    out = batch.torch()
+    out = {k: v.cpu() for k, v in batch.torch().items()}
     centers = case[6]
     dist = np.linalg.norm(out["position"].numpy() - centers[:, None, :], axis=-1)
     assert np.all(dist <= 0.1 + 1e-6) and np.all(out["score"].numpy() >= 0.05)
@@ -128,9 +128,9 @@ def test_noise_and_outliers_have_the_configured_statistics(case):
 
 def test_each_call_draws_fresh_samples_and_missing_ground_truth_fails(case):
     oracle, batch, args = _predict(case)
-    first = batch.torch()["position"].clone()
+    first = batch.torch()["position"].cpu().clone()
     oracle.predict(*args, batch)
-    assert not np.array_equal(first.numpy(), batch.torch()["position"].numpy())
+    assert not np.array_equal(first.numpy(), batch.torch()["position"].cpu().numpy())
     gt, slots = case[0], case[1]
     with pytest.raises(ValueError, match="annotate_grasps"):
         OraclePredictor(slots, {"a": gt["a"]}, DEVICE, facing_angle_deg=60, position_noise=0, rotation_noise_deg=0,

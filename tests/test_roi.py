@@ -13,7 +13,7 @@ from gamma_newton.config import CameraCfg
 from gamma_newton.perception.roi import RoiExtractor
 from gamma_newton.sensors.depth import DepthCameras, pinhole_intrinsics
 
-DEVICE = "cpu"
+from conftest import TEST_DEVICE as DEVICE  # noqa: E402
 
 
 def _quat_to_mat(q):
@@ -117,14 +117,14 @@ def test_roi_matches_numpy_reference(seed, max_points):
         count = int(roi.counts[k])
         assert count == len(points), f"world {k}: {count} points, reference {len(points)}"
         assert int(roi.overflow[k]) == dropped
-        np.testing.assert_allclose(roi.points[k, :count].numpy(), points, atol=2e-5)
-        got = roi.normals[k, :count].numpy()
+        np.testing.assert_allclose(roi.points[k, :count].cpu().numpy(), points, atol=2e-5)
+        got = roi.normals[k, :count].cpu().numpy()
         has = np.linalg.norm(normals, axis=1) > 0
         np.testing.assert_array_equal(np.linalg.norm(got, axis=1) > 0, has)
         # Normals agree within 1e-3 rad (float32 cross products of float32 differences).
         cos = np.clip(np.sum(got[has] * normals[has], axis=1), -1, 1)
         assert np.all(np.arccos(cos) < 1e-3)
-        assert np.all(roi.points[k, count:].numpy() == 0)
+        assert np.all(roi.points[k, count:].cpu().numpy() == 0)
     assert sum(len(r[0]) for r in ref) > 10
 
 
@@ -166,9 +166,9 @@ def test_rendered_sphere_points_lie_on_it_with_outward_normals():
     roi.update(cams.depth_view("g"), cams.transforms_view("g"), wp.array(center[None].astype(np.float32), dtype=wp.vec3, device=DEVICE))
     count = int(roi.counts[0])
     assert count > 100
-    points = roi.points[0, :count].numpy()
+    points = roi.points[0, :count].cpu().numpy()
     np.testing.assert_allclose(np.linalg.norm(points - center, axis=1), radius, atol=2e-4)
-    normals = roi.normals[0, :count].numpy()
+    normals = roi.normals[0, :count].cpu().numpy()
     has = np.linalg.norm(normals, axis=1) > 0
     assert has.mean() > 0.8
     outward = (points[has] - center) / radius
