@@ -1,0 +1,60 @@
+"""Grasp-pose matching: the tolerance test behind GraspSR, precision and coverage.
+
+Two grasps match when their positions are within ``max_distance`` [m] and the rotation between
+their frames is within ``max_angle`` [rad]. q and -q are the same rotation. The paper's GraspSR
+tolerance is 0.10 m and 10 deg; the perception issue's strict one is 0.02 m and 20 deg.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+__all__ = ["coverage", "match_matrix", "precision", "rotation_angle"]
+
+
+def rotation_angle(q_a: torch.Tensor, q_b: torch.Tensor) -> torch.Tensor:
+    """Angle [rad] of the rotation between unit quaternions (..., 4) xyzw and (..., 4), broadcast.
+
+    From the relative rotation r = conj(q_b) q_a as ``2 atan2(|r_xyz|, |r_w|)`` in float64: exact
+    for q vs -q and accurate for tiny angles, where ``2 acos |<q_a, q_b>|`` loses all precision.
+    """
+    a, b = q_a.double(), q_b.double()
+    a, b = torch.broadcast_tensors(a, b)
+    bx, by, bz, bw = -b[..., 0], -b[..., 1], -b[..., 2], b[..., 3]  # conjugate of b
+    ax, ay, az, aw = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    rx = bw * ax + bx * aw + by * az - bz * ay
+    ry = bw * ay - bx * az + by * aw + bz * ax
+    rz = bw * az + bx * ay - by * ax + bz * aw
+    rw = bw * aw - bx * ax - by * ay - bz * az
+    return 2.0 * torch.atan2(torch.sqrt(rx * rx + ry * ry + rz * rz), rw.abs())
+
+
+def match_matrix(
+    pred_position: torch.Tensor,
+    pred_quat: torch.Tensor,
+    gt_position: torch.Tensor,
+    gt_quat: torch.Tensor,
+    *,
+    max_distance: float,
+    max_angle_deg: float,
+) -> torch.Tensor:
+    """(P, G) bool: prediction i matches ground truth j. Inputs (P, 3), (P, 4), (G, 3), (G, 4)."""
+    dist = torch.cdist(pred_position.double(), gt_position.double())
+    angle = rotation_angle(pred_quat[:, None, :], gt_quat[None, :, :])
+    return (dist <= max_distance) & (angle <= math.radians(max_angle_deg))
+
+
+def precision(matches: torch.Tensor) -> float:
+    """Share of predictions (rows) that match some ground truth; NaN without predictions."""
+    if matches.shape[0] == 0:
+        return float("nan")
+    return float(matches.any(dim=1).double().mean())
+
+
+def coverage(matches: torch.Tensor) -> float:
+    """Share of ground-truth grasps (columns) matched by some prediction; NaN without ground truth."""
+    if matches.shape[1] == 0:
+        return float("nan")
+    return float(matches.any(dim=0).double().mean())
