@@ -48,3 +48,14 @@ def test_precision_and_coverage():
     assert precision(m) == pytest.approx(2 / 3)
     assert coverage(m) == pytest.approx(1 / 4)
     assert math.isnan(precision(m[:0]))
+
+
+def test_half_turn_about_the_approach_axis_matches_only_when_symmetric():
+    gt_q = torch.tensor([[0.0, 0.0, 0.0, 1.0]])
+    flipped = torch.tensor([[1.0, 0.0, 0.0, 0.0]])  # 180 deg about x: fingers swapped
+    args = dict(max_distance=0.1, max_angle_deg=10.0)
+    assert bool(match_matrix(torch.zeros(1, 3), flipped, torch.zeros(1, 3), gt_q, **args)[0, 0])
+    assert not bool(match_matrix(torch.zeros(1, 3), flipped, torch.zeros(1, 3), gt_q, symmetric=False, **args)[0, 0])
+    # A half turn about another axis is a different grasp either way.
+    about_z = torch.tensor([[0.0, 0.0, 1.0, 0.0]])
+    assert not bool(match_matrix(torch.zeros(1, 3), about_z, torch.zeros(1, 3), gt_q, **args)[0, 0])

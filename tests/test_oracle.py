@@ -87,7 +87,7 @@ def _nearest(ref_p, ref_q, p, q):
 def test_noise_free_oracle_returns_exactly_the_camera_facing_ground_truth(case):
     oracle, batch, _ = _predict(case)
     ref = _reference(*case[:6], oracle.facing_cos)
-    out = {k: v.cpu() for k, v in batch.torch().items()}
+    out = {k: v.cpu() for k, v in batch.views().items()}
     for w, (rp, rq, rwid, rs) in enumerate(ref):
         assert len(rp) > 0
         filled = out["score"][w].numpy() > 0
@@ -105,7 +105,7 @@ def test_noise_free_oracle_returns_exactly_the_camera_facing_ground_truth(case):
 def test_noise_and_outliers_have_the_configured_statistics(case):
     oracle, batch, _ = _predict(case, capacity=512, position_noise=0.01, rotation_noise_deg=5.0)
     ref = _reference(*case[:6], oracle.facing_cos)
-    out = {k: v.cpu() for k, v in batch.torch().items()}
+    out = {k: v.cpu() for k, v in batch.views().items()}
     errors, angles = [], []
     for w, (rp, rq, _, _) in enumerate(ref):
         for m in np.flatnonzero(out["score"][w].numpy() > 0):
@@ -119,7 +119,7 @@ def test_noise_and_outliers_have_the_configured_statistics(case):
     mean_angle = np.degrees(np.mean(angles))
     assert 3.0 < mean_angle < 5.0  # E|N(0, 5 deg)| = 4.0 deg
     _, batch, _ = _predict(case, outlier_fraction=1.0)
-    out = {k: v.cpu() for k, v in batch.torch().items()}
+    out = {k: v.cpu() for k, v in batch.views().items()}
     centers = case[6]
     dist = np.linalg.norm(out["position"].numpy() - centers[:, None, :], axis=-1)
     assert np.all(dist <= 0.1 + 1e-6) and np.all(out["score"].numpy() >= 0.05)
@@ -128,10 +128,43 @@ def test_noise_and_outliers_have_the_configured_statistics(case):
 
 def test_each_call_draws_fresh_samples_and_missing_ground_truth_fails(case):
     oracle, batch, args = _predict(case)
-    first = batch.torch()["position"].cpu().clone()
+    first = batch.views()["position"].cpu().clone()
     oracle.predict(*args, batch)
-    assert not np.array_equal(first.numpy(), batch.torch()["position"].cpu().numpy())
+    assert not np.array_equal(first.numpy(), batch.views()["position"].cpu().numpy())
     gt, slots = case[0], case[1]
     with pytest.raises(ValueError, match="annotate_grasps"):
         OraclePredictor(slots, {"a": gt["a"]}, DEVICE, facing_angle_deg=60, position_noise=0, rotation_noise_deg=0,
                         outlier_fraction=0, outlier_radius=0.1)
+
+
+@pytest.mark.slow
+def test_oracle_on_the_shipped_ground_truth_in_a_built_world():
+    """With the real annotations: every oracle grasp sits on the world's target and faces its camera."""
+    from conftest import compose
+    from gamma_newton.envs.mm_env import MobileManipEnv
+
+    env = MobileManipEnv(compose(["device=cpu", "env.num_envs=3", "scene=non_cluttered", "env.settle_steps=25"]))
+    oracle = OraclePredictor.for_env(env, robot="b1z1", facing_angle_deg=75.0, position_noise=0.0,
+                                     rotation_noise_deg=0.0, outlier_fraction=0.0, outlier_radius=0.1)
+    batch = GraspBatch.allocate(env.num_envs, 32, env.device)
+    oracle.predict_env(env, batch)
+    out = {k: v.cpu().numpy() for k, v in batch.views().items()}
+    cameras = env.cameras.camera_transforms("gripper").cpu().numpy()
+    for w in range(env.num_envs):
+        filled = out["score"][w] > 0
+        assert filled.sum() > 16
+        scene = env.world.scenes[w]
+        half = np.array(load_half_extents(scene.object_names[int(env.target_slot[w])]))
+        # Grasp points lie within the target's bounding sphere (plus the fingertip offset).
+        dist = np.linalg.norm(out["position"][w][filled] - env.p_goal[w].cpu().numpy(), axis=1)
+        assert np.all(dist < np.linalg.norm(half) + 0.03), dist.max()
+        approach = np.array([_quat_to_mat(q)[:, 0] for q in out["quat_xyzw"][w][filled]])
+        to = out["position"][w][filled] - cameras[w, :3]
+        cos = np.sum(approach * to / np.linalg.norm(to, axis=1, keepdims=True), axis=1)
+        assert np.all(cos >= oracle.facing_cos - 1e-5)
+
+
+def load_half_extents(name):
+    from gamma_newton.assets import load_object_index
+
+    return load_object_index()[name].info.half_extents

@@ -82,6 +82,7 @@ class MobileManipEnv:
         self._arm_q_idx = i32(lay.arm_q_idx)
         self._grip_q_idx = i32(lay.grip_q_idx)
         self._obj_q_idx = i32(lay.obj_q_idx)
+        self._obj_body_idx = i32(lay.obj_body_idx)
         self._q_world_start = i32(lay.q_world_start)
         self._qd_world_start = i32(lay.qd_world_start)
         self._arm_lower = wp.array(lay.arm_lower, dtype=wp.float32, device=d)

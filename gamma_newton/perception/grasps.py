@@ -14,7 +14,7 @@ up to M grasps per world, written into a preallocated :class:`GraspBatch`:
 Tensor shapes a learned predictor (GSNet-style) must honour: RoI points and normals (N, P, 3)
 float32 world frame with ``counts`` (N,) valid rows; camera poses (N, 7) xyz + quat xyzw; outputs
 position (N, M, 3), quat_xyzw (N, M, 4) unit, width (N, M), score (N, M) in [0, 1], all on the
-simulation device. ``GraspBatch.torch()`` gives zero-copy torch views to write into.
+simulation device. ``GraspBatch.views()`` gives zero-copy torch views to write into.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ __all__ = ["GraspBatch"]
 
 @dataclass
 class GraspBatch:
-    """Up to ``capacity`` grasps per world, on the device (Warp arrays, torch views via :meth:`torch`)."""
+    """Up to ``capacity`` grasps per world, on the device (Warp arrays, torch views via :meth:`views`)."""
 
     position: wp.array2d  # (N, M) vec3 [m]
     quat: wp.array2d  # (N, M) quat xyzw
@@ -56,7 +56,7 @@ class GraspBatch:
     def capacity(self) -> int:
         return self.score.shape[1]
 
-    def torch(self) -> dict[str, torch.Tensor]:
+    def views(self) -> dict[str, torch.Tensor]:
         """Zero-copy views: position (N, M, 3), quat_xyzw (N, M, 4), width (N, M), score (N, M)."""
         return {
             "position": wp.to_torch(self.position),

@@ -1,8 +1,11 @@
 """Grasp-pose matching: the tolerance test behind GraspSR, precision and coverage.
 
 Two grasps match when their positions are within ``max_distance`` [m] and the rotation between
-their frames is within ``max_angle`` [rad]. q and -q are the same rotation. The paper's GraspSR
-tolerance is 0.10 m and 10 deg; the perception issue's strict one is 0.02 m and 20 deg.
+their frames is within ``max_angle`` [rad]. q and -q are the same rotation. With ``symmetric``
+(default) a grasp also equals itself turned half a turn about its approach axis (x): a two-finger
+gripper closes the same way with its fingers swapped, and the ground truth stores one of the two
+(docs/PERCEPTION.md). The paper's GraspSR tolerance is 0.10 m and 10 deg; the perception issue's
+strict one is 0.02 m and 20 deg.
 """
 
 from __future__ import annotations
@@ -31,6 +34,13 @@ def rotation_angle(q_a: torch.Tensor, q_b: torch.Tensor) -> torch.Tensor:
     return 2.0 * torch.atan2(torch.sqrt(rx * rx + ry * ry + rz * rz), rw.abs())
 
 
+def _half_turn_about_x(q: torch.Tensor) -> torch.Tensor:
+    """q * (180 deg about x): (..., 4) xyzw."""
+    x, y, z, w = q.unbind(-1)
+    # (x, y, z, w) * (1, 0, 0, 0)
+    return torch.stack([w, z, -y, -x], dim=-1)
+
+
 def match_matrix(
     pred_position: torch.Tensor,
     pred_quat: torch.Tensor,
@@ -39,10 +49,13 @@ def match_matrix(
     *,
     max_distance: float,
     max_angle_deg: float,
+    symmetric: bool = True,
 ) -> torch.Tensor:
     """(P, G) bool: prediction i matches ground truth j. Inputs (P, 3), (P, 4), (G, 3), (G, 4)."""
     dist = torch.cdist(pred_position.double(), gt_position.double())
     angle = rotation_angle(pred_quat[:, None, :], gt_quat[None, :, :])
+    if symmetric:
+        angle = torch.minimum(angle, rotation_angle(pred_quat[:, None, :], _half_turn_about_x(gt_quat)[None, :, :]))
     return (dist <= max_distance) & (angle <= math.radians(max_angle_deg))
 
 

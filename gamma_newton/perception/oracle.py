@@ -74,6 +74,20 @@ class OraclePredictor:
         self.outlier_radius = float(outlier_radius)
         self.max_tries = int(max_tries)
 
+    @classmethod
+    def for_env(cls, env, *, robot: str, **params) -> OraclePredictor:
+        """An oracle over ``env``'s object slots with the shipped ground truth of ``robot``'s gripper."""
+        from gamma_newton.perception.grasp_annotation import load_ground_truth_grasps
+
+        slots = [scene.object_names for scene in env.world.scenes]
+        names = sorted({n for row in slots for n in row})
+        return cls(slots, {n: load_ground_truth_grasps(n, robot) for n in names}, env.device, **params)
+
+    def predict_env(self, env, out: GraspBatch, camera: str = "gripper") -> None:
+        """:meth:`predict` for ``env``'s current state, seen from its ``camera``."""
+        self.predict(env.state_0.body_q, env._obj_body_idx, env._target_slot, env.cameras.transforms_view(camera),
+                     env._p_goal, out)
+
     def predict(
         self,
         body_q: wp.array,
