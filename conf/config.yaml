@@ -5,6 +5,7 @@ defaults:
   - robot: b1z1
   - scene: cluttered
   - sim: mujoco
+  - perception: gamma
   - _self_
 
 device: auto          # auto = CUDA when present, else CPU; or cpu / cuda / cuda:N

@@ -19,7 +19,10 @@ __all__ = [
     "CameraCfg",
     "Config",
     "EnvCfg",
+    "EvalPredictorCfg",
     "GripperGeometryCfg",
+    "OracleGraspCfg",
+    "PerceptionCfg",
     "RobotCfg",
     "RolloutCfg",
     "SceneCfg",
@@ -214,6 +217,54 @@ class RolloutCfg:
 
 
 @dataclass
+class PerceptionCfg:
+    roi_radius: float = MISSING
+    """RoI sphere radius tau around p_goal [m] (paper: 0.10)."""
+    roi_max_points: int = MISSING
+    """RoI capacity per world; extra points are dropped and counted."""
+    normal_max_jump: float = MISSING
+    """Neighbouring depths further apart than this form no normal [m]."""
+    camera: str = MISSING
+    """Camera the RoI is taken from (paper: the gripper camera)."""
+
+
+@dataclass
+class OracleGraspCfg:
+    """``grasp=oracle``: ground-truth grasps of the target that face the camera, with noise."""
+
+    name: str = MISSING
+    capacity: int = MISSING
+    """Grasps per world per call (M)."""
+    facing_angle_deg: float = MISSING
+    position_noise: float = MISSING
+    """[m] standard deviation per axis."""
+    rotation_noise_deg: float = MISSING
+    outlier_fraction: float = MISSING
+    outlier_radius: float = MISSING
+    """[m]"""
+    max_tries: int = MISSING
+
+
+@dataclass
+class EvalPredictorCfg:
+    views: int = MISSING
+    """Views to evaluate (rounds of num_envs views each, rounded up)."""
+    out: str | None = None
+    distance: list[float] = MISSING
+    """[min, max] distance of the robot base from the target [m]."""
+    heading_noise_deg: float = MISSING
+    """Standard deviation of the base heading around facing the target [deg]."""
+    arm_noise: float = MISSING
+    """Uniform +- perturbation of the arm joints around arm_init [rad]."""
+    facing_angle_deg: float = MISSING
+    """Ground truth whose approach axis is within this angle of the camera ray counts for coverage."""
+    paper_tolerance: list[float] = MISSING
+    """[distance m, angle deg] of GraspSR (0.10, 10)."""
+    strict_tolerance: list[float] = MISSING
+    """[distance m, angle deg] (0.02, 20)."""
+
+
+@dataclass
 class BenchCfg:
     steps: int = MISSING
     """Timed policy steps per mode."""
@@ -231,7 +282,10 @@ class Config:
     scene: SceneCfg = MISSING
     sim: SimCfg = MISSING
     env: EnvCfg = MISSING
+    perception: PerceptionCfg = MISSING
     rollout: RolloutCfg | None = None
+    grasp: Any = None
+    eval: EvalPredictorCfg | None = None
     bench: BenchCfg | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -243,3 +297,5 @@ def register_configs() -> None:
     cs.store(group="robot", name="robot_schema", node=RobotCfg)
     cs.store(group="scene", name="scene_schema", node=SceneCfg)
     cs.store(group="sim", name="sim_schema", node=SimCfg)
+    cs.store(group="perception", name="perception_schema", node=PerceptionCfg)
+    cs.store(group="grasp", name="oracle_schema", node=OracleGraspCfg)

@@ -147,7 +147,7 @@ def test_oracle_on_the_shipped_ground_truth_in_a_built_world():
     oracle = OraclePredictor.for_env(env, robot="b1z1", facing_angle_deg=75.0, position_noise=0.0,
                                      rotation_noise_deg=0.0, outlier_fraction=0.0, outlier_radius=0.1)
     batch = GraspBatch.allocate(env.num_envs, 32, env.device)
-    oracle.predict_env(env, batch)
+    oracle.predict_env(env, None, batch)
     out = {k: v.cpu().numpy() for k, v in batch.views().items()}
     cameras = env.cameras.camera_transforms("gripper").cpu().numpy()
     for w in range(env.num_envs):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gamma_newton.assets import load_object_index, resolve_object_pool
-from gamma_newton.sim.scene import RECEPTACLE_BOX_COUNT, _disc_hits_box, make_episode, make_scene
+from gamma_newton.sim.scene import RECEPTACLE_BOX_COUNT, disc_hits_box, make_episode, make_scene
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +76,7 @@ def test_episode_placement_robot_distance_and_clearance(cfg, objects):
             d = np.linalg.norm(ep.robot_pose[:2] - ep.p_goal[:2])
             assert cfg.scene.robot_distance[0] <= d <= cfg.scene.robot_distance[1]
             for box in (*s.obstacles,):
-                assert not _disc_hits_box(*ep.robot_pose[:2], cfg.scene.robot_clearance, box)
+                assert not disc_hits_box(*ep.robot_pose[:2], cfg.scene.robot_clearance, box)
             q = ep.object_poses[:, 3:]
             np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
 

@@ -83,8 +83,9 @@ class OraclePredictor:
         names = sorted({n for row in slots for n in row})
         return cls(slots, {n: load_ground_truth_grasps(n, robot) for n in names}, env.device, **params)
 
-    def predict_env(self, env, out: GraspBatch, camera: str = "gripper") -> None:
-        """:meth:`predict` for ``env``'s current state, seen from its ``camera``."""
+    def predict_env(self, env, roi, out: GraspBatch, camera: str = "gripper") -> None:
+        """:meth:`predict` for ``env``'s current state, seen from its ``camera`` (the oracle reads
+        privileged state, not ``roi``; the argument keeps one signature for all predictors)."""
         self.predict(env.state_0.body_q, env._obj_body_idx, env._target_slot, env.cameras.transforms_view(camera),
                      env._p_goal, out)
 

@@ -31,6 +31,7 @@ __all__ = [
     "Episode",
     "make_scene",
     "make_episode",
+    "disc_hits_box",
 ]
 
 RECEPTACLE_KINDS = ("table", "counter", "shelf")
@@ -141,7 +142,7 @@ def _receptacle_boxes(kind: str, sx: float, sy: float, h: float, yaw: float) -> 
     return tuple(boxes)
 
 
-def _disc_hits_box(px: float, py: float, radius: float, box: Box) -> bool:
+def disc_hits_box(px: float, py: float, radius: float, box: Box) -> bool:
     """Whether a disc in the floor plane overlaps the footprint of a yawed box."""
     dx, dy = px - box.center[0], py - box.center[1]
     lx, ly = _rotate(-box.yaw, dx, dy)
@@ -173,7 +174,7 @@ def make_scene(cfg: SceneCfg, objects: dict[str, ObjectInfo], pool: list[str], s
         ox, oy = r * np.cos(a), r * np.sin(a)
         oyaw = float(rng.uniform(-np.pi, np.pi))
         radius = float(np.hypot(*half))
-        if _disc_hits_box(ox, oy, radius + 0.3, footprint):
+        if disc_hits_box(ox, oy, radius + 0.3, footprint):
             continue
         if any(np.hypot(ox - o.center[0], oy - o.center[1]) < radius + np.hypot(*o.half_extents[:2]) + 0.3 for o in obstacles):
             continue
@@ -247,9 +248,9 @@ def make_episode(
         d = float(rng.uniform(cfg.robot_distance[0], cfg.robot_distance[1]))
         a = float(rng.uniform(-np.pi, np.pi))
         x, y = p_goal[0] + d * np.cos(a), p_goal[1] + d * np.sin(a)
-        if _disc_hits_box(x, y, cfg.robot_clearance, footprint):
+        if disc_hits_box(x, y, cfg.robot_clearance, footprint):
             continue
-        if any(_disc_hits_box(x, y, cfg.robot_clearance, o) for o in scene.obstacles):
+        if any(disc_hits_box(x, y, cfg.robot_clearance, o) for o in scene.obstacles):
             continue
         robot = np.array([x, y, float(rng.uniform(-np.pi, np.pi))])
         break

@@ -1,0 +1,41 @@
+"""Build the perception pieces of an env from config: the RoI extractor and the grasp predictor."""
+
+from __future__ import annotations
+
+from gamma_newton.perception.grasps import GraspBatch
+from gamma_newton.perception.oracle import OraclePredictor
+from gamma_newton.perception.roi import RoiExtractor
+from gamma_newton.sensors.depth import pinhole_intrinsics
+
+__all__ = ["PREDICTORS", "make_predictor", "make_roi"]
+
+
+def make_roi(env, perception) -> RoiExtractor:
+    """RoI extractor for ``env``'s ``perception.camera`` (shapes and intrinsics from that camera)."""
+    if env.cameras is None or perception.camera not in env.cameras.names:
+        raise ValueError(f"perception.camera={perception.camera!r} needs that depth camera; env cameras: "
+                         f"{env.cameras.names if env.cameras else 'off (env.cameras=false)'}")
+    cam = env.cfg.robot.cameras[perception.camera]
+    return RoiExtractor(env.num_envs, cam.height, cam.width, pinhole_intrinsics(cam), radius=perception.roi_radius,
+                        max_points=perception.roi_max_points, max_range=cam.max_range,
+                        normal_max_jump=perception.normal_max_jump, device=env.device)
+
+
+def _oracle(env, grasp):
+    return OraclePredictor.for_env(
+        env, robot=env.cfg.robot.name, facing_angle_deg=grasp.facing_angle_deg, position_noise=grasp.position_noise,
+        rotation_noise_deg=grasp.rotation_noise_deg, outlier_fraction=grasp.outlier_fraction,
+        outlier_radius=grasp.outlier_radius, max_tries=grasp.max_tries, seed=int(env.cfg.seed),
+    )
+
+
+PREDICTORS = {"oracle": _oracle}
+"""Grasp predictors by ``grasp.name``; each builder takes (env, grasp config)."""
+
+
+def make_predictor(env, grasp) -> tuple[object, GraspBatch]:
+    """The configured predictor and its output batch (N, grasp.capacity)."""
+    if grasp is None or grasp.name not in PREDICTORS:
+        name = None if grasp is None else grasp.name
+        raise ValueError(f"unknown grasp predictor {name!r}; available: {', '.join(sorted(PREDICTORS))}")
+    return PREDICTORS[grasp.name](env, grasp), GraspBatch.allocate(env.num_envs, grasp.capacity, env.device)

@@ -1,0 +1,41 @@
+"""tools/eval_predictor.py end to end: the noise-free oracle is exactly right (precision 1.0)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+
+pytestmark = pytest.mark.slow
+
+
+def _run(tmp_path, *overrides):
+    proc = subprocess.run([sys.executable, str(REPO / "tools" / "eval_predictor.py"), "robot=b1z1", "device=cpu",
+                           "env.num_envs=4", "eval.views=8", "env.settle_steps=25", f"eval.out={tmp_path}", *overrides],
+                          cwd=REPO, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads((tmp_path / "predictor.json").read_text())
+
+
+def test_noise_free_oracle_has_paper_precision_one(tmp_path):
+    result = _run(tmp_path, "grasp=oracle")
+    for key in ("precision_paper", "precision_strict", "coverage", "grasps_per_view", "ms_per_call"):
+        assert key in result
+    assert result["precision_paper"] == 1.0 and result["precision_strict"] == 1.0
+    assert 0.0 < result["coverage"] <= 1.0 and result["grasps_per_view"] > 10
+
+
+def test_noisy_oracle_loses_precision(tmp_path):
+    result = _run(tmp_path, "grasp.position_noise=0.05", "grasp.outlier_fraction=0.5")
+    assert result["precision_paper"] < 0.9
+
+
+def test_unknown_predictor_lists_the_available_ones(tmp_path):
+    proc = subprocess.run([sys.executable, str(REPO / "tools" / "eval_predictor.py"), "grasp=no_such_predictor",
+                           f"eval.out={tmp_path}"], cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert proc.returncode != 0 and "oracle" in proc.stderr

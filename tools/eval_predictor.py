@@ -1,0 +1,165 @@
+"""Precision and coverage of a grasp predictor on rendered approach views.
+
+    python tools/eval_predictor.py robot=b1z1 grasp=oracle eval.views=200 eval.out=DIR
+
+Each view places a robot (kinematically, in its world) at a random bearing 0.75-1.1 m from its
+target, facing it with some heading noise and a perturbed arm, renders the gripper depth, runs RoI
++ predictor, and compares the predicted grasps with the target's ground truth (moved by the target's
+pose). Writes ``DIR/predictor.json``:
+
+- ``precision_paper``: share of predicted grasps within 0.10 m and 10 deg of some ground-truth grasp
+- ``precision_strict``: the same at 0.02 m and 20 deg
+- ``coverage``: share of the camera-facing ground-truth grasps matched by some prediction (strict)
+- ``grasps_per_view``, ``ms_per_call`` (RoI + predictor for all worlds of one round), per-object rows.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import hydra  # noqa: E402
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from omegaconf import DictConfig, OmegaConf  # noqa: E402
+from tqdm import tqdm  # noqa: E402
+
+import newton  # noqa: E402
+from gamma_newton.config import register_configs  # noqa: E402
+from gamma_newton.utils.runs import run_dir, synchronize  # noqa: E402
+
+register_configs()
+
+
+def _quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    ax, ay, az, aw = a.unbind(-1)
+    bx, by, bz, bw = b.unbind(-1)
+    return torch.stack([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+                        aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz], -1)
+
+
+def _quat_rotate(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    u, w = q[..., :3], q[..., 3:]
+    return v + 2.0 * torch.cross(u, torch.cross(u, v, dim=-1) + w * v, dim=-1)
+
+
+def _place_views(env, rng: np.random.Generator, cfg) -> None:
+    """Put every world's robot at a random approach pose toward its target (no physics step)."""
+    from gamma_newton.sim.scene import Box, disc_hits_box
+
+    lay = env.world.layout
+    q = env.joint_q
+    goals = env.p_goal.cpu().numpy()
+    init = np.asarray(env.cfg.robot.arm_init, dtype=np.float64)
+    lo, hi = lay.arm_lower, lay.arm_upper
+    for w, scene in enumerate(env.world.scenes):
+        top = Box((0.0, 0.0, 0.0), (*scene.top_half_extents, 0.0), scene.receptacle_yaw)
+        blockers = (top, *scene.obstacles)
+        pose = env.world.episodes[w][0].robot_pose
+        for _ in range(200):
+            bearing = rng.uniform(-math.pi, math.pi)
+            d = rng.uniform(*cfg.distance)
+            x, y = goals[w, 0] + d * math.cos(bearing), goals[w, 1] + d * math.sin(bearing)
+            yaw = bearing + math.pi + math.radians(cfg.heading_noise_deg) * rng.normal()
+            front = (x + 0.45 * math.cos(yaw), y + 0.45 * math.sin(yaw))
+            if any(disc_hits_box(x, y, 0.3, b) or disc_hits_box(*front, 0.12, b) for b in blockers):
+                continue
+            pose = (x, y, yaw)
+            break
+        for j, idx in enumerate(lay.base_q_idx[w]):
+            q[idx] = float(pose[j])
+        arm = np.clip(init + rng.uniform(-cfg.arm_noise, cfg.arm_noise, init.shape), lo, hi)
+        for j, idx in enumerate(lay.arm_q_idx[w]):
+            q[idx] = float(arm[j])
+    newton.eval_fk(env.model, env.state_0.joint_q, env.state_0.joint_qd, env.state_0)
+
+
+@hydra.main(version_base=None, config_path="../conf", config_name="eval_predictor")
+def main(cfg: DictConfig) -> None:
+    from gamma_newton.envs.mm_env import MobileManipEnv
+    from gamma_newton.perception.build import make_predictor, make_roi
+    from gamma_newton.perception.grasp_annotation import load_ground_truth_grasps
+    from gamma_newton.perception.metrics import match_matrix
+
+    out = run_dir(cfg.eval.out)
+    env = MobileManipEnv(cfg)
+    roi = make_roi(env, cfg.perception)
+    predictor, batch = make_predictor(env, cfg.grasp)
+    camera = cfg.perception.camera
+    names = sorted({n for s in env.world.scenes for n in s.object_names})
+    gt = {n: {k: torch.as_tensor(np.asarray(v)) for k, v in load_ground_truth_grasps(n, cfg.robot.name).items()
+              if k in ("position", "quat_xyzw")} for n in names}
+    rounds = max(1, math.ceil(cfg.eval.views / env.num_envs))
+    rng = np.random.default_rng(int(cfg.seed))
+    facing_cos = math.cos(math.radians(cfg.eval.facing_angle_deg))
+    paper_d, paper_a = cfg.eval.paper_tolerance
+    strict_d, strict_a = cfg.eval.strict_tolerance
+    totals = defaultdict(lambda: defaultdict(float))
+    call_ms = []
+    views = 0
+    for _ in tqdm(range(rounds), desc="views", unit="round", mininterval=1.0):
+        _place_views(env, rng, cfg.eval)
+        env.cameras.render(env.state_0)
+        synchronize(env.device)
+        start = time.perf_counter()
+        roi.update(env.cameras.depth_view(camera), env.cameras.transforms_view(camera), env._p_goal)
+        predictor.predict_env(env, roi, batch, camera)
+        synchronize(env.device)
+        call_ms.append(1e3 * (time.perf_counter() - start))
+        pred = {k: v.detach().cpu() for k, v in batch.views().items()}
+        objects = env.object_poses().cpu()
+        cams = env.cameras.camera_transforms(camera).cpu()
+        for w in range(env.num_envs):
+            if views >= cfg.eval.views:
+                break
+            views += 1
+            slot = int(env.target_slot[w])
+            name = env.world.scenes[w].object_names[slot]
+            pose = objects[w, slot]
+            g_p = _quat_rotate(pose[3:].expand(len(gt[name]["position"]), 4), gt[name]["position"]) + pose[:3]
+            g_q = _quat_mul(pose[3:].expand(len(gt[name]["quat_xyzw"]), 4), gt[name]["quat_xyzw"])
+            approach = _quat_rotate(g_q, torch.tensor([1.0, 0.0, 0.0]).expand_as(g_p))
+            to = torch.nn.functional.normalize(g_p - cams[w, :3], dim=-1)
+            facing = (approach * to).sum(-1) >= facing_cos
+            filled = pred["score"][w] > 0
+            p_p, p_q = pred["position"][w][filled], pred["quat_xyzw"][w][filled]
+            paper = match_matrix(p_p, p_q, g_p, g_q, max_distance=paper_d, max_angle_deg=paper_a)
+            strict = match_matrix(p_p, p_q, g_p, g_q, max_distance=strict_d, max_angle_deg=strict_a)
+            for key in ("all", name):
+                row = totals[key]
+                row["views"] += 1
+                row["predicted"] += int(filled.sum())
+                row["matched_paper"] += int(paper.any(1).sum())
+                row["matched_strict"] += int(strict.any(1).sum())
+                row["facing_gt"] += int(facing.sum())
+                row["covered"] += int(strict[:, facing].any(0).sum())
+
+    def summarise(row):
+        ratio = lambda a, b: row[a] / row[b] if row[b] else float("nan")  # noqa: E731
+        return {"views": int(row["views"]), "precision_paper": ratio("matched_paper", "predicted"),
+                "precision_strict": ratio("matched_strict", "predicted"), "coverage": ratio("covered", "facing_gt"),
+                "grasps_per_view": row["predicted"] / max(row["views"], 1)}
+
+    result = summarise(totals["all"])
+    result.update({"predictor": cfg.grasp.name, "robot": cfg.robot.name, "device": env.device, "num_envs": env.num_envs,
+                   "ms_per_call": float(np.median(call_ms)), "ms_per_call_all": call_ms,
+                   "per_object": {n: summarise(totals[n]) for n in sorted(totals) if n != "all"},
+                   "config": OmegaConf.to_container(cfg, resolve=True)})
+    (out / "predictor.json").write_text(json.dumps(result, indent=2))
+    print(f"{cfg.grasp.name}: precision_paper {result['precision_paper']:.3f}, precision_strict "
+          f"{result['precision_strict']:.3f}, coverage {result['coverage']:.3f}, {result['grasps_per_view']:.1f} "
+          f"grasps/view over {views} views, {result['ms_per_call']:.2f} ms per call ({env.num_envs} worlds); "
+          f"wrote {out / 'predictor.json'}")
+    for n, row in result["per_object"].items():
+        print(f"  {n:>10}: views {row['views']:4d}  precision_paper {row['precision_paper']:.3f}  "
+              f"precision_strict {row['precision_strict']:.3f}  coverage {row['coverage']:.3f}")
+
+
+if __name__ == "__main__":
+    main()
