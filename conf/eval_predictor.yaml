@@ -1,7 +1,7 @@
 # tools/eval_predictor.py: precision and coverage of a grasp predictor on rendered approach views.
 defaults:
   - config
-  - grasp: oracle
+  - grasp: antipodal
   - _self_
 
 scene:

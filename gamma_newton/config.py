@@ -15,6 +15,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
 __all__ = [
+    "AntipodalGraspCfg",
     "BenchCfg",
     "CameraCfg",
     "Config",
@@ -246,6 +247,23 @@ class OracleGraspCfg:
 
 
 @dataclass
+class AntipodalGraspCfg:
+    """``grasp=antipodal``: antipodal pairs in the RoI (Warp)."""
+
+    name: str = MISSING
+    capacity: int = MISSING
+    """Grasps per world per call (anchors x num_angles)."""
+    friction: float = MISSING
+    """Friction coefficient mu of the cone test."""
+    num_angles: int = MISSING
+    approach_spread_deg: float = MISSING
+    min_width: float = MISSING
+    """[m]"""
+    clearance: float = MISSING
+    """[m]"""
+
+
+@dataclass
 class EvalPredictorCfg:
     views: int = MISSING
     """Views to evaluate (rounds of num_envs views each, rounded up)."""
@@ -299,3 +317,4 @@ def register_configs() -> None:
     cs.store(group="sim", name="sim_schema", node=SimCfg)
     cs.store(group="perception", name="perception_schema", node=PerceptionCfg)
     cs.store(group="grasp", name="oracle_schema", node=OracleGraspCfg)
+    cs.store(group="grasp", name="antipodal_schema", node=AntipodalGraspCfg)

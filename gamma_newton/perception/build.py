@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from gamma_newton.perception.antipodal import AntipodalPredictor
 from gamma_newton.perception.grasps import GraspBatch
 from gamma_newton.perception.oracle import OraclePredictor
 from gamma_newton.perception.roi import RoiExtractor
@@ -29,7 +30,14 @@ def _oracle(env, grasp):
     )
 
 
-PREDICTORS = {"oracle": _oracle}
+def _antipodal(env, grasp):
+    return AntipodalPredictor(
+        env.cfg.robot.gripper_geometry, env.device, friction=grasp.friction, num_angles=grasp.num_angles,
+        approach_spread_deg=grasp.approach_spread_deg, min_width=grasp.min_width, clearance=grasp.clearance,
+    )
+
+
+PREDICTORS = {"antipodal": _antipodal, "oracle": _oracle}
 """Grasp predictors by ``grasp.name``; each builder takes (env, grasp config)."""
 
 

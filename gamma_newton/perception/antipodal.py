@@ -1,0 +1,59 @@
+"""The ``antipodal`` grasp predictor (default): antipodal point pairs in the RoI, in Warp."""
+
+from __future__ import annotations
+
+import math
+
+import warp as wp
+
+from gamma_newton.perception.antipodal_kernels import antipodal_grasps
+from gamma_newton.perception.grasps import GraspBatch
+
+__all__ = ["AntipodalPredictor"]
+
+
+class AntipodalPredictor:
+    """Pairs of opposing RoI points whose normals lie inside a friction cone, several approach
+    directions about each pair's closing axis, rejected when the finger or palm volume would hold
+    observed points. See :func:`~gamma_newton.perception.antipodal_kernels.antipodal_grasps`.
+
+    Args:
+        geometry: Gripper geometry (``robot.gripper_geometry``: max_opening, finger and palm boxes).
+        device: Warp device.
+        friction: Friction coefficient mu; the cone half angle is atan(mu).
+        num_angles: Approach directions per pair (A); the batch capacity must be a multiple of it.
+        approach_spread_deg: The directions cover +- this angle about the camera's viewing direction.
+        min_width: Narrowest pair [m].
+        clearance: Extra opening on each side and margin of the collision boxes [m].
+    """
+
+    def __init__(self, geometry, device: str, *, friction: float, num_angles: int, approach_spread_deg: float,
+                 min_width: float, clearance: float):
+        if friction <= 0 or num_angles < 1:
+            raise ValueError(f"antipodal predictor needs friction > 0 and num_angles >= 1 (got {friction}, {num_angles})")
+        self.geometry = geometry
+        self.device = device
+        self.cone_half_angle = math.atan(friction)
+        self.num_angles = int(num_angles)
+        self.approach_spread = math.radians(approach_spread_deg)
+        self.min_width = float(min_width)
+        self.clearance = float(clearance)
+
+    def predict(self, points: wp.array2d, normals: wp.array2d, counts: wp.array, camera_transforms: wp.array,
+                out: GraspBatch) -> None:
+        """Grasps from RoI ``points``/``normals`` (N, P) with ``counts`` (N,) seen from ``camera_transforms`` (N,)."""
+        if out.capacity % self.num_angles:
+            raise ValueError(f"grasp capacity {out.capacity} must be a multiple of num_angles={self.num_angles}")
+        g = self.geometry
+        wp.launch(
+            antipodal_grasps, dim=(out.num_worlds, out.capacity // self.num_angles),
+            inputs=[points, normals, counts, camera_transforms, self.num_angles, self.cone_half_angle, self.min_width,
+                    float(g.max_opening), self.clearance, self.approach_spread, float(g.finger_depth),
+                    float(g.finger_width), float(g.finger_thickness), float(g.palm_depth), float(g.palm_width),
+                    float(g.palm_height), float(g.tip_to_grasp)],
+            outputs=[out.position, out.quat, out.width, out.score], device=self.device,
+        )
+
+    def predict_env(self, env, roi, out: GraspBatch, camera: str = "gripper") -> None:
+        """:meth:`predict` on ``roi`` (an updated ``RoiExtractor``) of ``env``'s ``camera``."""
+        self.predict(roi._points, roi._normals, roi._counts, env.cameras.transforms_view(camera), out)

@@ -1,0 +1,216 @@
+"""The antipodal predictor: Warp kernel against a numpy reference, and on rendered analytic shapes."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import warp as wp
+
+import newton
+from conftest import TEST_DEVICE as DEVICE  # noqa: E402
+from gamma_newton.config import CameraCfg
+from gamma_newton.perception.antipodal import AntipodalPredictor
+from gamma_newton.perception.grasps import GraspBatch
+from gamma_newton.perception.roi import RoiExtractor
+from gamma_newton.sensors.depth import DepthCameras, pinhole_intrinsics
+
+GEOMETRY = SimpleNamespace(max_opening=0.079, finger_depth=0.079, finger_width=0.072, finger_thickness=0.027,
+                           palm_depth=0.077, palm_width=0.069, palm_height=0.082, tip_to_grasp=0.030)
+PARAMS = dict(friction=0.8, num_angles=3, approach_spread_deg=40.0, min_width=0.005, clearance=0.003)
+
+
+def antipodal_reference(points, normals, counts, cam_pos, capacity, p=PARAMS, g=GEOMETRY):
+    """Sequential float64 version of the kernel (same rules, same slot layout)."""
+    a_n = p["num_angles"]
+    anchors = capacity // a_n
+    cone = math.atan(p["friction"])
+    n_w = points.shape[0]
+    out = np.zeros((n_w, capacity, 9))  # position 3, rotation columns x y (6)... plus width, score below
+    width = np.zeros((n_w, capacity))
+    score = np.zeros((n_w, capacity))
+    frames = np.zeros((n_w, capacity, 3, 3))
+    for w in range(n_w):
+        c = counts[w]
+        if c < 2:
+            continue
+        for s in range(anchors):
+            i = (s * c) // anchors
+            pi, ni = points[w, i], normals[w, i]
+            if np.linalg.norm(ni) < 0.5:
+                continue
+            best, best_m = -1, -1.0
+            for j in range(c):
+                nj = normals[w, j]
+                if np.linalg.norm(nj) < 0.5:
+                    continue
+                d = points[w, j] - pi
+                dist = np.linalg.norm(d)
+                if dist < p["min_width"] or dist > g.max_opening - 2 * p["clearance"]:
+                    continue
+                line = d / dist
+                ci, cj = -ni @ line, nj @ line
+                if ci < math.cos(cone) or cj < math.cos(cone):
+                    continue
+                m = 1 - max(math.acos(min(ci, 1)), math.acos(min(cj, 1))) / cone
+                if m > best_m:
+                    best, best_m = j, m
+            if best < 0:
+                continue
+            pj = points[w, best]
+            wd = np.linalg.norm(pj - pi)
+            y = (pj - pi) / wd
+            center = (pi + pj) / 2
+            view = center - cam_pos[w]
+            view /= np.linalg.norm(view)
+            base = view - (view @ y) * y
+            base /= np.linalg.norm(base)
+            side = np.cross(y, base)
+            half = wd / 2 + p["clearance"]
+            lo_x = g.tip_to_grasp - g.finger_depth
+            boxes = [((lo_x, -half - g.finger_thickness, -g.finger_width / 2), (g.tip_to_grasp, -half, g.finger_width / 2)),
+                     ((lo_x, half, -g.finger_width / 2), (g.tip_to_grasp, half + g.finger_thickness, g.finger_width / 2)),
+                     ((lo_x - g.palm_depth, -g.palm_width / 2, -g.palm_height / 2), (lo_x, g.palm_width / 2, g.palm_height / 2))]
+            closing = ((lo_x, -half, -g.finger_width / 2), (g.tip_to_grasp, half, g.finger_width / 2))
+            for a in range(a_n):
+                theta = 0.0 if a_n == 1 else -math.radians(p["approach_spread_deg"]) + 2 * math.radians(p["approach_spread_deg"]) * a / (a_n - 1)
+                x = math.cos(theta) * base + math.sin(theta) * side
+                z = np.cross(x, y)
+                local = (points[w, :c] - center) @ np.stack([x, y, z], axis=1)
+                inside = lambda lo, hi: np.all((local > lo) & (local < hi), axis=1)  # noqa: E731
+                if any(inside(np.array(lo), np.array(hi)).any() for lo, hi in boxes):
+                    continue
+                outside = ~inside(np.array(closing[0]), np.array(closing[1]))
+                gap = 1e9
+                for lo, hi in boxes:
+                    delta = np.maximum(np.maximum(np.array(lo) - local, local - np.array(hi)), 0)
+                    if outside.any():
+                        gap = min(gap, np.linalg.norm(delta[outside], axis=1).min())
+                k = s * a_n + a
+                out[w, k, :3] = center
+                frames[w, k] = np.stack([x, y, z], axis=1)
+                width[w, k] = wd
+                score[w, k] = (0.05 + 0.95 * best_m) * (0.5 + 0.5 * min(1.0, gap / 0.01))
+    return out[..., :3], frames, width, score
+
+
+def _quat_to_mat(q):
+    x, y, z, w = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def _predict(points, normals, counts, cam_pos, capacity):
+    n = points.shape[0]
+    tfs = np.zeros((n, 7), dtype=np.float32)
+    tfs[:, :3] = cam_pos
+    tfs[:, 6] = 1.0
+    batch = GraspBatch.allocate(n, capacity, DEVICE)
+    AntipodalPredictor(GEOMETRY, DEVICE, **PARAMS).predict(
+        wp.array(points, dtype=wp.vec3, device=DEVICE), wp.array(normals, dtype=wp.vec3, device=DEVICE),
+        wp.array(counts, dtype=wp.int32, device=DEVICE), wp.array(tfs, dtype=wp.transform, device=DEVICE), batch)
+    return {k: v.cpu().numpy() for k, v in batch.views().items()}
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_antipodal_matches_numpy_reference(seed):
+    rng = np.random.default_rng(seed)
+    n, p_max = 3, 120
+    # Points on spheres of 2-3.5 cm with exact outward normals (some zeroed), plus clutter points.
+    centers = rng.normal(0, 0.2, (n, 3))
+    radius = rng.uniform(0.02, 0.035, n)
+    points = np.zeros((n, p_max, 3))
+    normals = np.zeros((n, p_max, 3))
+    counts = rng.integers(60, p_max, n).astype(np.int32)
+    counts[2] = 1  # a single point gives no grasp
+    for w in range(n):
+        dirs = rng.normal(size=(p_max, 3))
+        dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+        points[w] = centers[w] + radius[w] * dirs
+        normals[w] = dirs
+        normals[w, rng.random(p_max) < 0.1] = 0.0
+        points[w, -10:] = centers[w] + rng.uniform(-0.08, 0.08, (10, 3))  # stray points may block a gripper
+    cam = centers + np.array([0.3, 0.0, 0.2])
+    got = _predict(points.astype(np.float32), normals.astype(np.float32), counts, cam.astype(np.float32), 48)
+    ref_p, ref_frames, ref_w, ref_s = antipodal_reference(points.astype(np.float32).astype(np.float64),
+                                                          normals.astype(np.float32).astype(np.float64), counts, cam, 48)
+    filled = ref_s > 0
+    np.testing.assert_array_equal(got["score"] > 0, filled)
+    assert filled.sum() > 20
+    np.testing.assert_allclose(got["position"][filled], ref_p[filled], atol=1e-5)
+    np.testing.assert_allclose(got["width"][filled], ref_w[filled], atol=1e-5)
+    np.testing.assert_allclose(got["score"][filled], ref_s[filled], atol=1e-4)
+    for w, k in zip(*np.nonzero(filled)):
+        np.testing.assert_allclose(_quat_to_mat(got["quat_xyzw"][w, k]), ref_frames[w, k], atol=1e-4)
+
+
+def _render_roi(shape: str):
+    """Render one primitive 0.4 m in front of a camera and extract its RoI."""
+    builder = newton.ModelBuilder()
+    builder.begin_world()
+    body = builder.add_body(xform=wp.transform((0.0, 0.0, 0.9), wp.quat_identity()), mass=1.0, label="cam")
+    center = np.array([0.4, 0.0, 0.8])
+    xf = wp.transform(tuple(center), wp.quat_identity())
+    if shape == "sphere":
+        builder.add_shape_sphere(-1, xform=xf, radius=0.03)
+    elif shape == "cylinder":
+        builder.add_shape_cylinder(-1, xform=xf, radius=0.03, half_height=0.06)
+    else:
+        builder.add_shape_box(-1, xform=xf, hx=0.02, hy=0.03, hz=0.05)
+    builder.end_world()
+    model = builder.finalize(device=DEVICE)
+    state = model.state()
+    newton.eval_fk(model, model.joint_q, model.joint_qd, state)
+    pitch = math.atan2(0.1, 0.4)
+    cam = CameraCfg(body="cam", pos=[0.0, 0.0, 0.0], forward=[math.cos(pitch), 0.0, -math.sin(pitch)], up=[0.0, 0.0, 1.0],
+                    width=96, height=96, hfov_deg=30.0, vfov_deg=30.0, min_range=0.05, max_range=2.0, model="test")
+    cams = DepthCameras(model, {"g": cam}, {"g": np.array([body])})
+    cams.render(state)
+    roi = RoiExtractor(1, 96, 96, pinhole_intrinsics(cam), radius=0.1, max_points=8192, max_range=2.0,
+                       normal_max_jump=0.005, device=DEVICE)
+    roi.update(cams.depth_view("g"), cams.transforms_view("g"), wp.array(center[None].astype(np.float32), dtype=wp.vec3, device=DEVICE))
+    return roi, cams, center
+
+
+@pytest.mark.parametrize("shape", ["sphere", "cylinder", "box"])
+def test_grasps_on_rendered_shapes_close_through_antipodal_contacts(shape):
+    roi, cams, center = _render_roi(shape)
+    batch = GraspBatch.allocate(1, 384, DEVICE)
+    AntipodalPredictor(GEOMETRY, DEVICE, **PARAMS).predict(roi._points, roi._normals, roi._counts, cams.transforms_view("g"), batch)
+    out = {k: v.cpu().numpy()[0] for k, v in batch.views().items()}
+    filled = out["score"] > 0
+    if shape == "box":
+        # From one view no two opposite faces of a box are visible: no strict antipodal pair exists.
+        assert filled.sum() == 0
+        return
+    assert filled.sum() >= 3, f"{shape}: only {filled.sum()} grasps"
+    for k in np.flatnonzero(filled):
+        rot = _quat_to_mat(out["quat_xyzw"][k])
+        y = rot[:, 1]
+        contacts = out["position"][k] + np.outer([-0.5, 0.5], out["width"][k] * y)
+        rel = contacts - center
+        if shape == "sphere":
+            np.testing.assert_allclose(np.linalg.norm(rel, axis=1), 0.03, atol=0.003)
+            surface_normals = rel / np.linalg.norm(rel, axis=1, keepdims=True)
+        else:
+            np.testing.assert_allclose(np.linalg.norm(rel[:, :2], axis=1), 0.03, atol=0.003)
+            assert abs(y[2]) < 0.2  # closes across the axis, not along it
+            radial = rel * np.array([1.0, 1.0, 0.0])
+            surface_normals = radial / np.linalg.norm(radial, axis=1, keepdims=True)
+        # Antipodal on the true surface: each analytic normal within the friction cone of the
+        # closing line (first contact pushed along +y, second along -y), with 5 deg for the
+        # normals' estimation from 96 x 96 depth.
+        cone = math.degrees(math.atan(PARAMS["friction"])) + 5.0
+        assert math.degrees(math.acos(np.clip(-surface_normals[0] @ y, -1, 1))) <= cone
+        assert math.degrees(math.acos(np.clip(surface_normals[1] @ y, -1, 1))) <= cone
+        assert 0.05 <= out["score"][k] <= 1.0
+        np.testing.assert_allclose(rot.T @ rot, np.eye(3), atol=1e-5)
+
+
+def test_empty_roi_gives_no_grasps():
+    got = _predict(np.zeros((2, 8, 3), np.float32), np.zeros((2, 8, 3), np.float32), np.zeros(2, np.int32),
+                   np.ones((2, 3), np.float32), 12)
+    assert np.all(got["score"] == 0)
