@@ -11,6 +11,7 @@ import warp as wp
 
 import newton
 from conftest import TEST_DEVICE as DEVICE  # noqa: E402
+from helpers import quat_to_mat  # noqa: E402
 from gamma_newton.config import CameraCfg
 from gamma_newton.perception.antipodal import AntipodalPredictor
 from gamma_newton.perception.grasps import GraspBatch
@@ -96,13 +97,6 @@ def antipodal_reference(points, normals, counts, cam_pos, capacity, p=PARAMS, g=
     return out[..., :3], frames, width, score
 
 
-def _quat_to_mat(q):
-    x, y, z, w = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
-
 def _predict(points, normals, counts, cam_pos, capacity):
     n = points.shape[0]
     tfs = np.zeros((n, 7), dtype=np.float32)
@@ -144,7 +138,7 @@ def test_antipodal_matches_numpy_reference(seed):
     np.testing.assert_allclose(got["width"][filled], ref_w[filled], atol=1e-5)
     np.testing.assert_allclose(got["score"][filled], ref_s[filled], atol=1e-4)
     for w, k in zip(*np.nonzero(filled)):
-        np.testing.assert_allclose(_quat_to_mat(got["quat_xyzw"][w, k]), ref_frames[w, k], atol=1e-4)
+        np.testing.assert_allclose(quat_to_mat(got["quat_xyzw"][w, k]), ref_frames[w, k], atol=1e-4)
 
 
 def _render_roi(shape: str):
@@ -188,7 +182,7 @@ def test_grasps_on_rendered_shapes_close_through_antipodal_contacts(shape):
         return
     assert filled.sum() >= 3, f"{shape}: only {filled.sum()} grasps"
     for k in np.flatnonzero(filled):
-        rot = _quat_to_mat(out["quat_xyzw"][k])
+        rot = quat_to_mat(out["quat_xyzw"][k])
         y = rot[:, 1]
         contacts = out["position"][k] + np.outer([-0.5, 0.5], out["width"][k] * y)
         rel = contacts - center

@@ -31,7 +31,7 @@ def test_noise_free_oracle_has_paper_precision_one(tmp_path):
 
 
 def test_noisy_oracle_loses_precision(tmp_path):
-    result = _run(tmp_path, "grasp.position_noise=0.05", "grasp.outlier_fraction=0.5")
+    result = _run(tmp_path, "grasp=oracle", "grasp.position_noise=0.05", "grasp.outlier_fraction=0.5")
     assert result["precision_paper"] < 0.9
 
 
@@ -39,3 +39,9 @@ def test_unknown_predictor_lists_the_available_ones(tmp_path):
     proc = subprocess.run([sys.executable, str(REPO / "tools" / "eval_predictor.py"), "grasp=no_such_predictor",
                            f"eval.out={tmp_path}"], cwd=REPO, capture_output=True, text=True, timeout=300)
     assert proc.returncode != 0 and "oracle" in proc.stderr
+
+
+def test_antipodal_predictor_runs_through_the_tool(tmp_path):
+    result = _run(tmp_path, "grasp=antipodal")
+    assert result["predictor"] == "antipodal" and result["views"] == 8
+    assert result["grasps_per_view"] >= 0.0 and result["ms_per_call"] > 0.0

@@ -9,6 +9,7 @@ import warp as wp
 from gamma_newton.sim import kernels
 
 from conftest import TEST_DEVICE as DEVICE  # noqa: E402
+from helpers import quat_to_mat  # noqa: E402
 
 
 def _arr(a, dtype):
@@ -60,15 +61,6 @@ def test_apply_actions_matches_numpy(seed):
     np.testing.assert_allclose(out_qd.numpy(), ref_qd, rtol=1e-5, atol=1e-6)
 
 
-def _quat_to_mat(q):
-    x, y, z, w = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
-
-
 def test_compose_mount_transforms_matches_numpy():
     rng = np.random.default_rng(3)
     bodies = np.zeros((10, 7), dtype=np.float32)
@@ -88,11 +80,11 @@ def test_compose_mount_transforms_matches_numpy():
     )
     got = out.numpy()
     for i, b in enumerate(idx):
-        rb = _quat_to_mat(bodies[b, 3:])
+        rb = quat_to_mat(bodies[b, 3:])
         expect_p = bodies[b, :3] + rb @ mount_p
-        expect_r = rb @ _quat_to_mat(mount_q)
+        expect_r = rb @ quat_to_mat(mount_q)
         np.testing.assert_allclose(got[i, :3], expect_p, atol=1e-5)
-        np.testing.assert_allclose(_quat_to_mat(got[i, 3:]), expect_r, atol=1e-5)
+        np.testing.assert_allclose(quat_to_mat(got[i, 3:]), expect_r, atol=1e-5)
 
 
 def test_depth_valid_range_matches_numpy():

@@ -10,15 +10,7 @@ from gamma_newton.perception.grasps import GraspBatch
 from gamma_newton.perception.oracle import OraclePredictor
 
 from conftest import TEST_DEVICE as DEVICE  # noqa: E402
-
-
-def _quat_to_mat(q):
-    x, y, z, w = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+from helpers import quat_to_mat  # noqa: E402
 
 
 def _quat_mul(a, b):
@@ -54,10 +46,10 @@ def _reference(gt, slots, target, bodies, object_body, cameras, facing_cos):
     for w in range(len(slots)):
         name = slots[w][target[w]]
         pose = bodies[object_body[w, target[w]]].astype(np.float64)
-        rot = _quat_to_mat(pose[3:])
+        rot = quat_to_mat(pose[3:])
         p = gt[name]["position"] @ rot.T + pose[:3]
         q = np.array([_quat_mul(pose[3:], g) for g in gt[name]["quat_xyzw"]])
-        approach = np.array([_quat_to_mat(qq)[:, 0] for qq in q])
+        approach = np.array([quat_to_mat(qq)[:, 0] for qq in q])
         to = p - cameras[w, :3]
         facing = np.sum(approach * to / np.linalg.norm(to, axis=1, keepdims=True), axis=1) >= facing_cos
         out.append((p[facing], q[facing], gt[name]["width"][facing], gt[name]["score"][facing]))
@@ -158,7 +150,7 @@ def test_oracle_on_the_shipped_ground_truth_in_a_built_world():
         # Grasp points lie within the target's bounding sphere (plus the fingertip offset).
         dist = np.linalg.norm(out["position"][w][filled] - env.p_goal[w].cpu().numpy(), axis=1)
         assert np.all(dist < np.linalg.norm(half) + 0.03), dist.max()
-        approach = np.array([_quat_to_mat(q)[:, 0] for q in out["quat_xyzw"][w][filled]])
+        approach = np.array([quat_to_mat(q)[:, 0] for q in out["quat_xyzw"][w][filled]])
         to = out["position"][w][filled] - cameras[w, :3]
         cos = np.sum(approach * to / np.linalg.norm(to, axis=1, keepdims=True), axis=1)
         assert np.all(cos >= oracle.facing_cos - 1e-5)

@@ -14,15 +14,7 @@ from gamma_newton.perception.roi import RoiExtractor
 from gamma_newton.sensors.depth import DepthCameras, pinhole_intrinsics
 
 from conftest import TEST_DEVICE as DEVICE  # noqa: E402
-
-
-def _quat_to_mat(q):
-    x, y, z, w = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+from helpers import quat_to_mat  # noqa: E402
 
 
 def roi_reference(depth, tfs, centers, intr, radius, max_range, max_jump, max_points):
@@ -31,7 +23,7 @@ def roi_reference(depth, tfs, centers, intr, radius, max_range, max_jump, max_po
     n, h, w = depth.shape
     out = []
     for k in range(n):
-        rot, pos = _quat_to_mat(tfs[k, 3:]), tfs[k, :3]
+        rot, pos = quat_to_mat(tfs[k, 3:]), tfs[k, :3]
         d = depth[k].astype(np.float64)
         valid = np.isfinite(d) & (d > 0) & (d <= max_range)
         uu, vv = np.meshgrid(np.arange(w), np.arange(h))
@@ -94,7 +86,7 @@ def _random_case(seed, n=3, h=12, w=16):
         v, u = np.argwhere(np.isfinite(depth[k]) & (depth[k] > 0) & (depth[k] < 5))[rng.integers(10)]
         d = float(depth[k, v, u])
         cam = np.array([d * (u + 0.5 - intr[2]) / intr[0], -d * (v + 0.5 - intr[3]) / intr[1], -d])
-        centers[k] = _quat_to_mat(tfs[k, 3:]) @ cam + tfs[k, :3]
+        centers[k] = quat_to_mat(tfs[k, 3:]) @ cam + tfs[k, :3]
     return depth, tfs, centers.astype(np.float32), intr
 
 
