@@ -23,6 +23,58 @@ def _camera_point(d: float, u: int, v: int, fx: float, fy: float, cx: float, cy:
     return wp.vec3(d * (float(u) + 0.5 - cx) / fx, -d * (float(v) + 0.5 - cy) / fy, -d)
 
 
+@wp.func
+def _axis_difference(
+    depth: wp.array3d[wp.float32],
+    w: int,
+    v: int,
+    u: int,
+    step_v: int,
+    step_u: int,
+    d: float,
+    pc: wp.vec3,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    max_range: float,
+    max_jump: float,
+) -> wp.vec4:
+    """Central (else one-sided) difference of camera points along (step_v, step_u); w = 1 if found.
+
+    A neighbour counts only with valid depth within ``max_jump`` of ``d``.
+    """
+    prev_ok = False
+    next_ok = False
+    p_prev = wp.vec3(0.0)
+    p_next = wp.vec3(0.0)
+    vp = v - step_v
+    up = u - step_u
+    vn = v + step_v
+    un = u + step_u
+    if vp >= 0 and up >= 0:
+        dp = depth[w, vp, up]
+        if _valid_depth(dp, max_range) and wp.abs(dp - d) <= max_jump:
+            prev_ok = True
+            p_prev = _camera_point(dp, up, vp, fx, fy, cx, cy)
+    if vn < depth.shape[1] and un < depth.shape[2]:
+        dn = depth[w, vn, un]
+        if _valid_depth(dn, max_range) and wp.abs(dn - d) <= max_jump:
+            next_ok = True
+            p_next = _camera_point(dn, un, vn, fx, fy, cx, cy)
+    diff = wp.vec3(0.0)
+    ok = float(1.0)
+    if prev_ok and next_ok:
+        diff = p_next - p_prev
+    elif next_ok:
+        diff = p_next - pc
+    elif prev_ok:
+        diff = pc - p_prev
+    else:
+        ok = 0.0
+    return wp.vec4(diff[0], diff[1], diff[2], ok)
+
+
 @wp.kernel(enable_backward=False)
 def roi_pixels(
     depth: wp.array3d[wp.float32],
@@ -51,9 +103,7 @@ def roi_pixels(
     its depth is valid and within ``max_jump`` [m] of this pixel's (no normal across a depth edge).
     """
     w, v, u = wp.tid()
-    height = depth.shape[1]
-    width = depth.shape[2]
-    i = v * width + u
+    i = v * depth.shape[2] + u
     d = depth[w, v, u]
     pixel_in_roi[w, i] = 0
     pixel_points[w, i] = wp.vec3(0.0)
@@ -61,67 +111,18 @@ def roi_pixels(
     if not _valid_depth(d, max_range):
         return
     tf = camera_transforms[w]
-    p = wp.transform_point(tf, _camera_point(d, u, v, fx, fy, cx, cy))
+    pc = _camera_point(d, u, v, fx, fy, cx, cy)
+    p = wp.transform_point(tf, pc)
     pixel_points[w, i] = p
     if wp.length(p - centers[w]) < radius:
         pixel_in_roi[w, i] = 1
 
-    # Neighbours along u (columns) and v (rows), in the camera frame.
-    pc = _camera_point(d, u, v, fx, fy, cx, cy)
-    du_ok = int(0)
-    du = wp.vec3(0.0)
-    left_ok = False
-    right_ok = False
-    pl = wp.vec3(0.0)
-    pr = wp.vec3(0.0)
-    if u > 0:
-        dl = depth[w, v, u - 1]
-        if _valid_depth(dl, max_range) and wp.abs(dl - d) <= max_jump:
-            left_ok = True
-            pl = _camera_point(dl, u - 1, v, fx, fy, cx, cy)
-    if u < width - 1:
-        dr = depth[w, v, u + 1]
-        if _valid_depth(dr, max_range) and wp.abs(dr - d) <= max_jump:
-            right_ok = True
-            pr = _camera_point(dr, u + 1, v, fx, fy, cx, cy)
-    if left_ok and right_ok:
-        du = pr - pl
-        du_ok = 1
-    elif right_ok:
-        du = pr - pc
-        du_ok = 1
-    elif left_ok:
-        du = pc - pl
-        du_ok = 1
+    # Differences along the row (u) and the column (v), in the camera frame.
+    du = _axis_difference(depth, w, v, u, 0, 1, d, pc, fx, fy, cx, cy, max_range, max_jump)
+    dv = _axis_difference(depth, w, v, u, 1, 0, d, pc, fx, fy, cx, cy, max_range, max_jump)
 
-    dv_ok = int(0)
-    dv = wp.vec3(0.0)
-    up_ok = False
-    down_ok = False
-    pu = wp.vec3(0.0)
-    pd = wp.vec3(0.0)
-    if v > 0:
-        dup = depth[w, v - 1, u]
-        if _valid_depth(dup, max_range) and wp.abs(dup - d) <= max_jump:
-            up_ok = True
-            pu = _camera_point(dup, u, v - 1, fx, fy, cx, cy)
-    if v < height - 1:
-        ddn = depth[w, v + 1, u]
-        if _valid_depth(ddn, max_range) and wp.abs(ddn - d) <= max_jump:
-            down_ok = True
-            pd = _camera_point(ddn, u, v + 1, fx, fy, cx, cy)
-    if up_ok and down_ok:
-        dv = pd - pu
-        dv_ok = 1
-    elif down_ok:
-        dv = pd - pc
-        dv_ok = 1
-    elif up_ok:
-        dv = pc - pu
-        dv_ok = 1
-
-    if du_ok == 1 and dv_ok == 1:
-        n = wp.cross(du, dv)
+    if du[3] > 0.0 and dv[3] > 0.0:
+        n = wp.cross(wp.vec3(du[0], du[1], du[2]), wp.vec3(dv[0], dv[1], dv[2]))
         length = wp.length(n)
         if length > 1.0e-12:
             n = n / length
