@@ -305,7 +305,6 @@ class Config:
     grasp: Any = None
     eval: EvalPredictorCfg | None = None
     bench: BenchCfg | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
 def register_configs() -> None:

@@ -135,14 +135,11 @@ class MobileManipEnv:
         self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=self.device)
         self.nan_resets = 0
         """Worlds reset because of a non-finite or runaway state, since construction (host count)."""
-        self._lay = lay
         self._lay_t = {
             "base_q": torch.as_tensor(lay.base_q_idx, dtype=torch.long, device=self.device),
             "base_qd": torch.as_tensor(lay.base_qd_idx, dtype=torch.long, device=self.device),
             "arm_q": torch.as_tensor(lay.arm_q_idx, dtype=torch.long, device=self.device),
-            "arm_qd": torch.as_tensor(lay.arm_qd_idx, dtype=torch.long, device=self.device),
             "grip_q": torch.as_tensor(lay.grip_q_idx, dtype=torch.long, device=self.device),
-            "grip_qd": torch.as_tensor(lay.grip_qd_idx, dtype=torch.long, device=self.device),
             "obj_body": torch.as_tensor(lay.obj_body_idx, dtype=torch.long, device=self.device),
         }
         self._graph_physics = None

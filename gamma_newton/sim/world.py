@@ -55,7 +55,6 @@ class BuiltWorld:
     scenes: list[Scene]
     episodes: list[list[Episode]]
     """episodes[w][k]: the k-th pre-generated episode of world w."""
-    robot_dof_names: list[str]
 
 
 def _d6_base_joint(robot: RobotCfg) -> dict:
@@ -131,7 +130,7 @@ def build_robot_builder(robot: RobotCfg) -> newton.ModelBuilder:
     return builder
 
 
-def _object_density(name: str, mass: float, vertices: np.ndarray, indices: np.ndarray, half: tuple) -> float:
+def _object_density(mass: float, vertices: np.ndarray, indices: np.ndarray, half: tuple) -> float:
     volume = mesh_volume(vertices, indices)
     box = 8.0 * half[0] * half[1] * half[2]
     if not volume > 0.05 * box:  # open or inverted mesh: fall back to half its box
@@ -164,7 +163,7 @@ def build_world(cfg: Config, num_envs: int, device: str) -> BuiltWorld:
     for name in pool:
         vertices, indices = load_object_mesh(name)
         meshes[name] = newton.Mesh(vertices, indices)
-        density = _object_density(name, index[name].mass, vertices, indices, infos[name].half_extents)
+        density = _object_density(index[name].mass, vertices, indices, infos[name].half_extents)
         mass_props[name] = _mesh_mass_properties(meshes[name], density)
     # Plain dataclass: attribute access on an OmegaConf node costs microseconds, and scene
     # generation reads the config in its inner loops.
@@ -214,16 +213,16 @@ def build_world(cfg: Config, num_envs: int, device: str) -> BuiltWorld:
         builder.end_world()
     builder.add_ground_plane(cfg=static_cfg)
 
-    layout, dof_names = _layout(builder, cfg, num_envs, len(scenes[0].object_names))
+    layout = _layout(builder, cfg, num_envs, len(scenes[0].object_names))
     q = np.asarray(builder.joint_q, dtype=np.float64)
     for w in range(num_envs):
         q[layout.base_q_idx[w]] = episodes[w][0].robot_pose
     builder.joint_q = q.tolist()
     model = builder.finalize(device=device)
-    return BuiltWorld(model=model, layout=layout, scenes=scenes, episodes=episodes, robot_dof_names=dof_names)
+    return BuiltWorld(model=model, layout=layout, scenes=scenes, episodes=episodes)
 
 
-def _layout(builder: newton.ModelBuilder, cfg: Config, n: int, n_slots: int) -> tuple[RobotLayout, list[str]]:
+def _layout(builder: newton.ModelBuilder, cfg: Config, n: int, n_slots: int) -> RobotLayout:
     robot = cfg.robot
     joint_world = np.asarray(builder.joint_world)
     joint_names = [_suffix(label) for label in builder.joint_label]
@@ -305,7 +304,6 @@ def _layout(builder: newton.ModelBuilder, cfg: Config, n: int, n_slots: int) -> 
     camera_bodies = {
         name: np.array([body_in(w, cam.body) for w in range(n)], dtype=np.int32) for name, cam in robot.cameras.items()
     }
-    dof_names = ["base_x", "base_y", "base_yaw", *robot.arm_joints, robot.gripper_joint]
     layout = RobotLayout(
         base_q_idx=base_coords,
         base_qd_idx=base_dofs,
@@ -325,4 +323,4 @@ def _layout(builder: newton.ModelBuilder, cfg: Config, n: int, n_slots: int) -> 
         camera_body_idx=camera_bodies,
     )
     assert n_arm == layout.arm_q_idx.shape[1]
-    return layout, dof_names
+    return layout
