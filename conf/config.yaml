@@ -6,6 +6,7 @@ defaults:
   - scene: cluttered
   - sim: mujoco
   - perception: gamma
+  - fusion: gamma
   - _self_
 
 device: auto          # auto = CUDA when present, else CPU; or cpu / cuda / cuda:N

@@ -225,6 +225,8 @@ class PerceptionCfg:
     """RoI capacity per world; extra points are dropped and counted."""
     normal_max_jump: float = MISSING
     """Neighbouring depths further apart than this form no normal [m]."""
+    contour_normals: bool = MISSING
+    """Occluding-contour pixels take the normal perpendicular to the viewing ray (see roi_kernels)."""
     camera: str = MISSING
     """Camera the RoI is taken from (paper: the gripper camera)."""
 
@@ -261,6 +263,52 @@ class AntipodalGraspCfg:
     """[m]"""
     clearance: float = MISSING
     """[m]"""
+
+
+@dataclass
+class FusionCfg:
+    """Online grasp fusion module (paper Sec. IV-B); see ``gamma_newton/perception/fusion.py``."""
+
+    enabled: bool = MISSING
+    """False: per-frame grasps only (the paper's "GAMMA without fusion")."""
+    grid_size: int = MISSING
+    """Cells per axis of the grid centred on p_goal (paper: 64)."""
+    voxel_size: float = MISSING
+    """Cell edge [m] (paper: 0.03)."""
+    max_cells: int = MISSING
+    """Cells allocated per world (hash table entries)."""
+    grasps_per_cell: int = MISSING
+    """Fused grasps one cell can hold."""
+    angle_threshold_deg: float = MISSING
+    """tau_angle [deg] (paper: pi/4)."""
+    cluster_angle_factor: float = MISSING
+    """Adjacent grasps connect below this times tau_angle (paper: 1.5)."""
+    cluster_min_count: int = MISSING
+    """tau_count: smaller clusters are not valid (the paper gives no value)."""
+    symmetric_gripper: bool = MISSING
+    """A grasp and its half turn about the approach axis are the same (parallel gripper)."""
+    num_samples: int = MISSING
+    """Fused grasps sampled with repetition for the policy state (paper: 128)."""
+    dgg_beta_position: float = MISSING
+    """beta1 of D_gg [1/m] (paper: 0.3)."""
+    dgg_beta_angle: float = MISSING
+    """beta2 of D_gg [1/rad] (paper: 0.2)."""
+
+
+@dataclass
+class BenchFusionConfig:
+    """``tools/bench_fusion.py``: timing of the fusion module on synthetic grasp streams."""
+
+    device: str = MISSING
+    seed: int = MISSING
+    num_envs: int = MISSING
+    grasps_per_env: int = MISSING
+    """New grasps per world per insert."""
+    steps: int = MISSING
+    """Timed inserts."""
+    warmup: int = MISSING
+    out: str | None = None
+    fusion: FusionCfg = MISSING
 
 
 @dataclass
@@ -301,6 +349,7 @@ class Config:
     sim: SimCfg = MISSING
     env: EnvCfg = MISSING
     perception: PerceptionCfg = MISSING
+    fusion: FusionCfg = MISSING
     rollout: RolloutCfg | None = None
     grasp: Any = None
     eval: EvalPredictorCfg | None = None
@@ -315,5 +364,7 @@ def register_configs() -> None:
     cs.store(group="scene", name="scene_schema", node=SceneCfg)
     cs.store(group="sim", name="sim_schema", node=SimCfg)
     cs.store(group="perception", name="perception_schema", node=PerceptionCfg)
+    cs.store(group="fusion", name="fusion_schema", node=FusionCfg)
+    cs.store(name="bench_fusion_schema", node=BenchFusionConfig)
     cs.store(group="grasp", name="oracle_schema", node=OracleGraspCfg)
     cs.store(group="grasp", name="antipodal_schema", node=AntipodalGraspCfg)

@@ -141,7 +141,7 @@ def test_antipodal_matches_numpy_reference(seed):
         np.testing.assert_allclose(quat_to_mat(got["quat_xyzw"][w, k]), ref_frames[w, k], atol=1e-4)
 
 
-def _render_roi(shape: str):
+def _render_roi(shape: str, contour: bool):
     """Render one primitive 0.4 m in front of a camera and extract its RoI."""
     builder = newton.ModelBuilder()
     builder.begin_world()
@@ -164,20 +164,25 @@ def _render_roi(shape: str):
     cams = DepthCameras(model, {"g": cam}, {"g": np.array([body])})
     cams.render(state)
     roi = RoiExtractor(1, 96, 96, pinhole_intrinsics(cam), radius=0.1, max_points=8192, max_range=2.0,
-                       normal_max_jump=0.005, device=DEVICE)
+                       normal_max_jump=0.005, contour_normals=contour, device=DEVICE)
     roi.update(cams.depth_view("g"), cams.transforms_view("g"), wp.array(center[None].astype(np.float32), dtype=wp.vec3, device=DEVICE))
     return roi, cams, center
 
 
+@pytest.mark.parametrize("contour", [False, True])
 @pytest.mark.parametrize("shape", ["sphere", "cylinder", "box"])
-def test_grasps_on_rendered_shapes_close_through_antipodal_contacts(shape):
-    roi, cams, center = _render_roi(shape)
+def test_grasps_on_rendered_shapes_close_through_antipodal_contacts(shape, contour):
+    roi, cams, center = _render_roi(shape, contour)
     batch = GraspBatch.allocate(1, 384, DEVICE)
-    AntipodalPredictor(GEOMETRY, DEVICE, **PARAMS).predict(roi._points, roi._normals, roi._counts, cams.transforms_view("g"), batch)
+    # Contour normals are accurate enough for the ground truth's mu = 0.5 (the shipped default);
+    # depth-difference normals need a wider cone to find any pair.
+    params = dict(PARAMS, friction=0.5 if contour else 0.8)
+    AntipodalPredictor(GEOMETRY, DEVICE, **params).predict(roi._points, roi._normals, roi._counts, cams.transforms_view("g"), batch)
     out = {k: v.cpu().numpy()[0] for k, v in batch.views().items()}
     filled = out["score"] > 0
-    if shape == "box":
-        # From one view no two opposite faces of a box are visible: no strict antipodal pair exists.
+    if shape == "box" and not contour:
+        # From one view no two opposite faces of a box are visible: the normals estimated from depth
+        # differences give no antipodal pair.
         assert filled.sum() == 0
         return
     assert filled.sum() >= 3, f"{shape}: only {filled.sum()} grasps"
@@ -189,6 +194,12 @@ def test_grasps_on_rendered_shapes_close_through_antipodal_contacts(shape):
         if shape == "sphere":
             np.testing.assert_allclose(np.linalg.norm(rel, axis=1), 0.03, atol=0.003)
             surface_normals = rel / np.linalg.norm(rel, axis=1, keepdims=True)
+        elif shape == "box":
+            # The silhouette edges seen by the camera (looking along +x) are the edges of the +-y
+            # faces: contour normals pair them, and the grasp closes on those faces.
+            np.testing.assert_allclose(np.abs(rel[:, 1]), 0.03, atol=0.003)
+            assert np.all(np.abs(rel[:, 0]) <= 0.02 + 0.003) and np.all(np.abs(rel[:, 2]) <= 0.05 + 0.003)
+            surface_normals = np.array([[0.0, np.sign(r[1]), 0.0] for r in rel])
         else:
             np.testing.assert_allclose(np.linalg.norm(rel[:, :2], axis=1), 0.03, atol=0.003)
             assert abs(y[2]) < 0.2  # closes across the axis, not along it
@@ -197,7 +208,7 @@ def test_grasps_on_rendered_shapes_close_through_antipodal_contacts(shape):
         # Antipodal on the true surface: each analytic normal within the friction cone of the
         # closing line (first contact pushed along +y, second along -y), with 5 deg for the
         # normals' estimation from 96 x 96 depth.
-        cone = math.degrees(math.atan(PARAMS["friction"])) + 5.0
+        cone = math.degrees(math.atan(params["friction"])) + 5.0
         assert math.degrees(math.acos(np.clip(-surface_normals[0] @ y, -1, 1))) <= cone
         assert math.degrees(math.acos(np.clip(surface_normals[1] @ y, -1, 1))) <= cone
         assert 0.05 <= out["score"][k] <= 1.0

@@ -17,7 +17,28 @@ from conftest import TEST_DEVICE as DEVICE  # noqa: E402
 from helpers import quat_to_mat  # noqa: E402
 
 
-def roi_reference(depth, tfs, centers, intr, radius, max_range, max_jump, max_points):
+def _contour_reference(d, valid, cam, v, u, fx, fy, max_jump):
+    """Occluding-contour normal (camera frame) of pixel (v, u), or None if it is not on a contour."""
+    h, w = d.shape
+    offset = np.zeros(2)
+    found = False
+    for dv in (-1, 0, 1):
+        for du in (-1, 0, 1):
+            vn, un = v + dv, u + du
+            if (dv, du) == (0, 0) or not (0 <= vn < h and 0 <= un < w):
+                continue
+            if not valid[vn, un] or d[vn, un] > d[v, u] + max_jump:
+                offset += np.array([du, dv]) / math.hypot(du, dv)
+                found = True
+    if not found or offset @ offset < 0.01:
+        return None
+    e = np.array([offset[0] * d[v, u] / fx, -offset[1] * d[v, u] / fy, 0.0])
+    ray = cam[v, u] / np.linalg.norm(cam[v, u])
+    n = e - (e @ ray) * ray
+    return n / np.linalg.norm(n)
+
+
+def roi_reference(depth, tfs, centers, intr, radius, max_range, max_jump, max_points, contour=False):
     """Sequential float64 reference: per world, RoI points and normals in pixel order."""
     fx, fy, cx, cy = intr
     n, h, w = depth.shape
@@ -49,7 +70,10 @@ def roi_reference(depth, tfs, centers, intr, radius, max_range, max_jump, max_po
                 du = diff((cam[v, u - 1] if u > 0 else None, ok(v, u - 1)), (cam[v, u + 1] if u < w - 1 else None, ok(v, u + 1)), 1)
                 dv = diff((cam[v - 1, u] if v > 0 else None, ok(v - 1, u)), (cam[v + 1, u] if v < h - 1 else None, ok(v + 1, u)), 0)
                 normal = np.zeros(3)
-                if du is not None and dv is not None:
+                edge = _contour_reference(d, valid, cam, v, u, fx, fy, max_jump) if contour else None
+                if edge is not None:
+                    normal = rot @ edge
+                elif du is not None and dv is not None:
                     c = np.cross(du, dv)
                     if np.linalg.norm(c) > 1e-12:
                         c /= np.linalg.norm(c)
@@ -90,10 +114,10 @@ def _random_case(seed, n=3, h=12, w=16):
     return depth, tfs, centers.astype(np.float32), intr
 
 
-def _run(depth, tfs, centers, intr, radius=0.12, max_points=500, max_range=5.0, max_jump=0.03):
+def _run(depth, tfs, centers, intr, radius=0.12, max_points=500, max_range=5.0, max_jump=0.03, contour=False):
     n, h, w = depth.shape
     roi = RoiExtractor(n, h, w, intr, radius=radius, max_points=max_points, max_range=max_range,
-                       normal_max_jump=max_jump, device=DEVICE)
+                       normal_max_jump=max_jump, contour_normals=contour, device=DEVICE)
     roi.update(wp.array(depth, dtype=wp.float32, device=DEVICE), wp.array(tfs, dtype=wp.transform, device=DEVICE),
                wp.array(centers, dtype=wp.vec3, device=DEVICE))
     return roi
@@ -101,10 +125,11 @@ def _run(depth, tfs, centers, intr, radius=0.12, max_points=500, max_range=5.0, 
 
 @pytest.mark.parametrize("seed", range(4))
 @pytest.mark.parametrize("max_points", [500, 20])
-def test_roi_matches_numpy_reference(seed, max_points):
+@pytest.mark.parametrize("contour", [False, True])
+def test_roi_matches_numpy_reference(seed, max_points, contour):
     depth, tfs, centers, intr = _random_case(seed)
-    roi = _run(depth, tfs, centers, intr, max_points=max_points)
-    ref = roi_reference(depth, tfs, centers, intr, 0.12, 5.0, 0.03, max_points)
+    roi = _run(depth, tfs, centers, intr, max_points=max_points, contour=contour)
+    ref = roi_reference(depth, tfs, centers, intr, 0.12, 5.0, 0.03, max_points, contour=contour)
     for k, (points, normals, dropped) in enumerate(ref):
         count = int(roi.counts[k])
         assert count == len(points), f"world {k}: {count} points, reference {len(points)}"
@@ -136,7 +161,8 @@ def test_invalid_pixels_never_produce_points_and_empty_roi_is_fine():
 
 
 def test_rendered_sphere_points_lie_on_it_with_outward_normals():
-    """End to end with Newton's ray caster: the RoI of a rendered sphere is on the sphere."""
+    """End to end with Newton's ray caster: the RoI of a rendered sphere is on the sphere, its
+    normals point outward, and every silhouette pixel gets a contour normal."""
     radius, distance = 0.05, 0.4
     builder = newton.ModelBuilder()
     builder.begin_world()
@@ -153,16 +179,39 @@ def test_rendered_sphere_points_lie_on_it_with_outward_normals():
                     hfov_deg=40.0, vfov_deg=30.0, min_range=0.05, max_range=2.0, model="test")
     cams = DepthCameras(model, {"g": cam}, {"g": np.array([body])})
     cams.render(state)
-    roi = RoiExtractor(1, 48, 64, pinhole_intrinsics(cam), radius=0.1, max_points=4096, max_range=2.0,
-                       normal_max_jump=0.01, device=DEVICE)
-    roi.update(cams.depth_view("g"), cams.transforms_view("g"), wp.array(center[None].astype(np.float32), dtype=wp.vec3, device=DEVICE))
-    count = int(roi.counts[0])
-    assert count > 100
-    points = roi.points[0, :count].cpu().numpy()
-    np.testing.assert_allclose(np.linalg.norm(points - center, axis=1), radius, atol=2e-4)
-    normals = roi.normals[0, :count].cpu().numpy()
-    has = np.linalg.norm(normals, axis=1) > 0
-    assert has.mean() > 0.8
-    outward = (points[has] - center) / radius
-    angle = np.degrees(np.arccos(np.clip(np.sum(outward * normals[has], axis=1), -1, 1)))
-    assert np.median(angle) < 3.0 and np.percentile(angle, 90) < 10.0
+    errors = {}
+    for contour in (False, True):
+        roi = RoiExtractor(1, 48, 64, pinhole_intrinsics(cam), radius=0.1, max_points=4096, max_range=2.0,
+                           normal_max_jump=0.01, contour_normals=contour, device=DEVICE)
+        roi.update(cams.depth_view("g"), cams.transforms_view("g"),
+                   wp.array(center[None].astype(np.float32), dtype=wp.vec3, device=DEVICE))
+        count = int(roi.counts[0])
+        assert count > 100
+        points = roi.points[0, :count].cpu().numpy()
+        np.testing.assert_allclose(np.linalg.norm(points - center, axis=1), radius, atol=2e-4)
+        normals = roi.normals[0, :count].cpu().numpy()
+        has = np.linalg.norm(normals, axis=1) > 0
+        outward = (points - center) / radius
+        angle = np.degrees(np.arccos(np.clip(np.sum(outward * normals, axis=1), -1, 1)))
+        errors[contour] = np.where(has, angle, np.inf)
+        ray = points - cams.camera_transforms("g")[0, :3].cpu().numpy()
+        ray /= np.linalg.norm(ray, axis=1, keepdims=True)
+        perpendicular = has & (np.abs(np.sum(ray * normals, axis=1)) < 1e-4)
+        if contour:
+            assert has.all()  # every silhouette pixel gets a normal
+            silhouette = perpendicular
+            assert silhouette.sum() > 20
+        else:
+            assert has.mean() > 0.8
+            assert perpendicular.sum() < 3
+    inner = ~silhouette
+    # Inside the silhouette both are the same depth-difference normals.
+    np.testing.assert_array_equal(errors[False][inner], errors[True][inner])
+    interior = errors[False][inner]
+    assert np.median(interior) < 3.0 and np.percentile(interior[np.isfinite(interior)], 90) < 10.0
+    # At the silhouette, depth differences leave some pixels without a normal; contour normals
+    # cover all of them. They are perpendicular to the ray by construction, so their error is the
+    # slope of the sphere at the pixel centre, which lies up to a pixel (4.5 mm here) inside the
+    # contour: about 10-30 deg on this 5 cm sphere.
+    assert np.isinf(errors[False][silhouette]).mean() > 0.05
+    assert np.median(errors[True][silhouette]) < 30.0 and np.percentile(errors[True][silhouette], 90) < 40.0

@@ -107,8 +107,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--objects", default="", help="comma-separated object names (default: all shipped)")
     p.add_argument("--robot", default="b1z1", help="Hydra robot config (gripper geometry, file suffix)")
     p.add_argument("--mu", type=float, default=0.5, help="friction coefficient")
-    p.add_argument("--approach-angles", type=int, default=12)
-    p.add_argument("--max-grasps", type=int, default=2000)
+    p.add_argument("--approach-angles", type=int, default=36,
+                   help="approach directions around each closing axis (36 = 10 deg apart, finer than the 10 deg metric)")
+    p.add_argument("--dedup-angle", type=float, default=5.0, help="angle bin of the de-duplication [deg]")
+    p.add_argument("--max-grasps", type=int, default=6000)
     p.add_argument("--num-samples", type=int, default=3000, help="surface samples per object")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-support-plane", action="store_true", help="allow gripper parts below z = 0")
@@ -129,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
 
         names = [n for n in args.objects.split(",") if n] or sorted(load_object_index())
         base = AnnotationConfig(mu=args.mu, approach_angles=args.approach_angles, max_grasps=args.max_grasps,
-                                num_samples=args.num_samples, seed=args.seed,
+                                dedup_angle_deg=args.dedup_angle, num_samples=args.num_samples, seed=args.seed,
                                 support_plane=not args.no_support_plane,
                                 contact_offsets=_floats(args.contact_offsets))
         print(f"robot {robot}, gripper {geometry.as_dict()}")

@@ -3,7 +3,7 @@ defaults:
   - antipodal_schema
 name: antipodal
 capacity: 256           # 64 anchors x 4 approach directions
-friction: 0.8           # wider than the 0.5 of the ground truth: normals from one depth view are noisy at the silhouettes
+friction: 0.5           # the ground truth's mu; contour normals (perception.contour_normals) make it usable from one view
 num_angles: 4
 approach_spread_deg: 45.0
 min_width: 0.005

@@ -4,4 +4,5 @@ defaults:
 roi_radius: 0.10
 roi_max_points: 1024
 normal_max_jump: 0.02
+contour_normals: true   # silhouette pixels: normal perpendicular to the view ray (antipodal contacts in one view sit there)
 camera: gripper

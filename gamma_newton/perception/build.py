@@ -19,7 +19,8 @@ def make_roi(env, perception) -> RoiExtractor:
     cam = env.cfg.robot.cameras[perception.camera]
     return RoiExtractor(env.num_envs, cam.height, cam.width, pinhole_intrinsics(cam), radius=perception.roi_radius,
                         max_points=perception.roi_max_points, max_range=cam.max_range,
-                        normal_max_jump=perception.normal_max_jump, device=env.device)
+                        normal_max_jump=perception.normal_max_jump,
+                        contour_normals=perception.contour_normals, device=env.device)
 
 
 def _oracle(env, grasp):

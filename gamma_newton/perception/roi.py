@@ -26,6 +26,8 @@ class RoiExtractor:
         max_points: Capacity per world; extra points are dropped (lowest pixel index kept) and counted.
         max_range: Depth beyond this is invalid [m].
         normal_max_jump: Neighbouring depths further apart than this do not form a normal [m].
+        contour_normals: Pixels on an occluding contour take the contour normal (perpendicular to
+            the viewing ray, pointing away from the object) instead of the depth-difference normal.
         device: Warp device.
     """
 
@@ -40,6 +42,7 @@ class RoiExtractor:
         max_points: int,
         max_range: float,
         normal_max_jump: float,
+        contour_normals: bool = False,
         device: str,
     ):
         if radius <= 0 or max_points < 1:
@@ -47,6 +50,7 @@ class RoiExtractor:
         self.num_worlds, self.height, self.width = num_worlds, height, width
         self.fx, self.fy, self.cx, self.cy = (float(v) for v in intrinsics)
         self.radius, self.max_range, self.normal_max_jump = float(radius), float(max_range), float(normal_max_jump)
+        self.contour_normals = bool(contour_normals)
         self.device = device
         pixels = height * width
         self._pixel_points = wp.zeros((num_worlds, pixels), dtype=wp.vec3, device=device)
@@ -71,7 +75,7 @@ class RoiExtractor:
         wp.launch(
             roi_pixels, dim=(self.num_worlds, self.height, self.width),
             inputs=[depth, camera_transforms, centers, self.fx, self.fy, self.cx, self.cy, self.max_range,
-                    self.radius, self.normal_max_jump],
+                    self.radius, self.normal_max_jump, int(self.contour_normals)],
             outputs=[self._pixel_points, self._pixel_normals, self._pixel_in_roi], device=self.device,
         )
         wp.launch(

@@ -75,6 +75,53 @@ def _axis_difference(
     return wp.vec4(diff[0], diff[1], diff[2], ok)
 
 
+@wp.func
+def _contour_normal(
+    depth: wp.array3d[wp.float32],
+    w: int,
+    v: int,
+    u: int,
+    d: float,
+    pc: wp.vec3,
+    fx: float,
+    fy: float,
+    max_range: float,
+    max_jump: float,
+) -> wp.vec3:
+    """Normal of an occluding contour in the camera frame, or zero if the pixel is not on one.
+
+    A pixel is on the contour when one of its 8 neighbours is background: invalid depth or deeper
+    than ``d + max_jump``. There the surface normal is perpendicular to the viewing ray and points,
+    in the image, toward the background (for a smooth surface, exactly at the contour). Its image
+    direction is the sum of the unit offsets to the background neighbours, lifted to 3D at depth d
+    and made perpendicular to the ray.
+    """
+    sum_u = float(0.0)
+    sum_v = float(0.0)
+    found = bool(False)
+    for dv in range(-1, 2):
+        for du in range(-1, 2):
+            vn = v + dv
+            un = u + du
+            if (dv == 0 and du == 0) or vn < 0 or un < 0 or vn >= depth.shape[1] or un >= depth.shape[2]:
+                continue
+            dn = depth[w, vn, un]
+            if not _valid_depth(dn, max_range) or dn > d + max_jump:
+                inv = 1.0 / wp.sqrt(float(du * du + dv * dv))
+                sum_u += float(du) * inv
+                sum_v += float(dv) * inv
+                found = True
+    if not found or sum_u * sum_u + sum_v * sum_v < 0.01:
+        return wp.vec3(0.0)
+    e = wp.vec3(sum_u * d / fx, -sum_v * d / fy, 0.0)
+    ray = wp.normalize(pc)
+    n = e - wp.dot(e, ray) * ray
+    length = wp.length(n)
+    if length < 1.0e-12:
+        return wp.vec3(0.0)
+    return n / length
+
+
 @wp.kernel(enable_backward=False)
 def roi_pixels(
     depth: wp.array3d[wp.float32],
@@ -87,6 +134,7 @@ def roi_pixels(
     max_range: float,
     radius: float,
     max_jump: float,
+    contour_normals: int,
     pixel_points: wp.array2d[wp.vec3],
     pixel_normals: wp.array2d[wp.vec3],
     pixel_in_roi: wp.array2d[wp.int32],
@@ -101,6 +149,10 @@ def roi_pixels(
     The normal is the cross product of the central (else one-sided) differences of neighbouring
     points along the row and the column, oriented toward the camera; a neighbour is usable only if
     its depth is valid and within ``max_jump`` [m] of this pixel's (no normal across a depth edge).
+    With ``contour_normals`` != 0, a pixel on an occluding contour (a neighbour is background, see
+    :func:`_contour_normal`) takes the contour normal instead: perpendicular to the viewing ray,
+    pointing away from the object in the image. Differences there only see the visible side and
+    tilt the normal toward the camera, while antipodal contacts seen in one view sit exactly there.
     """
     w, v, u = wp.tid()
     i = v * depth.shape[2] + u
@@ -121,6 +173,11 @@ def roi_pixels(
     du = _axis_difference(depth, w, v, u, 0, 1, d, pc, fx, fy, cx, cy, max_range, max_jump)
     dv = _axis_difference(depth, w, v, u, 1, 0, d, pc, fx, fy, cx, cy, max_range, max_jump)
 
+    if contour_normals != 0:
+        nc = _contour_normal(depth, w, v, u, d, pc, fx, fy, max_range, max_jump)
+        if wp.length(nc) > 0.5:
+            pixel_normals[w, i] = wp.quat_rotate(wp.transform_get_rotation(tf), nc)
+            return
     if du[3] > 0.0 and dv[3] > 0.0:
         n = wp.cross(wp.vec3(du[0], du[1], du[2]), wp.vec3(dv[0], dv[1], dv[2]))
         length = wp.length(n)

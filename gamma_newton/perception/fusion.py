@@ -1,0 +1,246 @@
+"""Online grasp fusion module (OGFM, GAMMA Sec. IV-B), batched over worlds on the device.
+
+Per world a sparse voxel table centred on p_goal (G^3 cells of ``voxel`` m, allocated on demand
+through a hash table of C entries with K grasps each). New grasps merge with the closest fused
+grasp of their cell when the rotation angle is below tau_angle, else join the cell; the cluster
+verification then marks as valid the grasps whose cluster (same or adjacent cells, angle below
+``cluster_angle_factor`` tau_angle) holds at least tau_count grasps.
+
+Invalid grasps are **kept**, only masked: a grasp seen once from a partial view may be the first
+of a real cluster, and a later view that adds its neighbours makes it valid. Outliers that never
+gather neighbours stay invalid and only cost capacity; overflow is counted, never corrupts memory.
+
+Kernels: :mod:`gamma_newton.perception.fusion_kernels`. Everything is allocated at construction;
+:meth:`GraspFusion.insert`, :meth:`sample`, :meth:`gripper_distance` and :meth:`reset` only launch
+kernels (capturable in a CUDA graph).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+import warp as wp
+
+from gamma_newton.perception import fusion_kernels as fk
+from gamma_newton.perception.grasps import GraspBatch
+
+__all__ = ["GraspFusion"]
+
+
+class GraspFusion:
+    """Fused grasp sets of N worlds.
+
+    Args:
+        num_worlds: N.
+        device: Warp device.
+        enabled: Fuse across prediction steps (GAMMA); False keeps only the latest batch, all of it
+            valid, for the paper's "GAMMA without fusion" ablation.
+        grid_size: G, cells per axis (paper: 64).
+        voxel_size: Cell edge [m] (paper: 0.03).
+        max_cells: C, allocated cells per world (hash table entries).
+        grasps_per_cell: K, fused grasps a cell can hold.
+        angle_threshold_deg: tau_angle [deg] (paper: 45).
+        cluster_angle_factor: Grasps of adjacent cells connect below this times tau_angle (paper: 1.5).
+        cluster_min_count: tau_count, the smallest cluster whose grasps are valid.
+        symmetric_gripper: A grasp and its half turn about the approach axis are the same grasp (a
+            parallel gripper), for every angle comparison and merge.
+        num_samples: Grasps drawn per world by :meth:`sample` (paper: 128).
+        dgg_beta_position, dgg_beta_angle: beta1 [1/m] and beta2 [1/rad] of D_gg (paper: 0.3, 0.2).
+        seed: Seed of the sampling RNG (advanced on the device after every draw).
+    """
+
+    def __init__(
+        self,
+        num_worlds: int,
+        device: str,
+        *,
+        enabled: bool = True,
+        grid_size: int = 64,
+        voxel_size: float = 0.03,
+        max_cells: int = 256,
+        grasps_per_cell: int = 8,
+        angle_threshold_deg: float = 45.0,
+        cluster_angle_factor: float = 1.5,
+        cluster_min_count: int = 3,
+        symmetric_gripper: bool = True,
+        num_samples: int = 128,
+        dgg_beta_position: float = 0.3,
+        dgg_beta_angle: float = 0.2,
+        seed: int = 0,
+    ):
+        problems = [f"{name}={value} (must be >= 1)" for name, value in
+                    (("grid_size", grid_size), ("max_cells", max_cells), ("grasps_per_cell", grasps_per_cell),
+                     ("cluster_min_count", cluster_min_count), ("num_samples", num_samples)) if value < 1]
+        if voxel_size <= 0 or not 0 < angle_threshold_deg <= 180 or cluster_angle_factor <= 0:
+            problems.append(f"voxel_size={voxel_size}, angle_threshold_deg={angle_threshold_deg}, "
+                            f"cluster_angle_factor={cluster_angle_factor} (need > 0, angle in (0, 180])")
+        if grid_size ** 3 >= 2 ** 31:
+            problems.append(f"grid_size={grid_size} (keys must fit in int32: grid_size < 1290)")
+        if problems:
+            raise ValueError("invalid fusion config: " + "; ".join(problems))
+        self.num_worlds, self.device = int(num_worlds), device
+        self.enabled = bool(enabled)
+        self.grid_size, self.voxel_size = int(grid_size), float(voxel_size)
+        self.max_cells, self.grasps_per_cell = int(max_cells), int(grasps_per_cell)
+        self.capacity = self.max_cells * self.grasps_per_cell
+        self.angle_threshold = math.radians(angle_threshold_deg)
+        self.cluster_angle = cluster_angle_factor * self.angle_threshold
+        self.cluster_min_count = int(cluster_min_count)
+        self.symmetric = int(bool(symmetric_gripper))
+        self.num_samples = int(num_samples)
+        self.beta_position, self.beta_angle = float(dgg_beta_position), float(dgg_beta_angle)
+
+        n, c, s = self.num_worlds, self.max_cells, self.capacity
+        z = lambda shape, dtype: wp.zeros(shape, dtype=dtype, device=device)  # noqa: E731
+        self._center = z(n, wp.vec3)
+        self._cell_keys = wp.full((n, c), -1, dtype=wp.int32, device=device)
+        self._cell_count = z((n, c), wp.int32)
+        self._cell_valid = z((n, c), wp.int32)
+        self._cell_score = z((n, c), wp.float32)
+        self._cell_prefix = z((n, c), wp.int32)
+        self._position = z((n, s), wp.vec3)
+        self._quat = wp.full((n, s), wp.quat_identity(), dtype=wp.quat, device=device)
+        self._score = z((n, s), wp.float32)
+        self._valid = z((n, s), wp.int32)
+        self._parent = z((n, s), wp.int32)
+        self._cluster_size = z((n, s), wp.int32)
+        self._num_stored = z(n, wp.int32)
+        self._num_valid = z(n, wp.int32)
+        self._score_sum = z(n, wp.float32)
+        self._dropped_nonfinite = z(n, wp.int32)
+        self._dropped_outside = z(n, wp.int32)
+        self._dropped_overflow = z(n, wp.int32)
+        self._sample_position = z((n, self.num_samples), wp.vec3)
+        self._sample_quat = z((n, self.num_samples), wp.quat)
+        self._sample_score = z((n, self.num_samples), wp.float32)
+        self._distance = z(n, wp.float32)
+        self._seed = wp.array(np.array([seed], dtype=np.int32), dtype=wp.int32, device=device)
+        self._no_mask = z(0, wp.int32)
+
+        t = wp.to_torch
+        self.position: torch.Tensor = t(self._position)
+        """(N, S, 3) fused grasp positions [m] (S = max_cells * grasps_per_cell slots)."""
+        self.quat: torch.Tensor = t(self._quat)
+        """(N, S, 4) fused grasp quaternions xyzw."""
+        self.score: torch.Tensor = t(self._score)
+        """(N, S) fused scores (sums of merged scores); 0 in empty slots."""
+        self.valid: torch.Tensor = t(self._valid)
+        """(N, S) int32 mask: 1 for fused grasps that passed the cluster verification."""
+        self.num_valid: torch.Tensor = t(self._num_valid)
+        """(N,) int32 valid fused grasps."""
+        self.num_stored: torch.Tensor = t(self._num_stored)
+        """(N,) int32 fused grasps stored (valid or not)."""
+        self.score_sum: torch.Tensor = t(self._score_sum)
+        """(N,) sum of the valid fused scores (r_go is its change)."""
+        self.center: torch.Tensor = t(self._center)
+        """(N, 3) grid centres [m] (p_goal at the last reset)."""
+        self.dropped_nonfinite: torch.Tensor = t(self._dropped_nonfinite)
+        """(N,) int32 grasps skipped for non-finite values (cumulative)."""
+        self.dropped_outside: torch.Tensor = t(self._dropped_outside)
+        """(N,) int32 grasps outside the grid (cumulative)."""
+        self.dropped_overflow: torch.Tensor = t(self._dropped_overflow)
+        """(N,) int32 grasps lost to a full table or cell (cumulative)."""
+        self.sample_position: torch.Tensor = t(self._sample_position)
+        """(N, num_samples, 3) the latest :meth:`sample`; zeros where a world has no valid grasp."""
+        self.sample_quat: torch.Tensor = t(self._sample_quat)
+        """(N, num_samples, 4) xyzw; identity where a world has no valid grasp."""
+        self.sample_score: torch.Tensor = t(self._sample_score)
+        """(N, num_samples); 0 where a world has no valid grasp."""
+        self.distance: torch.Tensor = t(self._distance)
+        """(N,) the latest :meth:`gripper_distance` D_gg; +inf where a world has no valid grasp."""
+
+    @classmethod
+    def from_config(cls, num_worlds: int, device: str, cfg, seed: int = 0) -> GraspFusion:
+        """From a ``fusion`` config group (see ``conf/fusion/gamma.yaml``)."""
+        keys = ("enabled", "grid_size", "voxel_size", "max_cells", "grasps_per_cell", "angle_threshold_deg",
+                "cluster_angle_factor", "cluster_min_count", "symmetric_gripper", "num_samples",
+                "dgg_beta_position", "dgg_beta_angle")
+        return cls(num_worlds, device, seed=seed, **{k: cfg[k] for k in keys})
+
+    @property
+    def bytes_per_world(self) -> int:
+        """Device memory of one world's state [bytes]."""
+        total = sum(a.capacity for a in vars(self).values() if isinstance(a, wp.array) and a is not self._seed)
+        return total // self.num_worlds
+
+    def reset(self, centers: wp.array, world_mask: wp.array | None = None) -> None:
+        """Empty the worlds whose ``world_mask`` (N,) int32 is non-zero (all with None) and centre
+        their grids on ``centers`` (N,) vec3 [m] (rows of other worlds are ignored)."""
+        mask = self._no_mask if world_mask is None else world_mask
+        every = int(world_mask is None)
+        wp.launch(fk.clear_cells, dim=(self.num_worlds, self.max_cells),
+                  inputs=[mask, every, self._cell_keys, self._cell_count, self._score, self._valid, self._cell_valid,
+                          self._cell_score], device=self.device)
+        wp.launch(fk.reset_worlds, dim=self.num_worlds,
+                  inputs=[mask, centers, every, self._center, self._num_stored, self._num_valid, self._score_sum],
+                  device=self.device)
+
+    def insert(self, grasps: GraspBatch, verify: bool = True) -> None:
+        """Fuse a batch (N, M) of new grasps (score 0 = empty slot), then (with ``verify``) run the
+        cluster verification. Without fusion the batch replaces the previous one."""
+        if grasps.num_worlds != self.num_worlds:
+            raise ValueError(f"grasp batch has {grasps.num_worlds} worlds, fusion {self.num_worlds}")
+        n, c = self.num_worlds, self.max_cells
+        if not self.enabled:
+            wp.launch(fk.clear_cells, dim=(n, c),
+                      inputs=[self._no_mask, 1, self._cell_keys, self._cell_count, self._score, self._valid,
+                              self._cell_valid, self._cell_score], device=self.device)
+            self._num_stored.zero_()
+        wp.launch(fk.insert_grasps, dim=n,
+                  inputs=[grasps.position, grasps.quat, grasps.score, self._center, self.voxel_size, self.grid_size,
+                          self.angle_threshold, self.symmetric, int(self.enabled)],
+                  outputs=[self._cell_keys, self._cell_count, self._position, self._quat, self._score, self._valid,
+                           self._num_stored, self._dropped_nonfinite, self._dropped_outside, self._dropped_overflow],
+                  device=self.device)
+        if not verify:
+            return
+        if self.enabled:
+            self.verify_clusters()
+        else:
+            self._totals()
+
+    def verify_clusters(self) -> None:
+        """Recompute every grasp's ``valid`` flag from its cluster, and the per-world totals."""
+        n, c = self.num_worlds, self.max_cells
+        wp.launch(fk.cluster_init, dim=(n, self.capacity), inputs=[self._parent, self._cluster_size], device=self.device)
+        wp.launch(fk.cluster_union, dim=(n, c),
+                  inputs=[self._cell_keys, self._cell_count, self._quat, self.grid_size, self.cluster_angle,
+                          self.symmetric], outputs=[self._parent], device=self.device)
+        wp.launch(fk.cluster_count, dim=(n, c), inputs=[self._cell_keys, self._cell_count, self._parent],
+                  outputs=[self._cluster_size], device=self.device)
+        wp.launch(fk.cluster_mark, dim=(n, c),
+                  inputs=[self._cell_keys, self._cell_count, self._parent, self._cluster_size, self._score,
+                          self.cluster_min_count],
+                  outputs=[self._valid, self._cell_valid, self._cell_score], device=self.device)
+        self._totals()
+
+    def _totals(self) -> None:
+        wp.launch(fk.cell_totals, dim=self.num_worlds,
+                  inputs=[self._cell_valid, self._cell_score, self._score, self._valid, self._num_stored,
+                          int(self.enabled)],
+                  outputs=[self._cell_prefix, self._num_valid, self._score_sum], device=self.device)
+
+    def sample(self) -> dict[str, torch.Tensor]:
+        """Draw ``num_samples`` valid fused grasps per world uniformly with repetition.
+
+        Returns views position (N, num_samples, 3), quat_xyzw (N, num_samples, 4), score
+        (N, num_samples), overwritten by the next call; worlds without a valid grasp get score 0
+        (the policy's S_reach fallback takes over there)."""
+        wp.launch(fk.sample_grasps, dim=(self.num_worlds, self.num_samples),
+                  inputs=[self._position, self._quat, self._score, self._valid, self._cell_valid, self._cell_prefix,
+                          self._num_valid, int(self.enabled), self._seed],
+                  outputs=[self._sample_position, self._sample_quat, self._sample_score], device=self.device)
+        wp.launch(fk.advance_seed, dim=1, inputs=[self._seed], device=self.device)
+        return {"position": self.sample_position, "quat_xyzw": self.sample_quat, "score": self.sample_score}
+
+    def gripper_distance(self, gripper_transforms: wp.array) -> torch.Tensor:
+        """D_gg (N,) for gripper poses (N,) transform (grasp frame, world): the smallest
+        exp(-s) (beta1 |p_grip - p| + beta2 angle(q_grip, q)) over valid fused grasps; +inf where none."""
+        wp.launch(fk.init_distance, dim=self.num_worlds, inputs=[self._distance], device=self.device)
+        wp.launch(fk.gripper_distance, dim=(self.num_worlds, self.max_cells),
+                  inputs=[gripper_transforms, self._position, self._quat, self._score, self._valid, self.beta_position,
+                          self.beta_angle, self.symmetric, self.grasps_per_cell],
+                  outputs=[self._distance], device=self.device)
+        return self.distance

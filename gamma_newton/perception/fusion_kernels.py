@@ -1,0 +1,555 @@
+"""Warp kernels of the online grasp fusion module (OGFM, GAMMA Sec. IV-B); no torch here.
+
+Layout per world w (C cell entries of a hash table, K grasp slots per entry, S = C K slots):
+
+- ``cell_keys[w, e]``: linear voxel key ``(i G + j) G + k`` of entry e, or -1 when free. The key of a
+  position p is ``floor((p - center[w]) / voxel + G / 2)`` per axis (G = grid size); outside
+  [0, G) it has none. Entry of a key: linear probing from ``hash(key) % C``.
+- ``cell_count[w, e]``: grasps in entry e; they occupy slots ``e K .. e K + cell_count - 1``.
+- per slot ``position`` (vec3, m), ``quat`` (xyzw, unit), ``score`` (sum of merged scores), ``valid``
+  (1 once the cluster verification passed it).
+
+With fusion off ("GAMMA without fusion"), the slots are one flat list in insertion order: slot s
+holds the s-th grasp of the latest batch, and every stored grasp is valid.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+__all__ = [
+    "advance_seed",
+    "cell_totals",
+    "clear_cells",
+    "cluster_init",
+    "cluster_count",
+    "cluster_mark",
+    "cluster_union",
+    "gripper_distance",
+    "init_distance",
+    "insert_grasps",
+    "reset_worlds",
+    "sample_grasps",
+]
+
+HASH_MULTIPLIER = wp.constant(wp.uint32(2654435761))
+"""Knuth's multiplicative hash (golden ratio times 2^32)."""
+
+FLIP_X = wp.constant(wp.quat(1.0, 0.0, 0.0, 0.0))
+"""Half turn about the grasp's approach axis: a parallel gripper's grasp and its flip are the same."""
+
+
+@wp.func
+def rotation_angle(a: wp.quat, b: wp.quat, symmetric: int) -> float:
+    """Angle of the relative rotation of unit quaternions a and b [rad]; q and -q are equal and, with
+    ``symmetric``, so are b and b turned half about its x axis."""
+    d = wp.abs(wp.dot(a, b))
+    if symmetric != 0:
+        d = wp.max(d, wp.abs(wp.dot(a, b * FLIP_X)))
+    return 2.0 * wp.acos(wp.min(d, 1.0))
+
+
+@wp.func
+def merge_quat(fused: wp.quat, new: wp.quat, w: float, symmetric: int) -> wp.quat:
+    """slerp(fused, new, w) along the shorter arc to the representative of ``new`` closest to ``fused``."""
+    rep = new
+    if symmetric != 0:
+        flipped = new * FLIP_X
+        if wp.abs(wp.dot(fused, flipped)) > wp.abs(wp.dot(fused, new)):
+            rep = flipped
+    c = wp.dot(fused, rep)
+    if c < 0.0:
+        rep = -rep
+        c = -c
+    c = wp.min(c, 1.0)
+    theta = wp.acos(c)
+    s = wp.sin(theta)
+    out = wp.quat()
+    if s < 1.0e-6:
+        out = (1.0 - w) * fused + w * rep
+    else:
+        out = (wp.sin((1.0 - w) * theta) / s) * fused + (wp.sin(w * theta) / s) * rep
+    return wp.normalize(out)
+
+
+@wp.func
+def voxel_key(p: wp.vec3, center: wp.vec3, voxel: float, grid: int) -> int:
+    """Linear key of the voxel holding p, or -1 outside the grid."""
+    half = float(grid) * 0.5
+    i = int(wp.floor((p[0] - center[0]) / voxel + half))
+    j = int(wp.floor((p[1] - center[1]) / voxel + half))
+    k = int(wp.floor((p[2] - center[2]) / voxel + half))
+    if i < 0 or j < 0 or k < 0 or i >= grid or j >= grid or k >= grid:
+        return -1
+    return (i * grid + j) * grid + k
+
+
+@wp.func
+def hash_start(key: int, num_cells: int) -> int:
+    return int(wp.uint32(key) * HASH_MULTIPLIER % wp.uint32(num_cells))
+
+
+@wp.func
+def find_cell(cell_keys: wp.array2d[wp.int32], w: int, key: int) -> int:
+    """Entry of ``key`` in world w's table, or -1 if it has none."""
+    num_cells = cell_keys.shape[1]
+    e = hash_start(key, num_cells)
+    for _t in range(num_cells):
+        k = cell_keys[w, e]
+        if k == key:
+            return e
+        if k < 0:
+            return -1
+        e = (e + 1) % num_cells
+    return -1
+
+
+@wp.func
+def find_or_add_cell(cell_keys: wp.array2d[wp.int32], cell_count: wp.array2d[wp.int32], w: int, key: int) -> int:
+    """Entry of ``key``, allocated (empty) if new; -1 when the table is full."""
+    num_cells = cell_keys.shape[1]
+    e = hash_start(key, num_cells)
+    for _t in range(num_cells):
+        k = cell_keys[w, e]
+        if k == key:
+            return e
+        if k < 0:
+            cell_keys[w, e] = key
+            cell_count[w, e] = 0
+            return e
+        e = (e + 1) % num_cells
+    return -1
+
+
+@wp.func
+def finite_grasp(p: wp.vec3, q: wp.quat, s: float) -> bool:
+    return (wp.isfinite(p[0]) and wp.isfinite(p[1]) and wp.isfinite(p[2]) and wp.isfinite(q[0])
+            and wp.isfinite(q[1]) and wp.isfinite(q[2]) and wp.isfinite(q[3]) and wp.isfinite(s))
+
+
+@wp.kernel(enable_backward=False)
+def insert_grasps(
+    new_position: wp.array2d[wp.vec3],
+    new_quat: wp.array2d[wp.quat],
+    new_score: wp.array2d[wp.float32],
+    center: wp.array[wp.vec3],
+    voxel: float,
+    grid: int,
+    angle_threshold: float,
+    symmetric: int,
+    fuse: int,
+    cell_keys: wp.array2d[wp.int32],
+    cell_count: wp.array2d[wp.int32],
+    position: wp.array2d[wp.vec3],
+    quat: wp.array2d[wp.quat],
+    score: wp.array2d[wp.float32],
+    valid: wp.array2d[wp.int32],
+    num_stored: wp.array[wp.int32],
+    dropped_nonfinite: wp.array[wp.int32],
+    dropped_outside: wp.array[wp.int32],
+    dropped_overflow: wp.array[wp.int32],
+):
+    """Insert world w's batch (N, M) of new grasps in order. Launch dim: worlds (N).
+
+    A grasp is skipped when its score is finite and <= 0 (an empty slot), counted in ``dropped_nonfinite`` when
+    any value is not finite or its quaternion has no length, in ``dropped_outside`` when it lies
+    outside the grid, in ``dropped_overflow`` when its table or cell is full. With ``fuse``: the
+    fused grasp of its cell with the smallest rotation angle below ``angle_threshold`` [rad] absorbs
+    it, w = s_new / (s_fused + s_new), p = (1 - w) p_fused + w p_new, q = slerp(q_fused, q_new, w),
+    s = s_fused + s_new; then, while another grasp of the cell lies within the threshold of the
+    result, the closest one absorbs the result the same way (the result's slot is freed; the cell's
+    last slot moves into it). Without a match the grasp is appended to its cell. Without ``fuse``
+    the grasp is appended to the flat list.
+    """
+    w = wp.tid()
+    grasps_per_cell = position.shape[1] // cell_keys.shape[1]
+    for m in range(new_score.shape[1]):
+        p = new_position[w, m]
+        q = new_quat[w, m]
+        s = new_score[w, m]
+        if wp.isfinite(s) and s <= 0.0:
+            continue
+        if not finite_grasp(p, q, s):
+            dropped_nonfinite[w] = dropped_nonfinite[w] + 1
+            continue
+        length = wp.length(q)
+        if length < 1.0e-6:
+            dropped_nonfinite[w] = dropped_nonfinite[w] + 1
+            continue
+        q = q / length
+        key = voxel_key(p, center[w], voxel, grid)
+        if key < 0:
+            dropped_outside[w] = dropped_outside[w] + 1
+            continue
+        if fuse == 0:
+            slot = num_stored[w]
+            if slot >= position.shape[1]:
+                dropped_overflow[w] = dropped_overflow[w] + 1
+                continue
+            position[w, slot] = p
+            quat[w, slot] = q
+            score[w, slot] = s
+            valid[w, slot] = 1
+            num_stored[w] = slot + 1
+            continue
+        e = find_or_add_cell(cell_keys, cell_count, w, key)
+        if e < 0:
+            dropped_overflow[w] = dropped_overflow[w] + 1
+            continue
+        base = e * grasps_per_cell
+        n = cell_count[w, e]
+        cur = int(-1)
+        best = angle_threshold
+        for k in range(n):
+            a = rotation_angle(quat[w, base + k], q, symmetric)
+            if a < best:
+                best = a
+                cur = k
+        if cur < 0:
+            if n >= grasps_per_cell:
+                dropped_overflow[w] = dropped_overflow[w] + 1
+                continue
+            position[w, base + n] = p
+            quat[w, base + n] = q
+            score[w, base + n] = s
+            valid[w, base + n] = 0
+            cell_count[w, e] = n + 1
+            num_stored[w] = num_stored[w] + 1
+            continue
+        # Merge (p, q, s) into slot cur; repeat while the result comes within the threshold of another.
+        for _round in range(grasps_per_cell):
+            sf = score[w, base + cur]
+            weight = s / (sf + s)
+            position[w, base + cur] = (1.0 - weight) * position[w, base + cur] + weight * p
+            quat[w, base + cur] = merge_quat(quat[w, base + cur], q, weight, symmetric)
+            score[w, base + cur] = sf + s
+            n = cell_count[w, e]
+            other = int(-1)
+            best = angle_threshold
+            for k in range(n):
+                if k != cur:
+                    a = rotation_angle(quat[w, base + k], quat[w, base + cur], symmetric)
+                    if a < best:
+                        best = a
+                        other = k
+            if other < 0:
+                break
+            p = position[w, base + cur]
+            q = quat[w, base + cur]
+            s = score[w, base + cur]
+            last = n - 1
+            if cur != last:
+                position[w, base + cur] = position[w, base + last]
+                quat[w, base + cur] = quat[w, base + last]
+                score[w, base + cur] = score[w, base + last]
+                if other == last:
+                    other = cur
+            score[w, base + last] = 0.0
+            valid[w, base + last] = 0
+            cell_count[w, e] = last
+            num_stored[w] = num_stored[w] - 1
+            cur = other
+
+
+@wp.func
+def uf_find(parent: wp.array2d[wp.int32], w: int, i: int) -> int:
+    # Parents only ever point to smaller slots, so a stale read still ends at a (former) root.
+    r = i
+    while parent[w, r] != r:
+        r = parent[w, r]
+    return r
+
+
+@wp.func
+def uf_union(parent: wp.array2d[wp.int32], w: int, a: int, b: int):
+    """Join the sets of a and b, hooking the larger root under the smaller one (lock-free)."""
+    x = a
+    y = b
+    for _t in range(1 << 20):
+        rx = uf_find(parent, w, x)
+        ry = uf_find(parent, w, y)
+        if rx == ry:
+            return
+        if rx < ry:
+            t = rx
+            rx = ry
+            ry = t
+        old = wp.atomic_cas(parent, w, rx, rx, ry)
+        if old == rx:
+            return
+        x = old  # rx got a parent meanwhile: continue from it (strictly smaller)
+        y = ry
+
+
+@wp.kernel(enable_backward=False)
+def cluster_union(
+    cell_keys: wp.array2d[wp.int32],
+    cell_count: wp.array2d[wp.int32],
+    quat: wp.array2d[wp.quat],
+    grid: int,
+    cluster_angle: float,
+    symmetric: int,
+    parent: wp.array2d[wp.int32],
+):
+    """Connect grasps of the same or adjacent voxels (26-neighbourhood) whose rotation angle is below
+    ``cluster_angle`` [rad] into sets of ``parent`` (initialised to the identity). Launch dim (N, C)."""
+    w, e = wp.tid()
+    key = cell_keys[w, e]
+    if key < 0:
+        return
+    grasps_per_cell = quat.shape[1] // cell_keys.shape[1]
+    n = cell_count[w, e]
+    i0 = key // (grid * grid)
+    j0 = (key // grid) % grid
+    k0 = key % grid
+    for di in range(-1, 2):
+        for dj in range(-1, 2):
+            for dk in range(-1, 2):
+                i1 = i0 + di
+                j1 = j0 + dj
+                k1 = k0 + dk
+                if i1 < 0 or j1 < 0 or k1 < 0 or i1 >= grid or j1 >= grid or k1 >= grid:
+                    continue
+                e2 = find_cell(cell_keys, w, (i1 * grid + j1) * grid + k1)
+                if e2 < 0:
+                    continue
+                n2 = cell_count[w, e2]
+                for a in range(n):
+                    sa = e * grasps_per_cell + a
+                    for b in range(n2):
+                        sb = e2 * grasps_per_cell + b
+                        if sb > sa and rotation_angle(quat[w, sa], quat[w, sb], symmetric) < cluster_angle:
+                            uf_union(parent, w, sa, sb)
+
+
+@wp.kernel(enable_backward=False)
+def cluster_count(
+    cell_keys: wp.array2d[wp.int32],
+    cell_count: wp.array2d[wp.int32],
+    parent: wp.array2d[wp.int32],
+    cluster_size: wp.array2d[wp.int32],
+):
+    """Size of every set: each grasp adds one to its root's ``cluster_size`` (zeroed). Launch dim (N, C)."""
+    w, e = wp.tid()
+    if cell_keys[w, e] < 0:
+        return
+    grasps_per_cell = parent.shape[1] // cell_keys.shape[1]
+    for a in range(cell_count[w, e]):
+        wp.atomic_add(cluster_size, w, uf_find(parent, w, e * grasps_per_cell + a), 1)
+
+
+@wp.kernel(enable_backward=False)
+def cluster_mark(
+    cell_keys: wp.array2d[wp.int32],
+    cell_count: wp.array2d[wp.int32],
+    parent: wp.array2d[wp.int32],
+    cluster_size: wp.array2d[wp.int32],
+    score: wp.array2d[wp.float32],
+    min_count: int,
+    valid: wp.array2d[wp.int32],
+    cell_valid: wp.array2d[wp.int32],
+    cell_score: wp.array2d[wp.float32],
+):
+    """A grasp is valid when its set holds at least ``min_count`` grasps; per-entry valid count and
+    valid score sum. Launch dim (N, C)."""
+    w, e = wp.tid()
+    grasps_per_cell = parent.shape[1] // cell_keys.shape[1]
+    n = int(0)
+    if cell_keys[w, e] >= 0:
+        n = cell_count[w, e]
+    count = int(0)
+    total = float(0.0)
+    for a in range(grasps_per_cell):
+        slot = e * grasps_per_cell + a
+        ok = int(0)
+        if a < n:
+            if cluster_size[w, uf_find(parent, w, slot)] >= min_count:
+                ok = 1
+                count += 1
+                total += score[w, slot]
+        valid[w, slot] = ok
+    cell_valid[w, e] = count
+    cell_score[w, e] = total
+
+
+@wp.kernel(enable_backward=False)
+def cell_totals(
+    cell_valid: wp.array2d[wp.int32],
+    cell_score: wp.array2d[wp.float32],
+    score: wp.array2d[wp.float32],
+    valid: wp.array2d[wp.int32],
+    num_stored: wp.array[wp.int32],
+    fuse: int,
+    cell_prefix: wp.array2d[wp.int32],
+    num_valid: wp.array[wp.int32],
+    score_sum: wp.array[wp.float32],
+):
+    """Per world: exclusive prefix of the entries' valid counts, the valid count and the valid score
+    sum (summed in a fixed order, so it is deterministic). Launch dim: worlds."""
+    w = wp.tid()
+    count = int(0)
+    total = float(0.0)
+    if fuse != 0:
+        for e in range(cell_valid.shape[1]):
+            cell_prefix[w, e] = count
+            count += cell_valid[w, e]
+            total += cell_score[w, e]
+    else:
+        for slot in range(num_stored[w]):
+            if valid[w, slot] != 0:
+                count += 1
+                total += score[w, slot]
+    num_valid[w] = count
+    score_sum[w] = total
+
+
+@wp.kernel(enable_backward=False)
+def cluster_init(parent: wp.array2d[wp.int32], cluster_size: wp.array2d[wp.int32]):
+    """Every slot its own set, of size 0 until counted. Launch dim (N, S)."""
+    w, slot = wp.tid()
+    parent[w, slot] = slot
+    cluster_size[w, slot] = 0
+
+
+@wp.kernel(enable_backward=False)
+def clear_cells(
+    world_mask: wp.array[wp.int32],
+    all_worlds: int,
+    cell_keys: wp.array2d[wp.int32],
+    cell_count: wp.array2d[wp.int32],
+    score: wp.array2d[wp.float32],
+    valid: wp.array2d[wp.int32],
+    cell_valid: wp.array2d[wp.int32],
+    cell_score: wp.array2d[wp.float32],
+):
+    """Empty entry e (and its K slots) of every world whose ``world_mask`` is set, or of every world
+    with ``all_worlds``. Launch dim (N, C)."""
+    w, e = wp.tid()
+    if all_worlds == 0:
+        if world_mask[w] == 0:
+            return
+    grasps_per_cell = score.shape[1] // cell_keys.shape[1]
+    cell_keys[w, e] = -1
+    cell_count[w, e] = 0
+    cell_valid[w, e] = 0
+    cell_score[w, e] = 0.0
+    for a in range(grasps_per_cell):
+        slot = e * grasps_per_cell + a
+        score[w, slot] = 0.0
+        valid[w, slot] = 0
+
+
+@wp.kernel(enable_backward=False)
+def reset_worlds(
+    world_mask: wp.array[wp.int32],
+    new_center: wp.array[wp.vec3],
+    all_worlds: int,
+    center: wp.array[wp.vec3],
+    num_stored: wp.array[wp.int32],
+    num_valid: wp.array[wp.int32],
+    score_sum: wp.array[wp.float32],
+):
+    """Per-world part of a reset (the entries are emptied by :func:`clear_cells`). Launch dim: worlds."""
+    w = wp.tid()
+    if all_worlds == 0:
+        if world_mask[w] == 0:
+            return
+    center[w] = new_center[w]
+    num_stored[w] = 0
+    num_valid[w] = 0
+    score_sum[w] = 0.0
+
+
+@wp.kernel(enable_backward=False)
+def sample_grasps(
+    position: wp.array2d[wp.vec3],
+    quat: wp.array2d[wp.quat],
+    score: wp.array2d[wp.float32],
+    valid: wp.array2d[wp.int32],
+    cell_valid: wp.array2d[wp.int32],
+    cell_prefix: wp.array2d[wp.int32],
+    num_valid: wp.array[wp.int32],
+    fuse: int,
+    seed: wp.array[wp.int32],
+    out_position: wp.array2d[wp.vec3],
+    out_quat: wp.array2d[wp.quat],
+    out_score: wp.array2d[wp.float32],
+):
+    """Sample j of world w: a valid fused grasp drawn uniformly (with repetition); zeros and score 0
+    when the world has none. Launch dim (N, num_samples)."""
+    w, j = wp.tid()
+    n = num_valid[w]
+    if n == 0:
+        out_position[w, j] = wp.vec3(0.0)
+        out_quat[w, j] = wp.quat_identity()
+        out_score[w, j] = 0.0
+        return
+    rng = wp.rand_init(seed[0], w * out_score.shape[1] + j)
+    r = int(wp.randi(rng, 0, n))
+    slot = r
+    if fuse != 0:
+        # Last entry whose exclusive prefix is <= r and that holds valid grasps; then the
+        # (r - prefix)-th valid slot in it.
+        lo = int(0)
+        hi = cell_prefix.shape[1] - 1
+        while lo < hi:
+            mid = (lo + hi + 1) // 2
+            if cell_prefix[w, mid] <= r:
+                lo = mid
+            else:
+                hi = mid - 1
+        while cell_valid[w, lo] == 0:
+            lo -= 1
+        grasps_per_cell = position.shape[1] // cell_valid.shape[1]
+        rank = r - cell_prefix[w, lo]
+        slot = lo * grasps_per_cell
+        for a in range(grasps_per_cell):
+            if valid[w, lo * grasps_per_cell + a] != 0:
+                if rank == 0:
+                    slot = lo * grasps_per_cell + a
+                    break
+                rank -= 1
+    out_position[w, j] = position[w, slot]
+    out_quat[w, j] = quat[w, slot]
+    out_score[w, j] = score[w, slot]
+
+
+@wp.kernel(enable_backward=False)
+def advance_seed(seed: wp.array[wp.int32]):
+    seed[0] = seed[0] + 1
+
+
+@wp.kernel(enable_backward=False)
+def init_distance(distance: wp.array[wp.float32]):
+    distance[wp.tid()] = wp.inf
+
+
+@wp.kernel(enable_backward=False)
+def gripper_distance(
+    gripper: wp.array[wp.transform],
+    position: wp.array2d[wp.vec3],
+    quat: wp.array2d[wp.quat],
+    score: wp.array2d[wp.float32],
+    valid: wp.array2d[wp.int32],
+    beta_position: float,
+    beta_angle: float,
+    symmetric: int,
+    grasps_per_cell: int,
+    distance: wp.array[wp.float32],
+):
+    """D_gg = min over valid fused grasps of exp(-s) (beta1 |p_grip - p| + beta2 angle(q_grip, q))
+    (p in m, angle in rad; +inf without valid grasps). Launch dim (N, C), slots in chunks of K;
+    ``distance`` must hold +inf before (:func:`init_distance`)."""
+    w, e = wp.tid()
+    tf = gripper[w]
+    pg = wp.transform_get_translation(tf)
+    qg = wp.transform_get_rotation(tf)
+    best = float(wp.inf)
+    for a in range(grasps_per_cell):
+        slot = e * grasps_per_cell + a
+        if valid[w, slot] != 0:
+            d = wp.exp(-score[w, slot]) * (beta_position * wp.length(pg - position[w, slot])
+                                           + beta_angle * rotation_angle(qg, quat[w, slot], symmetric))
+            best = wp.min(best, d)
+    if best < wp.inf:
+        wp.atomic_min(distance, w, best)

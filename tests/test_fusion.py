@@ -1,0 +1,277 @@
+"""Online grasp fusion: the Warp module against the sequential numpy reference, and invariants."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import warp as wp
+
+from gamma_newton.perception.fusion import GraspFusion
+from gamma_newton.perception.grasps import GraspBatch
+
+from conftest import TEST_DEVICE as DEVICE  # noqa: E402
+from fusion_reference import FusionReference, quat_mul, rotation_angle, voxel_key  # noqa: E402
+
+
+def _random_quat(rng, n):
+    q = rng.normal(size=(n, 4))
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def _perturb(rng, q, sigma):
+    """q turned about random axes by N(0, sigma) angles [rad]."""
+    axis = rng.normal(size=(len(q), 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    angle = rng.normal(0, sigma, len(q))
+    d = np.concatenate([axis * np.sin(angle / 2)[:, None], np.cos(angle / 2)[:, None]], axis=1)
+    return np.array([quat_mul(a, b) for a, b in zip(q, d)])
+
+
+def _stream(rng, steps, m, center, kind):
+    """Batches of grasps around a few true grasps (which fusion should merge and validate) plus
+    outliers (which it should leave in small clusters), with empty slots and some bad input."""
+    true_p = center + rng.uniform(-0.04, 0.04, (4, 3))
+    true_q = _random_quat(rng, 4)
+    batches = []
+    for _ in range(steps):
+        pick = rng.integers(0, 4, m)
+        p = true_p[pick] + rng.normal(0, 0.012, (m, 3))
+        q = _perturb(rng, true_q[pick], 0.35)
+        s = rng.uniform(0.05, 1.0, m)
+        out = rng.random(m) < 0.2
+        p[out] = center + rng.uniform(-0.15, 0.15, (out.sum(), 3))
+        q[out] = _random_quat(rng, out.sum())
+        s[rng.random(m) < 0.15] = 0.0  # empty slots
+        if kind == "bad":
+            p[rng.random(m) < 0.05] = center + 2.0  # outside the 64 x 3 cm grid
+            p[rng.random(m) < 0.05, 1] = np.nan
+            q[rng.random(m) < 0.03] = np.inf
+            s[rng.random(m) < 0.03] = np.nan
+        batches.append((p.astype(np.float32), q.astype(np.float32), s.astype(np.float32)))
+    return batches
+
+
+def _batch(arrays, n, m):
+    batch = GraspBatch.allocate(n, m, DEVICE)
+    p, q, s = arrays
+    batch.position.assign(wp.array(p, dtype=wp.vec3, device=DEVICE))
+    batch.quat.assign(wp.array(q, dtype=wp.quat, device=DEVICE))
+    batch.score.assign(wp.array(s, dtype=wp.float32, device=DEVICE))
+    return batch
+
+
+def _fusion(n, centers, **kw):
+    fusion = GraspFusion(n, DEVICE, **kw)
+    fusion.reset(wp.array(np.asarray(centers, dtype=np.float32), dtype=wp.vec3, device=DEVICE))
+    return fusion
+
+
+def _assert_same(fusion, refs):
+    keys = fusion._cell_keys.numpy()
+    counts = fusion._cell_count.numpy()
+    pos, quat = fusion.position.cpu().numpy(), fusion.quat.cpu().numpy()
+    score, valid = fusion.score.cpu().numpy(), fusion.valid.cpu().numpy()
+    for w, ref in enumerate(refs):
+        if ref.fuse:
+            np.testing.assert_array_equal(keys[w], ref.keys, err_msg=f"world {w}: cell keys")
+            np.testing.assert_array_equal(counts[w], ref.count, err_msg=f"world {w}: cell counts")
+        slots = ref.slots()
+        assert int(fusion.num_stored[w]) == len(slots)
+        np.testing.assert_allclose(pos[w, slots], ref.position[slots], atol=1e-5, err_msg=f"world {w}: positions")
+        sign = np.sign(np.sum(quat[w, slots] * ref.quat[slots], axis=1, keepdims=True))
+        np.testing.assert_allclose(quat[w, slots] * sign, ref.quat[slots], atol=1e-5, err_msg=f"world {w}: quats")
+        np.testing.assert_allclose(score[w, slots], ref.score[slots], rtol=1e-5, atol=1e-6)
+        np.testing.assert_array_equal(valid[w], ref.valid, err_msg=f"world {w}: valid flags")
+        assert int(fusion.num_valid[w]) == int(ref.valid.sum())
+        np.testing.assert_allclose(float(fusion.score_sum[w]), ref.score[ref.valid == 1].sum(), rtol=1e-5, atol=1e-5)
+        assert int(fusion.dropped_nonfinite[w]) == ref.dropped["nonfinite"]
+        assert int(fusion.dropped_outside[w]) == ref.dropped["outside"]
+        assert int(fusion.dropped_overflow[w]) == ref.dropped["overflow"]
+
+
+# Table sizes: the default, and a small one that overflows cells and the table.
+CASES = {
+    "default": dict(max_cells=256, grasps_per_cell=8),
+    "small": dict(max_cells=12, grasps_per_cell=3),
+}
+
+
+@pytest.mark.parametrize("case", ["default", "small"])
+@pytest.mark.parametrize("kind", ["clean", "bad"])
+def test_fusion_matches_numpy_reference_on_random_streams(case, kind):
+    """25 worlds = 25 independent streams per case; 100 streams over the four cases."""
+    n, m, steps = 25, 24, 6
+    rng = np.random.default_rng(hash((case, kind)) % 2**32)
+    centers = rng.uniform(-1, 1, (n, 3))
+    streams = [_stream(rng, steps, m, centers[w], kind) for w in range(n)]
+    params = CASES[case]
+    fusion = _fusion(n, centers, **params)
+    refs = [FusionReference(centers[w].astype(np.float32), max_cells=params["max_cells"],
+                            per_cell=params["grasps_per_cell"]) for w in range(n)]
+    for t in range(steps):
+        arrays = tuple(np.stack([streams[w][t][i] for w in range(n)]) for i in range(3))
+        fusion.insert(_batch(arrays, n, m))
+        for w in range(n):
+            refs[w].insert(*(a[w] for a in arrays))
+        _assert_same(fusion, refs)
+    # The streams exercised what they should.
+    assert sum(r.merges for r in refs) > 50
+    assert sum(r.repeated_merges for r in refs) > 0
+    invalid = sum(int(((r.valid == 0) & (r.score > 0)).sum()) for r in refs)
+    assert invalid > 0 and sum(int(r.valid.sum()) for r in refs) > 0  # clusters removed and kept
+    if case == "small":
+        assert sum(r.dropped["overflow"] for r in refs) > 0
+    if kind == "bad":
+        assert sum(r.dropped["nonfinite"] for r in refs) > 0 and sum(r.dropped["outside"] for r in refs) > 0
+
+
+def test_fusion_off_keeps_only_the_latest_batch_all_valid():
+    n, m = 4, 16
+    rng = np.random.default_rng(3)
+    centers = rng.uniform(-1, 1, (n, 3))
+    fusion = _fusion(n, centers, enabled=False)
+    refs = [FusionReference(centers[w].astype(np.float32), fuse=False) for w in range(n)]
+    streams = [_stream(rng, 3, m, centers[w], "bad") for w in range(n)]
+    for t in range(3):
+        arrays = tuple(np.stack([streams[w][t][i] for w in range(n)]) for i in range(3))
+        fusion.insert(_batch(arrays, n, m))
+        for w in range(n):
+            refs[w].insert(*(a[w] for a in arrays))
+        _assert_same(fusion, refs)
+        for w in range(n):
+            s = arrays[2][w]
+            accepted = np.isfinite(s) & (s > 0) & np.all(np.isfinite(arrays[0][w]), 1) & np.all(np.isfinite(arrays[1][w]), 1)
+            accepted &= np.all(np.abs(arrays[0][w] - centers[w]) < 0.96, 1)
+            assert int(fusion.num_valid[w]) == accepted.sum()
+
+
+def test_invariants_score_conservation_cell_separation_and_cell_membership():
+    n, m, steps = 8, 32, 5
+    rng = np.random.default_rng(11)
+    centers = rng.uniform(-1, 1, (n, 3))
+    fusion = _fusion(n, centers, grasps_per_cell=32)  # room for every grasp: scores are conserved
+    threshold = math.radians(45.0)
+    for t in range(steps):
+        arrays = tuple(np.stack([_stream(rng, 1, m, centers[w], "clean")[0][i] for w in range(n)]) for i in range(3))
+        before = fusion.score.sum(1).cpu().numpy().astype(np.float64)
+        fusion.insert(_batch(arrays, n, m))
+        after = fusion.score.sum(1).cpu().numpy()
+        # Nothing overflows here, so every new score lands in the table (merged or added).
+        assert int(fusion.dropped_overflow.sum()) == 0 and int(fusion.dropped_outside.sum()) == 0
+        np.testing.assert_allclose(after, before + arrays[2].astype(np.float64).sum(1), rtol=1e-5)
+        keys, counts = fusion._cell_keys.numpy(), fusion._cell_count.numpy()
+        pos, quat = fusion.position.cpu().numpy(), fusion.quat.cpu().numpy()
+        k_per = fusion.grasps_per_cell
+        for w in range(n):
+            for e in np.flatnonzero(keys[w] >= 0):
+                slots = range(e * k_per, e * k_per + counts[w, e])
+                for a in slots:
+                    # Inside its voxel (up to float32 rounding of the merged position).
+                    lo = voxel_key(pos[w, a] - 1e-5, centers[w].astype(np.float32), 0.03, 64)
+                    hi = voxel_key(pos[w, a] + 1e-5, centers[w].astype(np.float32), 0.03, 64)
+                    assert keys[w, e] in (lo, hi, voxel_key(pos[w, a], centers[w].astype(np.float32), 0.03, 64))
+                    for b in slots:
+                        if b > a:
+                            assert rotation_angle(quat[w, a], quat[w, b], True) >= threshold - 1e-5
+
+
+def test_reset_clears_only_its_worlds_and_recentres():
+    n, m = 6, 24
+    rng = np.random.default_rng(5)
+    centers = rng.uniform(-1, 1, (n, 3)).astype(np.float32)
+    fusion = _fusion(n, centers)
+    for _ in range(3):
+        arrays = tuple(np.stack([_stream(rng, 1, m, centers[w], "clean")[0][i] for w in range(n)]) for i in range(3))
+        fusion.insert(_batch(arrays, n, m))
+    before = {k: getattr(fusion, k).clone() for k in ("position", "quat", "score", "valid", "num_valid", "score_sum")}
+    assert int(fusion.num_stored.min()) > 0
+    mask = np.array([1, 0, 0, 1, 0, 1], dtype=np.int32)
+    new_centers = centers + 5.0
+    fusion.reset(wp.array(new_centers, dtype=wp.vec3, device=DEVICE), wp.array(mask, dtype=wp.int32, device=DEVICE))
+    for w in range(n):
+        if mask[w]:
+            assert int(fusion.num_stored[w]) == 0 and int(fusion.num_valid[w]) == 0
+            assert float(fusion.score[w].abs().sum()) == 0 and int(fusion.valid[w].sum()) == 0
+            assert float(fusion.score_sum[w]) == 0
+            np.testing.assert_allclose(fusion.center[w].cpu().numpy(), new_centers[w])
+            assert (fusion._cell_keys.numpy()[w] == -1).all()
+        else:
+            for k, v in before.items():
+                assert (getattr(fusion, k)[w] == v[w]).all(), f"world {w}: {k} changed by another world's reset"
+            np.testing.assert_allclose(fusion.center[w].cpu().numpy(), centers[w])
+
+
+def test_zero_scores_change_nothing_and_bad_input_is_counted():
+    n, m = 2, 8
+    centers = np.zeros((n, 3), dtype=np.float32)
+    fusion = _fusion(n, centers)
+    rng = np.random.default_rng(2)
+    arrays = tuple(np.stack([_stream(rng, 1, m, centers[w], "clean")[0][i] for w in range(n)]) for i in range(3))
+    fusion.insert(_batch(arrays, n, m))
+    state = {k: getattr(fusion, k).clone() for k in ("position", "quat", "score", "valid", "num_stored")}
+    p, q, s = (a.copy() for a in arrays)
+    s[:] = 0.0
+    fusion.insert(_batch((p, q, s), n, m))
+    for k, v in state.items():
+        assert (getattr(fusion, k) == v).all(), k
+    p[:, :2] = np.nan
+    s[:, :4] = 1.0
+    p[:, 2:4] = 5.0  # outside the grid
+    fusion.insert(_batch((p, q, s), n, m))
+    assert fusion.dropped_nonfinite.tolist() == [2, 2]
+    assert fusion.dropped_outside.tolist() == [2, 2]
+    for k, v in state.items():
+        assert (getattr(fusion, k) == v).all(), k
+
+
+def test_samples_are_uniform_over_valid_grasps_and_gripper_distance_matches_reference():
+    n, m = 3, 48
+    rng = np.random.default_rng(8)
+    centers = rng.uniform(-1, 1, (n, 3)).astype(np.float32)
+    fusion = _fusion(n, centers, num_samples=256)
+    refs = [FusionReference(centers[w]) for w in range(n)]
+    for _ in range(4):
+        arrays = tuple(np.stack([_stream(rng, 1, m, centers[w], "clean")[0][i] for w in range(n)]) for i in range(3))
+        fusion.insert(_batch(arrays, n, m))
+        for w in range(n):
+            refs[w].insert(*(a[w] for a in arrays))
+    counts = np.zeros((n, fusion.capacity))
+    valid = fusion.valid.cpu().numpy()
+    pos = fusion.position.cpu().numpy()
+    for _ in range(40):
+        sample = fusion.sample()
+        sp = sample["position"].cpu().numpy()
+        for w in range(n):
+            # Every sample is one of the world's valid grasps.
+            d = np.linalg.norm(sp[w][:, None] - pos[w][None], axis=-1)
+            d[:, valid[w] == 0] = np.inf
+            hit = d.argmin(1)
+            assert np.all(d[np.arange(len(hit)), hit] == 0)
+            np.add.at(counts[w], hit, 1)
+    for w in range(n):
+        k = int(valid[w].sum())
+        assert k > 3
+        observed = counts[w][valid[w] == 1]
+        expected = observed.sum() / k
+        chi2 = ((observed - expected) ** 2 / expected).sum()
+        assert chi2 < k + 6 * math.sqrt(2 * k), f"world {w}: chi2 {chi2:.1f} for {k} grasps"
+    # D_gg for random gripper poses.
+    grip_p = centers + rng.uniform(-0.1, 0.1, (n, 3)).astype(np.float32)
+    grip_q = _random_quat(rng, n).astype(np.float32)
+    tf = wp.array(np.concatenate([grip_p, grip_q], 1), dtype=wp.transform, device=DEVICE)
+    got = fusion.gripper_distance(tf).cpu().numpy()
+    for w in range(n):
+        assert got[w] == pytest.approx(refs[w].gripper_distance(grip_p[w], grip_q[w]), rel=1e-5)
+    # No valid grasp: D_gg is +inf and samples have score 0.
+    fusion.reset(wp.array(centers, dtype=wp.vec3, device=DEVICE))
+    assert np.isinf(fusion.gripper_distance(tf).cpu().numpy()).all()
+    assert float(fusion.sample()["score"].abs().sum()) == 0.0
+
+
+def test_bad_config_is_rejected_with_the_field_names():
+    with pytest.raises(ValueError, match="max_cells=0"):
+        GraspFusion(1, DEVICE, max_cells=0)
+    with pytest.raises(ValueError, match="voxel_size=-0.1"):
+        GraspFusion(1, DEVICE, voxel_size=-0.1)
