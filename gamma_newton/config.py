@@ -263,6 +263,8 @@ class AntipodalGraspCfg:
     """[m]"""
     clearance: float = MISSING
     """[m]"""
+    contact_offsets: list[float] = MISSING
+    """Contacts' midpoint positions on the approach axis, tried in order until the gripper fits [m]."""
 
 
 @dataclass
@@ -331,6 +333,70 @@ class EvalPredictorCfg:
 
 
 @dataclass
+class EvalFusionCfg:
+    steps: int = MISSING
+    """Policy steps of the scripted approach."""
+    grasp_every: int = MISSING
+    """Prediction period [policy steps] (paper: 10)."""
+    standoff: float = MISSING
+    """Base-to-target distance where the approach stops [m]."""
+    out: str | None = None
+    facing_angle_deg: float = MISSING
+    paper_tolerance: list[float] = MISSING
+    strict_tolerance: list[float] = MISSING
+
+
+@dataclass
+class TaskCfg:
+    """The GAMMA task around the simulation (``gamma_newton/envs/gamma_env.py``)."""
+
+    grasp_every: int = MISSING
+    """Grasp prediction + fusion period [policy steps] (paper: every 10 frames)."""
+    grasp_frame: str = MISSING
+    """Frame of S_grasp and of the goal/gripper state: ``base`` (the robot's trunk) or ``world``."""
+    reach_score: float = MISSING
+    """Score of the S_reach fallback grasps (paper: 0.1)."""
+    depth_scale: float = MISSING
+    """Depth observations are divided by this [m]."""
+    grasp_action_threshold: float = MISSING
+    """A gripper action above this calls the grasp and ends the episode."""
+    success_radius: float = MISSING
+    """Success: the grasp is called with the end-effector this close to p_goal [m] (paper: 0.15)."""
+    gaze_distance: float = MISSING
+    """GazeSR: gripper camera within this distance of the target [m] (paper: 0.15)."""
+    gaze_angle_deg: float = MISSING
+    """GazeSR: optical axis within this angle of the camera-to-target ray [deg] (paper: 10)."""
+    grasp_sr_tolerance: list[float] = MISSING
+    """GraspSR: [distance m, angle deg] to the nearest ground-truth grasp (paper: 0.10, 10)."""
+    stats_window: int = MISSING
+    """Success rates are means over this many most recent episodes."""
+
+
+@dataclass
+class RewardCfg:
+    """``reward=o2g`` (GAMMA) or ``reward=reach`` (ReachMM): state choice and weighted terms."""
+
+    name: str = MISSING
+    grasp_observation: str = MISSING
+    """``fused``: S_grasp from the fused grasps (S_reach where none is valid); ``reach``: always S_reach."""
+    terms: dict[str, Any] = MISSING
+    """{term: {weight: float, params: {...}}}; terms from ``gamma_newton.mdp.rewards.REWARD_TERMS``."""
+
+
+@dataclass
+class TrainCfg:
+    """``train.py``: rsl-rl OnPolicyRunner settings."""
+
+    max_iterations: int = MISSING
+    resume: str | None = None
+    """Checkpoint (``model_*.pt``) to continue from."""
+    log_dir: str | None = None
+    """Checkpoints and TensorBoard logs; null = the Hydra run folder."""
+    runner: dict[str, Any] = MISSING
+    """The rsl-rl 5.5.1 runner config (num_steps_per_env, save_interval, obs_groups, algorithm, actor, critic, logger)."""
+
+
+@dataclass
 class BenchCfg:
     steps: int = MISSING
     """Timed policy steps per mode."""
@@ -353,6 +419,10 @@ class Config:
     rollout: RolloutCfg | None = None
     grasp: Any = None
     eval: EvalPredictorCfg | None = None
+    eval_fusion: EvalFusionCfg | None = None
+    task: TaskCfg | None = None
+    reward: RewardCfg | None = None
+    train: TrainCfg | None = None
     bench: BenchCfg | None = None
 
 
@@ -366,5 +436,8 @@ def register_configs() -> None:
     cs.store(group="perception", name="perception_schema", node=PerceptionCfg)
     cs.store(group="fusion", name="fusion_schema", node=FusionCfg)
     cs.store(name="bench_fusion_schema", node=BenchFusionConfig)
+    cs.store(group="task", name="task_schema", node=TaskCfg)
+    cs.store(group="reward", name="reward_schema", node=RewardCfg)
+    cs.store(group="train", name="train_schema", node=TrainCfg)
     cs.store(group="grasp", name="oracle_schema", node=OracleGraspCfg)
     cs.store(group="grasp", name="antipodal_schema", node=AntipodalGraspCfg)

@@ -20,7 +20,8 @@ from gamma_newton.sensors.depth import DepthCameras, pinhole_intrinsics
 
 GEOMETRY = SimpleNamespace(max_opening=0.079, finger_depth=0.079, finger_width=0.072, finger_thickness=0.027,
                            palm_depth=0.077, palm_width=0.069, palm_height=0.082, tip_to_grasp=0.030)
-PARAMS = dict(friction=0.8, num_angles=3, approach_spread_deg=40.0, min_width=0.005, clearance=0.003)
+PARAMS = dict(friction=0.8, num_angles=3, approach_spread_deg=40.0, min_width=0.005, clearance=0.003,
+              contact_offsets=(0.0, 0.01, 0.02))
 
 
 def antipodal_reference(points, normals, counts, cam_pos, capacity, p=PARAMS, g=GEOMETRY):
@@ -79,9 +80,12 @@ def antipodal_reference(points, normals, counts, cam_pos, capacity, p=PARAMS, g=
                 theta = 0.0 if a_n == 1 else -math.radians(p["approach_spread_deg"]) + 2 * math.radians(p["approach_spread_deg"]) * a / (a_n - 1)
                 x = math.cos(theta) * base + math.sin(theta) * side
                 z = np.cross(x, y)
-                local = (points[w, :c] - center) @ np.stack([x, y, z], axis=1)
-                inside = lambda lo, hi: np.all((local > lo) & (local < hi), axis=1)  # noqa: E731
-                if any(inside(np.array(lo), np.array(hi)).any() for lo, hi in boxes):
+                for offset in p.get("contact_offsets", (0.0,)):
+                    local = (points[w, :c] - center) @ np.stack([x, y, z], axis=1) + np.array([offset, 0.0, 0.0])
+                    inside = lambda lo, hi: np.all((local > lo) & (local < hi), axis=1)  # noqa: E731
+                    if not any(inside(np.array(lo), np.array(hi)).any() for lo, hi in boxes):
+                        break
+                else:
                     continue
                 outside = ~inside(np.array(closing[0]), np.array(closing[1]))
                 gap = 1e9
@@ -90,7 +94,7 @@ def antipodal_reference(points, normals, counts, cam_pos, capacity, p=PARAMS, g=
                     if outside.any():
                         gap = min(gap, np.linalg.norm(delta[outside], axis=1).min())
                 k = s * a_n + a
-                out[w, k, :3] = center
+                out[w, k, :3] = center - offset * x
                 frames[w, k] = np.stack([x, y, z], axis=1)
                 width[w, k] = wd
                 score[w, k] = (0.05 + 0.95 * best_m) * (0.5 + 0.5 * min(1.0, gap / 0.01))
@@ -189,7 +193,13 @@ def test_grasps_on_rendered_shapes_close_through_antipodal_contacts(shape, conto
     for k in np.flatnonzero(filled):
         rot = quat_to_mat(out["quat_xyzw"][k])
         y = rot[:, 1]
-        contacts = out["position"][k] + np.outer([-0.5, 0.5], out["width"][k] * y)
+        # The contacts (two RoI points) sit at position + d x +- width/2 y for one contact offset d.
+        cloud = roi.points[0, : int(roi.counts[0])].cpu().numpy()
+        candidates = [out["position"][k] + d * rot[:, 0] + np.outer([-0.5, 0.5], out["width"][k] * y)
+                      for d in params["contact_offsets"]]
+        miss = [np.linalg.norm(c[:, None] - cloud[None], axis=-1).min(1).max() for c in candidates]
+        assert min(miss) < 1e-5
+        contacts = candidates[int(np.argmin(miss))]
         rel = contacts - center
         if shape == "sphere":
             np.testing.assert_allclose(np.linalg.norm(rel, axis=1), 0.03, atol=0.003)

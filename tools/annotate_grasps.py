@@ -110,11 +110,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--approach-angles", type=int, default=36,
                    help="approach directions around each closing axis (36 = 10 deg apart, finer than the 10 deg metric)")
     p.add_argument("--dedup-angle", type=float, default=5.0, help="angle bin of the de-duplication [deg]")
-    p.add_argument("--max-grasps", type=int, default=6000)
+    p.add_argument("--max-grasps", type=int, default=12000)
     p.add_argument("--num-samples", type=int, default=3000, help="surface samples per object")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-support-plane", action="store_true", help="allow gripper parts below z = 0")
-    p.add_argument("--contact-offsets", default="0", help="contact midpoint positions on the grasp x axis [m]")
+    p.add_argument("--contact-offsets", default="0,0.01,0.02,0.025",
+                   help="contact midpoint positions on the grasp x axis [m] (the antipodal predictor tries the same)")
     p.add_argument("--fallback-offsets", default="0,0.01,0.02,0.025",
                    help="offsets tried (with 2x samples) for objects that get fewer than --min-grasps")
     p.add_argument("--min-grasps", type=int, default=50)

@@ -8,3 +8,4 @@ num_angles: 4
 approach_spread_deg: 45.0
 min_width: 0.005
 clearance: 0.003
+contact_offsets: [0.0, 0.01, 0.02, 0.025]   # as the ground truth: contacts nearer the fingertips for low objects

@@ -234,8 +234,12 @@ class MobileManipEnv:
         self._render()
 
     # ----------------------------------------------------------------------------------------- #
-    def step(self, actions: torch.Tensor) -> None:
-        """Advance all worlds by one policy step with ``actions`` (N, A) in [-1, 1]."""
+    def step(self, actions: torch.Tensor, auto_reset: bool = True) -> None:
+        """Advance all worlds by one policy step with ``actions`` (N, A) in [-1, 1].
+
+        Worlds that blew up are always reset. With ``auto_reset`` so are worlds at their time limit;
+        without, the caller ends their episodes (after reading their final state) with
+        :meth:`reset_where`."""
         self.actions.copy_(actions)
         wp.launch(
             kernels.apply_actions, dim=self.num_envs,
@@ -254,7 +258,8 @@ class MobileManipEnv:
         )
         # rsl-rl may replace episode_length_buf between steps: wrap whatever tensor is there now.
         lengths = wp.from_torch(self.episode_length_buf, dtype=wp.int64)
-        wp.launch(kernels.update_episodes, dim=self.num_envs, inputs=[self._blown_up, self.max_episode_length],
+        limit = self.max_episode_length if auto_reset else 2**62
+        wp.launch(kernels.update_episodes, dim=self.num_envs, inputs=[self._blown_up, limit],
                   outputs=[lengths, self._reset_mask])
         self._reset_masked()
         self._render()
@@ -269,6 +274,15 @@ class MobileManipEnv:
         self.reset_mask.copy_(mask)
         self._reset_masked()
         self._render()
+
+    def reset_where(self, mask: torch.Tensor, render: bool = True) -> None:
+        """Start the next episode in the worlds where ``mask`` (N,) is non-zero (no host sync).
+
+        ``render=False`` keeps the depth of before the reset (saves a second render in a step)."""
+        self.reset_mask.copy_(mask)
+        self._reset_masked()
+        if render:
+            self._render()
 
     def _reset_masked(self) -> None:
         """Reset the worlds flagged in ``reset_mask`` (device-side; no host sync)."""

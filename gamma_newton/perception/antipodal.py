@@ -25,10 +25,12 @@ class AntipodalPredictor:
         approach_spread_deg: The directions cover +- this angle about the camera's viewing direction.
         min_width: Narrowest pair [m].
         clearance: Extra opening on each side and margin of the collision boxes [m].
+        contact_offsets: Positions of the contacts' midpoint on the approach axis, tried in order
+            per approach direction until the gripper fits [m] (0 = centred on the pads).
     """
 
     def __init__(self, geometry, device: str, *, friction: float, num_angles: int, approach_spread_deg: float,
-                 min_width: float, clearance: float):
+                 min_width: float, clearance: float, contact_offsets=(0.0,)):
         if friction <= 0 or num_angles < 1:
             raise ValueError(f"antipodal predictor needs friction > 0 and num_angles >= 1 (got {friction}, {num_angles})")
         self.geometry = geometry
@@ -38,6 +40,11 @@ class AntipodalPredictor:
         self.approach_spread = math.radians(approach_spread_deg)
         self.min_width = float(min_width)
         self.clearance = float(clearance)
+        offsets = [float(d) for d in contact_offsets]
+        if not offsets or any(d < 0 or d >= geometry.finger_depth for d in offsets):
+            raise ValueError(f"contact_offsets must be a non-empty list in [0, finger_depth={geometry.finger_depth}) m, "
+                             f"got {offsets}")
+        self.contact_offsets = wp.array(offsets, dtype=wp.float32, device=device)
 
     def predict(self, points: wp.array2d, normals: wp.array2d, counts: wp.array, camera_transforms: wp.array,
                 out: GraspBatch) -> None:
@@ -50,7 +57,7 @@ class AntipodalPredictor:
             inputs=[points, normals, counts, camera_transforms, self.num_angles, self.cone_half_angle, self.min_width,
                     float(g.max_opening), self.clearance, self.approach_spread, float(g.finger_depth),
                     float(g.finger_width), float(g.finger_thickness), float(g.palm_depth), float(g.palm_width),
-                    float(g.palm_height), float(g.tip_to_grasp)],
+                    float(g.palm_height), float(g.tip_to_grasp), self.contact_offsets],
             outputs=[out.position, out.quat, out.width, out.score], device=self.device,
         )
 

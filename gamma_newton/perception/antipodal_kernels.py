@@ -39,6 +39,7 @@ def antipodal_grasps(
     palm_width: float,
     palm_height: float,
     tip_to_grasp: float,
+    contact_offsets: wp.array[wp.float32],
     out_position: wp.array2d[wp.vec3],
     out_quat: wp.array2d[wp.quat],
     out_width: wp.array2d[wp.float32],
@@ -54,8 +55,12 @@ def antipodal_grasps(
     ``1 - max(angle(-n_i, l), angle(n_j, l)) / cone_half_angle``. The grasp point is the pair's
     midpoint and the closing axis y = l. The A approach directions x are perpendicular to y, spread
     evenly over [-approach_spread, approach_spread] [rad] about the camera's viewing direction
-    (the observed side, where free space is known); z = x cross y. A candidate is rejected when an
-    RoI point lies inside a finger pad (the gripper opened to width + 2 clearance) or the palm. Score
+    (the observed side, where free space is known); z = x cross y. For each direction the
+    ``contact_offsets`` d [m] are tried in order and the first collision-free one is kept: the grasp
+    point is then ``midpoint - d x``, so the contacts sit d closer to the fingertips (how a low
+    object is picked up without the fingertips reaching into the table; the ground truth uses the
+    same offsets). A placement collides when an RoI point lies inside a finger pad (the gripper
+    opened to width + 2 clearance) or the palm. Score
     ``(0.05 + 0.95 margin) (0.5 + 0.5 min(1, gap / 0.01 m))`` with gap the distance from the finger
     and palm boxes to the nearest RoI point outside the closing region. Empty slots have score 0.
     """
@@ -127,24 +132,32 @@ def antipodal_grasps(
             theta = -approach_spread + 2.0 * approach_spread * float(a) / float(num_angles - 1)
         x = wp.cos(theta) * base + wp.sin(theta) * side
         z = wp.cross(x, y)
-        hit = bool(False)
+        found = bool(False)
+        offset = float(0.0)
         gap = float(1.0e9)
-        for j in range(count):
-            q = points[w, j] - center
-            local = wp.vec3(wp.dot(q, x), wp.dot(q, y), wp.dot(q, z))
-            if _inside(local, pad_lo_left, pad_hi_left) or _inside(local, pad_lo_right, pad_hi_right) or _inside(
-                local, palm_lo, palm_hi
-            ):
-                hit = True
+        for o in range(contact_offsets.shape[0]):
+            offset = contact_offsets[o]
+            hit = bool(False)
+            gap = float(1.0e9)
+            for j in range(count):
+                q = points[w, j] - center
+                local = wp.vec3(wp.dot(q, x) + offset, wp.dot(q, y), wp.dot(q, z))
+                if _inside(local, pad_lo_left, pad_hi_left) or _inside(local, pad_lo_right, pad_hi_right) or _inside(
+                    local, palm_lo, palm_hi
+                ):
+                    hit = True
+                    break
+                if not _inside(local, closing_lo, closing_hi):
+                    gap = wp.min(gap, _box_distance(local, pad_lo_left, pad_hi_left))
+                    gap = wp.min(gap, _box_distance(local, pad_lo_right, pad_hi_right))
+                    gap = wp.min(gap, _box_distance(local, palm_lo, palm_hi))
+            if not hit:
+                found = True
                 break
-            if not _inside(local, closing_lo, closing_hi):
-                gap = wp.min(gap, _box_distance(local, pad_lo_left, pad_hi_left))
-                gap = wp.min(gap, _box_distance(local, pad_lo_right, pad_hi_right))
-                gap = wp.min(gap, _box_distance(local, palm_lo, palm_hi))
-        if hit:
+        if not found:
             continue
         k = s * num_angles + a
-        out_position[w, k] = center
+        out_position[w, k] = center - offset * x
         out_quat[w, k] = wp.normalize(wp.quat_from_matrix(wp.matrix_from_cols(x, y, z)))
         out_width[w, k] = width
         out_score[w, k] = (0.05 + 0.95 * best_margin) * (0.5 + 0.5 * wp.min(1.0, gap / 0.01))

@@ -35,6 +35,7 @@ def _antipodal(env, grasp):
     return AntipodalPredictor(
         env.cfg.robot.gripper_geometry, env.device, friction=grasp.friction, num_angles=grasp.num_angles,
         approach_spread_deg=grasp.approach_spread_deg, min_width=grasp.min_width, clearance=grasp.clearance,
+        contact_offsets=list(grasp.contact_offsets),
     )
 
 

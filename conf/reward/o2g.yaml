@@ -1,0 +1,10 @@
+# GAMMA: observe-to-grasp reward (paper Sec. V-B) on the fused grasp state.
+defaults:
+  - reward_schema
+name: o2g
+grasp_observation: fused
+terms:
+  o2g: {weight: 1.0}                              # (1 - sigma) r_go + sigma r_gg
+  success: {weight: 10.0, params: {radius: 0.15}} # +10 at a grasp call within 0.15 m
+  slack: {weight: -0.01}                          # -1e-2 per step
+  force: {weight: -1.0e-4}                        # -1e-4 x contact force [N]

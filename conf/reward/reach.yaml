@@ -1,0 +1,10 @@
+# ReachMM baseline: reach state (S_reach only) and reach-progress reward.
+defaults:
+  - reward_schema
+name: reach
+grasp_observation: reach
+terms:
+  reach: {weight: 1.0}                            # decrease of the end-effector-to-target distance [m]
+  success: {weight: 10.0, params: {radius: 0.15}}
+  slack: {weight: -0.01}
+  force: {weight: -1.0e-4}

@@ -1,0 +1,44 @@
+# rsl-rl 5.5.1 OnPolicyRunner + PPO with the GAMMA model (PointNet on S_grasp, CNN on depth, MLP).
+defaults:
+  - train_schema
+max_iterations: 1500
+resume: null
+log_dir: null
+runner:
+  num_steps_per_env: 24
+  save_interval: 50
+  obs_groups:
+    actor: [state, grasp, depth]
+    critic: [state, grasp, depth]
+  logger: tensorboard
+  algorithm:
+    class_name: PPO
+    num_learning_epochs: 5
+    num_mini_batches: 4
+    learning_rate: 1.0e-3
+    schedule: adaptive
+    desired_kl: 0.01
+    gamma: 0.99
+    lam: 0.95
+    clip_param: 0.2
+    entropy_coef: 0.005
+    value_loss_coef: 1.0
+    max_grad_norm: 1.0
+    share_cnn_encoders: false
+  actor:
+    class_name: gamma_newton.rl.models:GammaModel
+    hidden_dims: [256, 128, 64]
+    activation: elu
+    obs_normalization: true
+    pointnet_dims: [64, 128, 256]
+    cnn_channels: [16, 32, 32]
+    cnn_latent_dim: 128
+    distribution_cfg: {class_name: GaussianDistribution, init_std: 1.0}
+  critic:
+    class_name: gamma_newton.rl.models:GammaModel
+    hidden_dims: [256, 128, 64]
+    activation: elu
+    obs_normalization: true
+    pointnet_dims: [64, 128, 256]
+    cnn_channels: [16, 32, 32]
+    cnn_latent_dim: 128

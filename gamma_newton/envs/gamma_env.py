@@ -1,0 +1,239 @@
+"""The GAMMA task as an rsl-rl vectorized env: simulation, perception, fusion, observations,
+rewards and terminations, all worlds at once on one device.
+
+One ``step(actions)``:
+
+1. physics and both depth cameras (:class:`MobileManipEnv`); worlds that blew up are reset there;
+2. every ``task.grasp_every`` steps: RoI of the gripper depth, grasp predictor, fusion insert;
+3. D_gg of the gripper pose, reward terms (``conf/reward/*.yaml``);
+4. episodes end at the grasp call (gripper action > ``task.grasp_action_threshold``) or at t_max;
+   success, GazeSR and GraspSR are measured on the state at that moment, then the worlds reset;
+5. observations of the next step (TensorDict: ``grasp`` (N, 128, 10), ``depth`` (N, 2, H, W),
+   ``state`` (N, D)).
+
+Nothing here allocates per step or waits for the host, except the logging statistics that rsl-rl
+reads.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+import warp as wp
+from tensordict import TensorDict
+
+from gamma_newton.envs.mm_env import MobileManipEnv
+from gamma_newton.mdp.observations import (grasp_features, matrix_from_quat, quat_conjugate, quat_multiply,
+                                           quat_rotate, reach_features, uniform_quaternions)
+from gamma_newton.mdp.rewards import RewardContext, make_reward
+from gamma_newton.mdp.stats import EpisodeStats
+from gamma_newton.mdp.success_kernels import grasp_matches_ground_truth
+from gamma_newton.perception.build import make_predictor, make_roi
+from gamma_newton.perception.fusion import GraspFusion
+
+__all__ = ["GammaEnv"]
+
+GRASP_OBSERVATIONS = ("fused", "reach")
+
+
+class GammaEnv:
+    """rsl-rl 5.5.1 VecEnv of the GAMMA task. ``cfg`` is the composed Hydra config (``conf/config.yaml``
+    with ``reward``, ``task``, ``fusion`` and ``grasp`` groups)."""
+
+    def __init__(self, cfg, *, device: str | None = None):
+        if cfg.get("reward") is None or cfg.get("task") is None or cfg.get("grasp") is None:
+            raise ValueError("GammaEnv needs the reward, task and grasp config groups (e.g. reward=o2g grasp=antipodal)")
+        if cfg.reward.grasp_observation not in GRASP_OBSERVATIONS:
+            raise ValueError(f"reward.grasp_observation={cfg.reward.grasp_observation!r}; "
+                             f"available: {', '.join(GRASP_OBSERVATIONS)}")
+        self.reward = make_reward(cfg.reward.terms)
+        self.sim = MobileManipEnv(cfg, device=device)
+        if self.sim.cameras is None:
+            raise ValueError("the GAMMA task needs the depth cameras (env.cameras=true)")
+        self.cfg = cfg
+        self.device = self.sim.device
+        self.num_envs = self.sim.num_envs
+        self.num_actions = self.sim.num_actions
+        self.max_episode_length = self.sim.max_episode_length
+        task = cfg.task
+        self.grasp_every = int(task.grasp_every)
+        if self.grasp_every < 1:
+            raise ValueError(f"task.grasp_every must be >= 1, got {self.grasp_every}")
+        if task.grasp_frame not in ("base", "world"):
+            raise ValueError(f"task.grasp_frame={task.grasp_frame!r}; available: base, world")
+        self.use_fused = cfg.reward.grasp_observation == "fused"
+        n, d = self.num_envs, self.device
+
+        self.roi = make_roi(self.sim, cfg.perception)
+        self.predictor, self.grasp_batch = make_predictor(self.sim, cfg.grasp)
+        self.fusion = GraspFusion.from_config(n, d, cfg.fusion, seed=int(cfg.seed))
+        self.fusion.reset(self.sim._p_goal)
+        self.camera = cfg.perception.camera
+
+        # Ground truth of every object type, packed (for GraspSR); the oracle's packing is reused.
+        from gamma_newton.perception.oracle import OraclePredictor
+
+        self._gt = OraclePredictor.for_env(self.sim, robot=cfg.robot.name, facing_angle_deg=90.0, position_noise=0.0,
+                                           rotation_noise_deg=0.0, outlier_fraction=0.0, outlier_radius=0.0)
+        lay = self.sim.world.layout
+        self._grasp_body = torch.as_tensor(lay.grasp_body_idx, dtype=torch.long, device=d)
+        self._base_body = torch.as_tensor(lay.base_body_idx, dtype=torch.long, device=d)
+        self._grasp_offset = torch.tensor(list(cfg.robot.grasp_offset), dtype=torch.float32, device=d)
+        cam_idx = self.sim.cameras.names.index(self.camera)
+        self._camera_index = cam_idx
+        self._reach_quats = uniform_quaternions(cfg.fusion.num_samples, seed=int(cfg.seed), device=d)
+
+        # Per-step buffers (reused; rsl-rl reads them).
+        self._gripper = torch.zeros((n, 7), device=d)
+        self._gripper_wp = wp.from_torch(self._gripper, dtype=wp.transform)
+        self._done_wp = wp.zeros(n, dtype=wp.bool, device=d)
+        self._grasp_sr = torch.zeros(n, device=d)
+        self._grasp_sr_wp = wp.from_torch(self._grasp_sr)
+        self.prev_actions = torch.zeros((n, self.num_actions), device=d)
+        self.prev_score_sum = torch.zeros(n, device=d)
+        self.prev_gripper_distance = torch.full((n,), math.inf, device=d)
+        self.prev_ee_distance = torch.zeros(n, device=d)
+        self.common_step = 0
+        self.stats = EpisodeStats(("success", "gaze_sr", "grasp_sr", "episode_steps"), int(task.stats_window), d)
+        self.extras: dict = {}
+        self._update_gripper()
+        self.prev_ee_distance.copy_(self._ee_distance())
+        self._obs = self._observe()
+
+    # -------------------------------------------------------------------------------------- #
+    @property
+    def episode_length_buf(self) -> torch.Tensor:
+        return self.sim.episode_length_buf
+
+    @episode_length_buf.setter
+    def episode_length_buf(self, value: torch.Tensor) -> None:
+        # rsl-rl may randomise the episode starts by assigning this buffer.
+        self.sim.episode_length_buf = value
+
+    def get_observations(self) -> TensorDict:
+        return self._obs
+
+    # -------------------------------------------------------------------------------------- #
+    def _update_gripper(self) -> None:
+        """Grasp-frame pose of every gripper (world), into ``self._gripper`` (N, 7)."""
+        body = self.sim.body_q[self._grasp_body]
+        q = body[:, 3:]
+        self._gripper[:, :3] = body[:, :3] + quat_rotate(q, self._grasp_offset.expand(self.num_envs, 3))
+        self._gripper[:, 3:] = q
+
+    def _ee_distance(self) -> torch.Tensor:
+        return torch.linalg.norm(self._gripper[:, :3] - self.sim.p_goal, dim=-1)
+
+    def _perceive(self) -> None:
+        sim = self.sim
+        self.roi.update(sim.cameras.depth_view(self.camera), sim.cameras.transforms_view(self.camera), sim._p_goal)
+        self.predictor.predict_env(sim, self.roi, self.grasp_batch, self.camera)
+        self.fusion.insert(self.grasp_batch)
+
+    def _gaze_success(self) -> torch.Tensor:
+        """GazeSR: the gripper camera within ``task.gaze_distance`` of the target and its optical
+        axis within ``task.gaze_angle_deg`` of the camera-to-target ray."""
+        cam = self.sim.cameras.camera_transforms(self.camera)
+        target = self.sim.object_poses()[torch.arange(self.num_envs, device=self.device), self.sim.target_slot.long(), :3]
+        to_target = target - cam[:, :3]
+        dist = torch.linalg.norm(to_target, dim=-1)
+        # Newton's cameras look along their local -Z.
+        axis = quat_rotate(cam[:, 3:], torch.tensor([0.0, 0.0, -1.0], device=self.device).expand(self.num_envs, 3))
+        cos = (axis * to_target).sum(-1) / dist.clamp_min(1e-9)
+        return ((dist < float(self.cfg.task.gaze_distance))
+                & (cos > math.cos(math.radians(float(self.cfg.task.gaze_angle_deg))))).float()
+
+    def _observe(self) -> TensorDict:
+        n = self.num_envs
+        sim = self.sim
+        base = sim.body_q[self._base_body]
+        base_inv_q = quat_conjugate(base[:, 3:])
+        to_frame = self.cfg.task.grasp_frame == "base"
+
+        def local_pose(p, q):
+            if not to_frame:
+                return p, q
+            rel = p - base[:, None, :3] if p.dim() == 3 else p - base[:, :3]
+            bq = base_inv_q[:, None].expand(-1, p.shape[1], 4) if p.dim() == 3 else base_inv_q
+            return quat_rotate(bq, rel), quat_multiply(bq, q)
+
+        reach = reach_features(sim.p_goal, self._reach_quats, float(self.cfg.task.reach_score), local_pose)
+        if self.use_fused:
+            sample = self.fusion.sample()
+            fused = grasp_features(sample["position"], sample["quat_xyzw"], sample["score"], local_pose)
+            has = (self.fusion.num_valid > 0)[:, None, None]
+            grasp = torch.where(has, fused, reach)
+        else:
+            grasp = reach
+        depth = sim.depth.permute(1, 0, 2, 3) / float(self.cfg.task.depth_scale)
+        grip_p, grip_q = local_pose(self._gripper[:, :3], self._gripper[:, 3:])
+        goal_p, _ = local_pose(sim.p_goal, self._gripper[:, 3:])
+        rot6 = matrix_from_quat(grip_q)[..., :2].transpose(-1, -2).reshape(n, 6)
+        vel = sim.base_velocity()
+        c, s = torch.cos(sim.base_pose()[:, 2]), torch.sin(sim.base_pose()[:, 2])
+        vel_body = torch.stack([c * vel[:, 0] + s * vel[:, 1], -s * vel[:, 0] + c * vel[:, 1], vel[:, 2]], -1)
+        progress = (sim.episode_length_buf.float() / float(self.max_episode_length))[:, None]
+        state = torch.cat([sim.arm_q(), sim.gripper_q()[:, None], vel_body, goal_p, grip_p, rot6, self.prev_actions,
+                           progress], dim=-1)
+        return TensorDict({"grasp": grasp, "depth": depth.contiguous(), "state": state}, batch_size=[n], device=self.device)
+
+    # -------------------------------------------------------------------------------------- #
+    def step(self, actions: torch.Tensor):
+        sim = self.sim
+        actions = actions.clamp(-1.0, 1.0)
+        sim.step(actions, auto_reset=False)
+        blown = sim.blown_up.bool()
+        # Worlds the guard reset start a new episode: empty their fused sets too.
+        self.fusion.reset(sim._p_goal, wp.from_torch(sim.blown_up))
+        if self.common_step % self.grasp_every == 0:
+            self._perceive()
+        self.common_step += 1
+
+        self._update_gripper()
+        distance = self.fusion.gripper_distance(self._gripper_wp)
+        ee_distance = self._ee_distance()
+        grasp_called = actions[:, -1] > float(self.cfg.task.grasp_action_threshold)
+        sim.update_contact_sensor()
+        force = torch.linalg.norm(sim.robot_contact_force().sum(dim=1), dim=-1)
+        ctx = RewardContext(episode_step=sim.episode_length_buf, max_episode_steps=self.max_episode_length,
+                            score_sum=self.fusion.score_sum, prev_score_sum=self.prev_score_sum,
+                            gripper_distance=distance, prev_gripper_distance=self.prev_gripper_distance,
+                            grasp_called=grasp_called, ee_target_distance=ee_distance,
+                            prev_ee_target_distance=self.prev_ee_distance, contact_force=force)
+        reward, parts = self.reward(ctx)
+        # A blown-up world's step is meaningless: no reward, the episode just ends.
+        reward = torch.where(blown, torch.zeros_like(reward), reward)
+
+        time_out = sim.episode_length_buf >= self.max_episode_length
+        done = (grasp_called | time_out) & ~blown
+        success = (grasp_called & (ee_distance < float(self.cfg.task.success_radius))).float()
+        self._done_wp.assign(wp.from_torch(done))
+        tol_d, tol_a = self.cfg.task.grasp_sr_tolerance
+        gt = self._gt
+        wp.launch(grasp_matches_ground_truth, dim=self.num_envs,
+                  inputs=[gt._position, gt._quat, gt._type_start, gt._slot_type, sim._target_slot, sim._obj_body_idx,
+                          sim.state_0.body_q, self._gripper_wp, self._done_wp, float(tol_d), math.radians(float(tol_a)),
+                          int(self.fusion.symmetric)],
+                  outputs=[self._grasp_sr_wp], device=self.device)
+        self.stats.record(done, {"success": success, "gaze_sr": self._gaze_success(), "grasp_sr": self._grasp_sr,
+                                 "episode_steps": sim.episode_length_buf.float()})
+
+        ended = done | blown
+        # One render per step: a world that starts a new episode here sees the depth of the frame
+        # before its reset in its first observation (one step stale); its fused set starts empty.
+        sim.reset_where(done.int(), render=False)
+        self.fusion.reset(sim._p_goal, wp.from_torch(done.int().contiguous()))
+        self._update_gripper()
+        self.prev_score_sum = torch.where(ended, torch.zeros_like(self.fusion.score_sum), self.fusion.score_sum)
+        self.prev_gripper_distance = torch.where(ended, torch.full_like(distance, math.inf),
+                                                 self.fusion.gripper_distance(self._gripper_wp).clone())
+        self.prev_ee_distance = self._ee_distance()
+        self.prev_actions = torch.where(ended[:, None], torch.zeros_like(actions), actions)
+        self._obs = self._observe()
+        log = {f"Episode/{k}": v for k, v in self.stats.means().items()}
+        log.update({f"Reward/{k}": v.mean() for k, v in parts.items()})
+        log["Perception/valid_fused_grasps"] = self.fusion.num_valid.float().mean()
+        self.extras = {"time_outs": time_out & ~grasp_called, "log": log}
+        return self._obs, reward, ended.float(), self.extras

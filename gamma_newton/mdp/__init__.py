@@ -1,0 +1,1 @@
+"""Observation, reward and termination terms of the GAMMA task (pure torch functions, registered by name)."""

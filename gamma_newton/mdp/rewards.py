@@ -1,0 +1,155 @@
+"""Reward terms (paper Sec. V-B) as named, registered functions, and their validated composition.
+
+Each term is ``term(ctx, **params) -> (N,)`` on a :class:`RewardContext` of the step, unweighted;
+``conf/reward/*.yaml`` lists the terms with a ``weight`` and ``params``. :func:`make_reward`
+checks names and parameters when the env is built, so a typo fails at start, naming the problem
+and the known options.
+
+Paper terms:
+- ``o2g`` = (1 - sigma) r_go + sigma r_gg, sigma = 1 / (1 + exp(0.5 - t / t_max)), with
+  r_go = sum of valid fused scores(t) - (t - 1) and r_gg = D_gg(t - 1) - D_gg(t);
+- ``success``: 1 when the grasp is called with the end-effector within ``radius`` (0.15 m) of the
+  target (weight +10);
+- ``slack``: 1 per step (weight -1e-2);
+- ``force``: the robot's contact-force magnitude [N] (weight -1e-4);
+- ``reach``: ReachMM's progress, the decrease of the end-effector-to-target distance [m].
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import torch
+
+__all__ = ["REWARD_TERMS", "RewardContext", "Reward", "make_reward", "o2g_sigma", "gripper_grasp_reward",
+           "graspability_reward"]
+
+
+@dataclass
+class RewardContext:
+    """What the reward terms of one step may read; all tensors (N,) on the env's device."""
+
+    episode_step: torch.Tensor
+    """Policy steps since the episode began (t)."""
+    max_episode_steps: int
+    """t_max [policy steps]."""
+    score_sum: torch.Tensor
+    """Sum of the valid fused grasp scores after this step's fusion."""
+    prev_score_sum: torch.Tensor
+    """The same one step earlier (0 at an episode's start)."""
+    gripper_distance: torch.Tensor
+    """D_gg of this step; +inf where no valid fused grasp exists."""
+    prev_gripper_distance: torch.Tensor
+    """D_gg one step earlier; +inf at an episode's start."""
+    grasp_called: torch.Tensor
+    """bool: the policy called the grasp this step (ends the episode)."""
+    ee_target_distance: torch.Tensor
+    """Distance from the end-effector (grasp point) to p_goal [m]."""
+    prev_ee_target_distance: torch.Tensor
+    """The same one step earlier."""
+    contact_force: torch.Tensor
+    """Magnitude of the robot's summed contact force [N]."""
+
+
+def o2g_sigma(episode_step: torch.Tensor, max_episode_steps: int) -> torch.Tensor:
+    """sigma = 1 / (1 + exp(0.5 - t / t_max)): the weight moves from r_go toward r_gg over an episode."""
+    return torch.sigmoid(episode_step.float() / float(max_episode_steps) - 0.5)
+
+
+def graspability_reward(score_sum: torch.Tensor, prev_score_sum: torch.Tensor) -> torch.Tensor:
+    """r_go: the change of the valid fused scores' sum."""
+    return score_sum - prev_score_sum
+
+
+def gripper_grasp_reward(gripper_distance: torch.Tensor, prev_gripper_distance: torch.Tensor) -> torch.Tensor:
+    """r_gg = D_gg(t - 1) - D_gg(t); 0 where either is undefined (no valid fused grasp)."""
+    defined = torch.isfinite(gripper_distance) & torch.isfinite(prev_gripper_distance)
+    return torch.where(defined, prev_gripper_distance - gripper_distance, torch.zeros_like(gripper_distance))
+
+
+def o2g(ctx: RewardContext) -> torch.Tensor:
+    sigma = o2g_sigma(ctx.episode_step, ctx.max_episode_steps)
+    r_go = graspability_reward(ctx.score_sum, ctx.prev_score_sum)
+    r_gg = gripper_grasp_reward(ctx.gripper_distance, ctx.prev_gripper_distance)
+    return (1.0 - sigma) * r_go + sigma * r_gg
+
+
+def success(ctx: RewardContext, radius: float = 0.15) -> torch.Tensor:
+    return (ctx.grasp_called & (ctx.ee_target_distance < radius)).float()
+
+
+def slack(ctx: RewardContext) -> torch.Tensor:
+    return torch.ones_like(ctx.score_sum)
+
+
+def force(ctx: RewardContext) -> torch.Tensor:
+    return ctx.contact_force
+
+
+def reach(ctx: RewardContext) -> torch.Tensor:
+    return ctx.prev_ee_target_distance - ctx.ee_target_distance
+
+
+REWARD_TERMS: dict[str, Callable[..., torch.Tensor]] = {
+    "o2g": o2g,
+    "success": success,
+    "slack": slack,
+    "force": force,
+    "reach": reach,
+}
+"""Reward terms by name; each is ``term(ctx, **params) -> (N,)``."""
+
+
+class Reward:
+    """Weighted sum of named terms; :meth:`__call__` returns the total and each weighted term."""
+
+    def __init__(self, terms: list[tuple[str, float, Callable[..., torch.Tensor], dict]]):
+        self.terms = terms
+
+    @property
+    def names(self) -> list[str]:
+        return [name for name, *_ in self.terms]
+
+    def __call__(self, ctx: RewardContext) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        parts = {name: weight * fn(ctx, **params) for name, weight, fn, params in self.terms}
+        total = torch.zeros_like(ctx.score_sum)
+        for value in parts.values():
+            total = total + value
+        return total, parts
+
+
+def make_reward(terms_cfg) -> Reward:
+    """Validate ``terms_cfg`` ({name: {weight: float, params: {...}}}) against the registry.
+
+    Raises ValueError naming an unknown term (and listing the known ones), an unknown or missing
+    parameter (and listing the term's parameters), or a non-finite weight."""
+    if not terms_cfg:
+        raise ValueError(f"reward.terms is empty; known terms: {', '.join(sorted(REWARD_TERMS))}")
+    terms = []
+    for name, spec in terms_cfg.items():
+        if name not in REWARD_TERMS:
+            raise ValueError(f"unknown reward term {name!r}; known terms: {', '.join(sorted(REWARD_TERMS))}")
+        fn = REWARD_TERMS[name]
+        if spec is None or "weight" not in spec:
+            raise ValueError(f"reward term {name!r} needs a weight (reward.terms.{name}.weight)")
+        extra = [k for k in spec if k not in ("weight", "params")]
+        if extra:
+            raise ValueError(f"reward term {name!r}: unknown key {extra[0]!r}; a term has 'weight' and 'params'")
+        weight = float(spec["weight"])
+        if not math.isfinite(weight):
+            raise ValueError(f"reward term {name!r}: weight must be finite, got {weight}")
+        params = dict(spec.get("params") or {})
+        accepted = [p for p in inspect.signature(fn).parameters if p != "ctx"]
+        unknown = [p for p in params if p not in accepted]
+        if unknown:
+            raise ValueError(f"reward term {name!r} has no parameter {unknown[0]!r}; its parameters: "
+                             f"{', '.join(accepted) or '(none)'}")
+        try:
+            inspect.signature(fn).bind(None, **params)
+        except TypeError as err:
+            raise ValueError(f"reward term {name!r}: {err}; its parameters: {', '.join(accepted) or '(none)'}") from err
+        terms.append((name, weight, fn, params))
+    return Reward(terms)

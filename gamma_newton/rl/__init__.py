@@ -1,0 +1,1 @@
+"""Reinforcement-learning models and policy export for rsl-rl."""

@@ -1,0 +1,124 @@
+"""Training with rsl-rl's OnPolicyRunner (used as the library ships it) on the GAMMA env.
+
+The run folder (the Hydra job folder unless ``train.log_dir`` is set) receives TensorBoard logs,
+``model_<it>.pt`` checkpoints, ``train_config.yaml`` (the resolved config) and ``policy_meta.json``
+(observation and action layout, scales, joint names, robot), which ``tools/export_onnx.py`` reads.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import time
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+
+__all__ = ["load_checkpoint", "policy_metadata", "train"]
+
+CHECKPOINT_KEYS = ("actor_state_dict", "critic_state_dict", "optimizer_state_dict", "iter")
+
+
+def load_checkpoint(path: str | Path, map_location: str = "cpu") -> dict:
+    """An rsl-rl checkpoint, loaded with ``weights_only=True``; clear errors for a missing, corrupt
+    or foreign file."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {path} does not exist (give train.resume / checkpoint= a model_<it>.pt "
+                                f"from a run folder)")
+    try:
+        data = torch.load(path, weights_only=True, map_location=map_location)
+    except Exception as err:  # truncated zip, wrong format, pickled code
+        raise ValueError(f"checkpoint {path} cannot be read ({type(err).__name__}: {str(err).splitlines()[0]}); "
+                         f"it is corrupt or not an rsl-rl checkpoint") from err
+    missing = [k for k in CHECKPOINT_KEYS if not isinstance(data, dict) or k not in data]
+    if missing:
+        raise ValueError(f"checkpoint {path} lacks {missing}; expected an rsl-rl OnPolicyRunner checkpoint")
+    return data
+
+
+def policy_metadata(env) -> dict:
+    """What a deployment needs to feed the actor: observation and action layout, scales, joints."""
+    obs = env.get_observations()
+    cfg = env.cfg
+    return {
+        "robot": cfg.robot.name,
+        "observation_groups": {k: list(v.shape[1:]) for k, v in obs.items()},
+        "actor_groups": list(cfg.train.runner.obs_groups.actor),
+        "state_layout": ["arm_q[%d]" % len(cfg.robot.arm_joints), "gripper_q[1]", "base_velocity_body[3]",
+                         "goal_in_frame[3]", "gripper_position_in_frame[3]", "gripper_rotation_6d[6]",
+                         "previous_actions[%d]" % env.num_actions, "episode_progress[1]"],
+        "grasp_layout": "per grasp: position[3] (frame), rotation_6d[6] (x axis, y axis), score[1]",
+        "grasp_frame": cfg.task.grasp_frame,
+        "depth_cameras": list(env.sim.cameras.names),
+        "depth_scale_m": float(cfg.task.depth_scale),
+        "action_layout": ["base_vx", "base_vy", "base_yaw_rate", *[f"arm_residual:{j}" for j in cfg.robot.arm_joints],
+                          "gripper (> %g calls the grasp)" % float(cfg.task.grasp_action_threshold)],
+        "action_scales": {"base_max_lin_vel": float(cfg.robot.base_max_lin_vel),
+                          "base_max_yaw_rate": float(cfg.robot.base_max_yaw_rate),
+                          "arm_action_scale": float(cfg.robot.arm_action_scale)},
+        "arm_joints": list(cfg.robot.arm_joints),
+        "policy_hz": 1.0 / env.sim.step_dt,
+        "grasp_every": int(cfg.task.grasp_every),
+        "reward": cfg.reward.name,
+        "fusion": bool(cfg.fusion.enabled),
+    }
+
+
+def _one_line_progress(runner, env) -> None:
+    """Replace rsl-rl's per-iteration block with one line (iteration, env-steps/s, mean reward, rates);
+    the TensorBoard scalars are written as before."""
+    logger = runner.logger
+    original = logger.log
+
+    def log(**kw):
+        extras = {}
+        for step in logger.ep_extras:
+            for key, value in step.items():
+                extras.setdefault(key, []).append(float(value))
+        mean = lambda key: sum(extras[key]) / len(extras[key]) if extras.get(key) else float("nan")  # noqa: E731
+        steps = runner.cfg["num_steps_per_env"] * env.num_envs
+        rate = steps / max(kw["collect_time"] + kw["learn_time"], 1e-9)
+        reward = sum(logger.rewbuffer) / len(logger.rewbuffer) if len(logger.rewbuffer) else float("nan")
+        with contextlib.redirect_stdout(io.StringIO()):
+            original(**kw)
+        print(f"it {kw['it'] + 1:5d}/{kw['total_it']} | {rate:9.0f} env-steps/s | reward {reward:8.3f} | "
+              f"success {mean('Episode/success'):.3f} | GazeSR {mean('Episode/gaze_sr'):.3f} | "
+              f"GraspSR {mean('Episode/grasp_sr'):.3f} | fused {mean('Perception/valid_fused_grasps'):6.1f}",
+              flush=True)
+
+    logger.log = log
+
+
+def train(cfg, log_dir: str | Path) -> Path:
+    """Train ``cfg.train.max_iterations`` iterations into ``log_dir``; returns the last checkpoint."""
+    from rsl_rl.runners import OnPolicyRunner
+
+    from gamma_newton.envs.gamma_env import GammaEnv
+
+    log_dir = Path(log_dir)
+    log_dir.mkdir(parents=True, exist_ok=True)
+    resume = cfg.train.resume
+    checkpoint = load_checkpoint(resume) if resume else None  # fail before the (slow) env build
+    if int(cfg.train.max_iterations) < 1:
+        raise ValueError(f"train.max_iterations must be >= 1, got {cfg.train.max_iterations}")
+    t0 = time.perf_counter()
+    env = GammaEnv(cfg)
+    print(f"built {env.num_envs} worlds on {env.device} in {time.perf_counter() - t0:.1f} s; "
+          f"reward={cfg.reward.name}, fusion={'on' if cfg.fusion.enabled else 'off'}, grasp={cfg.grasp.name}",
+          flush=True)
+    (log_dir / "train_config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    (log_dir / "policy_meta.json").write_text(json.dumps(policy_metadata(env), indent=2))
+    runner_cfg = OmegaConf.to_container(cfg.train.runner, resolve=True)
+    runner = OnPolicyRunner(env, runner_cfg, log_dir=str(log_dir), device=env.device)
+    if checkpoint is not None:
+        runner.alg.load(checkpoint, None, True)
+        runner.current_learning_iteration = int(checkpoint["iter"])
+        print(f"resumed from {resume} at iteration {checkpoint['iter']}", flush=True)
+    _one_line_progress(runner, env)
+    runner.learn(int(cfg.train.max_iterations))
+    last = log_dir / f"model_{runner.current_learning_iteration}.pt"
+    print(f"saved {last}; TensorBoard: tensorboard --logdir {log_dir}", flush=True)
+    return last

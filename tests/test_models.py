@@ -1,0 +1,241 @@
+"""GammaModel (PointNet + CNN + MLP head for rsl-rl 5.5.1) and its ONNX export, on the CPU."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from rsl_rl.utils.log_writer import LogWriter
+from gamma_newton.rl.models import GammaModel
+
+NUM_GRASPS = 128
+GRASP_DIM = 10
+DEPTH_SHAPE = (2, 64, 64)
+STATE_DIM = 30
+NUM_ACTIONS = 7
+
+MODEL_CLASS = "gamma_newton.rl.models:GammaModel"
+GAUSSIAN = {"class_name": "GaussianDistribution", "init_std": 1.0}
+SMALL_MODEL = {"hidden_dims": [32, 32], "pointnet_dims": [16, 32], "cnn_channels": [8, 8, 8], "cnn_latent_dim": 16}
+"""Narrow layers keep the tests fast; the structure is the default one."""
+
+
+def make_obs(batch: int, groups: tuple[str, ...] = ("state", "grasp", "depth"), seed: int = 0) -> TensorDict:
+    """Random observations: state (B, 30), grasp (B, 128, 10), depth (B, 2, 64, 64) in metres (0..3 m)."""
+    gen = torch.Generator().manual_seed(seed)
+    shapes = {"state": (STATE_DIM,), "grasp": (NUM_GRASPS, GRASP_DIM), "depth": DEPTH_SHAPE}
+    data = {name: torch.randn(batch, *shapes[name], generator=gen) for name in groups}
+    if "depth" in data:
+        data["depth"] = 3.0 * torch.rand(batch, *DEPTH_SHAPE, generator=gen)
+    return TensorDict(data, batch_size=[batch])
+
+
+def make_model(obs: TensorDict, groups: list[str], output_dim: int = NUM_ACTIONS, **kwargs) -> GammaModel:
+    torch.manual_seed(0)
+    return GammaModel(obs, {"actor": groups}, "actor", output_dim, **{**SMALL_MODEL, **kwargs})
+
+
+def test_pointnet_output_is_invariant_to_grasp_order():
+    obs = make_obs(4, ("grasp",))
+    model = make_model(obs, ["grasp"], pointnet_dims=[64, 128, 256]).eval()
+    permuted = obs.clone()
+    permuted["grasp"] = obs["grasp"][:, torch.randperm(NUM_GRASPS)]
+    with torch.no_grad():
+        torch.testing.assert_close(model(permuted), model(obs), atol=1e-6, rtol=0)
+
+
+@pytest.mark.parametrize("groups", [["state", "grasp", "depth"], ["state", "grasp"], ["grasp", "depth"], ["depth"]])
+def test_output_shapes_for_group_subsets(groups):
+    obs = make_obs(5, tuple(groups))
+    model = make_model(obs, groups, obs_normalization=True)
+    assert model(obs).shape == (5, NUM_ACTIONS)
+    model.update_normalization(obs)  # must tolerate sets without 1D groups
+    assert model.point_set_groups == [g for g in groups if g == "grasp"]
+    assert model.image_groups == [g for g in groups if g == "depth"]
+
+
+def test_default_sizes_and_latent_layout():
+    obs = make_obs(2)
+    model = GammaModel(obs, {"actor": ["depth", "state", "grasp"]}, "actor", NUM_ACTIONS)
+    assert model.obs_groups == ["state"]
+    assert model.obs_dim == STATE_DIM
+    # 30 (state) + 256 (PointNet) + 128 (CNN latent)
+    assert model.get_latent(obs).shape == (2, STATE_DIM + 256 + 128)
+    assert model.mlp[0].in_features == STATE_DIM + 256 + 128
+
+
+def test_stochastic_output_samples_and_log_prob():
+    obs = make_obs(6)
+    model = make_model(obs, ["state", "grasp", "depth"], distribution_cfg=GAUSSIAN)
+    mean = model(obs)
+    actions = model(obs, stochastic_output=True)
+    assert actions.shape == mean.shape == (6, NUM_ACTIONS)
+    assert not torch.allclose(actions, mean)
+    log_prob = model.get_output_log_prob(actions)
+    assert log_prob.shape == (6,) and torch.isfinite(log_prob).all()
+    assert model.output_entropy.shape == (6,)
+    torch.testing.assert_close(model.output_mean, mean)
+
+
+def test_normalization_only_touches_the_1d_part():
+    obs = make_obs(16)
+    obs["state"] = 5.0 + 2.0 * obs["state"]
+    model = make_model(obs, ["state", "grasp"], obs_normalization=True)
+    model.train()
+    model.update_normalization(obs)
+    torch.testing.assert_close(model.obs_normalizer.mean, obs["state"].mean(0))
+    latent = model.get_latent(obs)
+    assert latent[:, :STATE_DIM].mean().abs() < 0.1
+    torch.testing.assert_close(latent[:, STATE_DIM:], model.pointnets["grasp"](obs["grasp"]))
+
+
+def test_unsupported_rank_names_the_group():
+    obs = make_obs(3, ("state",))
+    obs["lidar"] = torch.zeros(3, 4, 5, 6, 7)
+    with pytest.raises(ValueError, match="'lidar'.*\\(3, 4, 5, 6, 7\\)"):
+        make_model(obs, ["state", "lidar"])
+
+
+# --- OnPolicyRunner / PPO ---------------------------------------------------------------------------------------------
+
+
+class NullLogWriter(LogWriter):
+    """Logs nothing; with a log_dir it makes OnPolicyRunner save checkpoints without needing TensorBoard."""
+
+    def __init__(self, log_dir: str) -> None:
+        self.log_dir = log_dir
+
+    def add_scalar(self, tag: str, scalar_value: float, global_step: int) -> None:
+        pass
+
+
+class FakeEnv:
+    """The attributes and methods OnPolicyRunner uses of an rsl-rl VecEnv, with random observations."""
+
+    def __init__(self, num_envs: int = 4) -> None:
+        self.num_envs = num_envs
+        self.num_actions = NUM_ACTIONS
+        self.max_episode_length = 8
+        self.device = "cpu"
+        self.cfg = {}
+        self.episode_length_buf = torch.zeros(num_envs, dtype=torch.long)
+        self.steps = 0
+
+    def get_observations(self) -> TensorDict:
+        return make_obs(self.num_envs, seed=self.steps)
+
+    def step(self, actions: torch.Tensor):
+        assert actions.shape == (self.num_envs, self.num_actions)
+        self.steps += 1
+        self.episode_length_buf += 1
+        dones = self.episode_length_buf >= self.max_episode_length
+        self.episode_length_buf[dones] = 0
+        rewards = -actions.square().sum(-1)
+        return self.get_observations(), rewards, dones.long(), {"time_outs": dones.clone()}
+
+
+def runner_cfg() -> dict:
+    """Minimal rsl-rl 5.5.1 OnPolicyRunner config using GammaModel for actor and critic."""
+    model = {"class_name": MODEL_CLASS, "activation": "elu", "obs_normalization": True, **SMALL_MODEL}
+    return {
+        "num_steps_per_env": 4,
+        "save_interval": 1,
+        "obs_groups": {"actor": ["state", "grasp", "depth"], "critic": ["state", "grasp", "depth"]},
+        "actor": {**model, "distribution_cfg": dict(GAUSSIAN)},
+        "critic": dict(model),
+        "algorithm": {
+            "class_name": "PPO",
+            "num_learning_epochs": 1,
+            "num_mini_batches": 2,
+            "learning_rate": 1e-3,
+            "share_cnn_encoders": False,
+        },
+        "logger": {"class_name": NullLogWriter},
+    }
+
+
+def test_on_policy_runner_learns_saves_and_loads(tmp_path):
+    from rsl_rl.runners import OnPolicyRunner
+
+    runner = OnPolicyRunner(FakeEnv(), runner_cfg(), log_dir=str(tmp_path), device="cpu")
+    assert isinstance(runner.alg.actor, GammaModel) and isinstance(runner.alg.critic, GammaModel)
+    before = copy.deepcopy(runner.alg.actor.state_dict())
+    runner.learn(num_learning_iterations=2)
+
+    after = runner.alg.actor.state_dict()
+    assert any(not torch.equal(before[k], after[k]) for k in before), "PPO did not change the actor"
+    assert after["obs_normalizer.count"] > 0
+
+    checkpoint = tmp_path / "model_1.pt"
+    assert checkpoint.is_file()
+    saved = torch.load(checkpoint, weights_only=True)
+    assert saved["iter"] == 1
+    obs = make_obs(3, seed=123)
+    restored = GammaModel(obs, runner.cfg["obs_groups"], "actor", NUM_ACTIONS, **{
+        k: v for k, v in runner_cfg()["actor"].items() if k != "class_name"
+    })
+    restored.load_state_dict(saved["actor_state_dict"])
+    restored.eval()
+    runner.alg.actor.eval()
+    with torch.no_grad():
+        torch.testing.assert_close(restored(obs), runner.alg.actor(obs))
+
+    # The runner's own loader accepts the checkpoint too.
+    OnPolicyRunner(FakeEnv(), runner_cfg(), log_dir=None, device="cpu").load(str(checkpoint))
+
+
+def test_share_cnn_encoders_hands_actor_cnns_to_critic():
+    from rsl_rl.runners import OnPolicyRunner
+
+    cfg = runner_cfg()
+    cfg["algorithm"]["share_cnn_encoders"] = True
+    runner = OnPolicyRunner(FakeEnv(), cfg, log_dir=None, device="cpu")
+    assert runner.alg.critic.cnns["depth"] is runner.alg.actor.cnns["depth"]
+
+
+# --- ONNX -------------------------------------------------------------------------------------------------------------
+
+
+def test_export_onnx_matches_torch_and_stores_metadata(tmp_path):
+    onnx = pytest.importorskip("onnx")
+    pytest.importorskip("onnxruntime")
+    from gamma_newton.rl.export import export_onnx
+
+    obs = make_obs(8)
+    model = make_model(obs, ["state", "grasp", "depth"], obs_normalization=True, distribution_cfg=GAUSSIAN)
+    model.update_normalization(obs)  # non-trivial normalizer statistics must be baked in
+    policy = model.as_onnx()
+    assert policy.input_names == ["obs", "grasp", "depth"]
+    assert policy.output_names == ["actions"]
+
+    path = tmp_path / "policy.onnx"
+    metadata = {"obs_layout": "state(30)", "depth_unit": "m", "run": "test"}
+    max_error = export_onnx(model, path, metadata=metadata, check_batches=(1, 64))
+    assert max_error < 1e-4
+
+    assert [p.name for p in tmp_path.iterdir()] == ["policy.onnx"], "export must be one self-contained file"
+    exported = onnx.load(str(path), load_external_data=False)
+    props = {p.key: p.value for p in exported.metadata_props}
+    assert {k: props[k] for k in metadata} == metadata
+    assert [i.name for i in exported.graph.input] == ["obs", "grasp", "depth"]
+    assert [o.name for o in exported.graph.output] == ["actions"]
+    for value in (*exported.graph.input, *exported.graph.output):
+        assert value.type.tensor_type.shape.dim[0].dim_param, f"{value.name} has a static batch axis"
+
+
+def test_onnx_wrapper_without_1d_groups():
+    obs = make_obs(2, ("grasp", "depth"))
+    model = make_model(obs, ["grasp", "depth"]).eval()
+    policy = model.as_onnx().eval()
+    assert policy.input_names == ["grasp", "depth"]
+    with torch.no_grad():
+        torch.testing.assert_close(policy(obs["grasp"], obs["depth"]), model(obs))
+
+
+def test_as_jit_is_not_supported():
+    obs = make_obs(2, ("state",))
+    with pytest.raises(NotImplementedError, match="as_onnx"):
+        make_model(obs, ["state"]).as_jit()

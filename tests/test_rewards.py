@@ -1,0 +1,86 @@
+"""Reward terms against hand-computed values, and the registry's validation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+import warp as wp
+
+from gamma_newton.mdp.rewards import (RewardContext, gripper_grasp_reward, graspability_reward, make_reward,
+                                      o2g_sigma)
+from gamma_newton.perception.fusion import GraspFusion
+from gamma_newton.perception.grasps import GraspBatch
+
+from conftest import TEST_DEVICE as DEVICE  # noqa: E402
+
+INF = math.inf
+
+
+def _ctx(**kw):
+    n = 3
+    base = dict(episode_step=torch.tensor([0, 50, 100]), max_episode_steps=100, score_sum=torch.tensor([3.5, 1.0, 0.0]),
+                prev_score_sum=torch.tensor([2.0, 1.0, 0.0]), gripper_distance=torch.tensor([0.5, INF, 0.2]),
+                prev_gripper_distance=torch.tensor([0.8, 0.4, INF]), grasp_called=torch.tensor([True, True, False]),
+                ee_target_distance=torch.tensor([0.149, 0.151, 0.05]),
+                prev_ee_target_distance=torch.tensor([0.2, 0.15, 0.05]), contact_force=torch.tensor([0.0, 12.0, 3.0]))
+    base.update(kw)
+    assert all(len(v) == n for v in base.values() if isinstance(v, torch.Tensor))
+    return RewardContext(**base)
+
+
+def test_sigma_schedule_hand_values():
+    sigma = o2g_sigma(torch.tensor([0, 50, 100]), 100)
+    np.testing.assert_allclose(sigma.numpy(), [1 / (1 + math.exp(0.5)), 0.5, 1 / (1 + math.exp(-0.5))], rtol=1e-6)
+    assert sigma[0].item() == pytest.approx(0.3775406688, abs=1e-7)
+
+
+def test_r_go_and_r_gg_hand_values():
+    np.testing.assert_allclose(graspability_reward(torch.tensor([3.5, 1.0]), torch.tensor([2.0, 1.5])).numpy(), [1.5, -0.5])
+    r_gg = gripper_grasp_reward(torch.tensor([0.5, INF, 0.2, 0.9]), torch.tensor([0.8, 0.4, INF, 0.3]))
+    np.testing.assert_allclose(r_gg.numpy(), [0.3, 0.0, 0.0, -0.6], rtol=1e-6)
+
+
+def test_weighted_terms_hand_values():
+    reward = make_reward({"o2g": {"weight": 1.0}, "success": {"weight": 10.0, "params": {"radius": 0.15}},
+                          "slack": {"weight": -0.01}, "force": {"weight": -1e-4}, "reach": {"weight": 2.0}})
+    total, parts = reward(_ctx())
+    s0, s1, s2 = 1 / (1 + math.exp(0.5)), 0.5, 1 / (1 + math.exp(-0.5))
+    o2g = [(1 - s0) * 1.5 + s0 * 0.3, (1 - s1) * 0.0 + s1 * 0.0, 0.0]
+    np.testing.assert_allclose(parts["o2g"].numpy(), o2g, rtol=1e-6)
+    np.testing.assert_allclose(parts["success"].numpy(), [10.0, 0.0, 0.0])  # 0.149 < 0.15 m; 0.151 is not; no call
+    np.testing.assert_allclose(parts["slack"].numpy(), [-0.01] * 3)
+    np.testing.assert_allclose(parts["force"].numpy(), [0.0, -12e-4, -3e-4], rtol=1e-6)
+    np.testing.assert_allclose(parts["reach"].numpy(), [2 * 0.051, 2 * -0.001, 0.0], rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(total.numpy(), sum(p.numpy() for p in parts.values()), rtol=1e-6)
+
+
+def test_gripper_distance_hand_value():
+    """One valid fused grasp (tau_count 1) with score 0.5 at p; the gripper 0.1 m away, turned 90 deg
+    about z: D_gg = exp(-0.5) (0.3 * 0.1 + 0.2 * pi / 2)."""
+    fusion = GraspFusion(1, DEVICE, cluster_min_count=1)
+    fusion.reset(wp.array(np.zeros((1, 3), np.float32), dtype=wp.vec3, device=DEVICE))
+    batch = GraspBatch.allocate(1, 1, DEVICE)
+    batch.views()["position"][:] = torch.tensor([[[0.1, 0.2, 0.3]]])
+    batch.views()["quat_xyzw"][:] = torch.tensor([[[0.0, 0.0, 0.0, 1.0]]])
+    batch.views()["score"][:] = 0.5
+    fusion.insert(batch)
+    half = math.sqrt(0.5)
+    grip = wp.array(np.array([[0.1, 0.2, 0.4, 0.0, 0.0, half, half]], np.float32), dtype=wp.transform, device=DEVICE)
+    d = float(fusion.gripper_distance(grip)[0])
+    assert d == pytest.approx(math.exp(-0.5) * (0.3 * 0.1 + 0.2 * math.pi / 2), rel=1e-5)
+
+
+def test_bad_reward_config_names_the_problem():
+    with pytest.raises(ValueError, match=r"unknown reward term 'sucess'.*known terms: force, o2g, reach, slack, success"):
+        make_reward({"sucess": {"weight": 10.0}})
+    with pytest.raises(ValueError, match=r"'success' has no parameter 'radus'; its parameters: radius"):
+        make_reward({"success": {"weight": 10.0, "params": {"radus": 0.1}}})
+    with pytest.raises(ValueError, match=r"'slack' needs a weight"):
+        make_reward({"slack": {"params": {}}})
+    with pytest.raises(ValueError, match=r"'force': unknown key 'wieght'"):
+        make_reward({"force": {"weight": 1.0, "wieght": 2.0}})
+    with pytest.raises(ValueError, match="reward.terms is empty"):
+        make_reward({})

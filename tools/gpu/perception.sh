@@ -1,0 +1,45 @@
+#!/usr/bin/env bash
+# GPU measurements for the perception and fusion issues, run on the device machine after .gpu/install.sh.
+#   bash tools/gpu/perception.sh tests          RoI, antipodal, oracle, fusion and sim kernel tests on cuda:0
+#   bash tools/gpu/perception.sh fusion-bench   tools/bench_fusion.py, 4096 worlds x 64 grasps
+#   bash tools/gpu/perception.sh predictor N    tools/eval_predictor.py antipodal with N worlds (N views)
+#   bash tools/gpu/perception.sh fusion-eval N  tools/eval_fusion.py with N worlds
+# Several modes may follow each other: bash tools/gpu/perception.sh tests fusion-bench predictor 4096
+# Logs and JSON go to $OUT (the device tool brings them back).
+set -uo pipefail
+export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
+out=${OUT:-/tmp/out}
+mkdir -p "$out"
+nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader > "$out/gpu.txt"
+git log -1 --format=%H > "$out/commit.txt" 2>/dev/null
+filter() { grep --line-buffered -v "^Module \|linesearch\|To disable the print"; }
+status=0
+while [ $# -gt 0 ]; do
+  mode=$1; shift
+  case "$mode" in
+    tests)
+      GAMMA_TEST_DEVICE=cuda:0 timeout 300 python -m pytest -q -p no:cacheprovider tests/test_kernels.py tests/test_roi.py \
+        tests/test_oracle.py tests/test_antipodal.py tests/test_fusion.py 2>&1 | tail -15 | tee "$out/tests_cuda.log"
+      [ "${PIPESTATUS[0]}" = 0 ] || status=1 ;;
+    fusion-bench)
+      timeout 200 python tools/bench_fusion.py num_envs=4096 grasps_per_env=64 device=cuda out="$out" \
+        hydra.run.dir="$out/hydra_bf" 2>&1 | filter | tail -5 | tee "$out/bench_fusion.log" ;;
+    predictor)
+      n=$1; shift
+      timeout 400 python tools/eval_predictor.py env.num_envs="$n" eval.views="$n" eval.out="$out/predictor_$n" \
+        hydra.run.dir="$out/hydra_pred" 2>&1 | filter | grep --line-buffered -v "views:" | tail -16 | tee "$out/predictor_$n.log"
+      cp "$out/predictor_$n/predictor.json" "$out/predictor_$n.json" 2>/dev/null; rm -rf "$out/predictor_$n" ;;
+    fusion-eval)
+      n=$1; shift
+      timeout 400 python tools/eval_fusion.py env.num_envs="$n" eval_fusion.out="$out/fusion_$n" \
+        hydra.run.dir="$out/hydra_fe" 2>&1 | filter | grep --line-buffered -v "approach:" | tail -10 | tee "$out/fusion_eval_$n.log"
+      cp "$out/fusion_$n"/* "$out/" 2>/dev/null; rm -rf "$out/fusion_$n" ;;
+    bench)
+      n=$1; shift
+      timeout 300 python tools/bench_env.py env.num_envs="$n" bench.steps=100 bench.out="$out" hydra.run.dir="$out/hydra_$n" 2>&1 \
+        | filter | tail -6 | tee "$out/bench_$n.log" ;;
+    *) echo "unknown mode $mode"; exit 2 ;;
+  esac
+  rm -rf "$out"/hydra_*
+done
+exit $status
