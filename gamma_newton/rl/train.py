@@ -115,8 +115,9 @@ def train(cfg, log_dir: str | Path) -> Path:
     runner = OnPolicyRunner(env, runner_cfg, log_dir=str(log_dir), device=env.device)
     if checkpoint is not None:
         runner.alg.load(checkpoint, None, True)
-        runner.current_learning_iteration = int(checkpoint["iter"])
-        print(f"resumed from {resume} at iteration {checkpoint['iter']}", flush=True)
+        # rsl-rl stores the last finished iteration; continue with the next one.
+        runner.current_learning_iteration = int(checkpoint["iter"]) + 1
+        print(f"resumed from {resume} (iteration {checkpoint['iter']})", flush=True)
     _one_line_progress(runner, env)
     runner.learn(int(cfg.train.max_iterations))
     last = log_dir / f"model_{runner.current_learning_iteration}.pt"

@@ -1,0 +1,107 @@
+"""train.py and tools/export_onnx.py end to end on the CPU, plus the task env's state switching."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import compose
+
+REPO = Path(__file__).resolve().parent.parent
+
+pytestmark = pytest.mark.slow
+
+
+def _run(script: str, *overrides: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(REPO / script), *overrides], cwd=REPO, capture_output=True, text=True,
+                          timeout=900)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    out = tmp_path_factory.mktemp("train")
+    proc = _run("train.py", "robot=b1z1", "reward=o2g", "device=cpu", "env.num_envs=8", "train.max_iterations=2",
+                f"train.log_dir={out}")
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    return out, proc.stdout
+
+
+def test_train_runs_logs_one_line_per_iteration_and_checkpoints(trained):
+    out, stdout = trained
+    lines = [line for line in stdout.splitlines() if line.startswith("it ")]
+    assert len(lines) == 2 and "env-steps/s" in lines[0] and "GraspSR" in lines[0]
+    assert (out / "model_1.pt").is_file()
+    ckpt = torch.load(out / "model_1.pt", weights_only=True)
+    assert ckpt["iter"] == 1 and "actor_state_dict" in ckpt
+    meta = json.loads((out / "policy_meta.json").read_text())
+    assert meta["observation_groups"]["grasp"] == [128, 10] and meta["robot"] == "b1z1"
+    assert list(out.glob("events.out.tfevents.*")), "no TensorBoard log"
+
+
+def test_export_onnx_matches_torch(trained):
+    out, _ = trained
+    proc = _run("tools/export_onnx.py", f"checkpoint={out / 'model_1.pt'}", f"out={out / 'policy.onnx'}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    error = float(proc.stdout.split("largest |onnxruntime - torch| = ")[1].split()[0])
+    assert error < 1e-4
+    import onnx
+
+    model = onnx.load(out / "policy.onnx")
+    props = {p.key: p.value for p in model.metadata_props}
+    assert json.loads(props["arm_joints"]) and props["robot"] == "b1z1" and "action_layout" in props
+
+
+def test_resume_continues_and_bad_checkpoints_fail_clearly(trained, tmp_path):
+    out, _ = trained
+    proc = _run("train.py", "device=cpu", "env.num_envs=8", "train.max_iterations=1", f"train.resume={out / 'model_1.pt'}",
+                f"train.log_dir={tmp_path / 'resumed'}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "resumed from" in proc.stdout and (tmp_path / "resumed" / "model_2.pt").is_file()
+    proc = _run("train.py", "device=cpu", f"train.resume={tmp_path / 'nope.pt'}")
+    assert proc.returncode != 0 and "does not exist" in proc.stderr
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes((out / "model_1.pt").read_bytes()[:1000])
+    proc = _run("train.py", "device=cpu", f"train.resume={corrupt}")
+    assert proc.returncode != 0 and "corrupt or not an rsl-rl checkpoint" in proc.stderr
+
+
+@pytest.mark.parametrize("override, listed", [("robot=foo", "b1z1"), ("reward=foo", "o2g")])
+def test_unknown_robot_or_reward_lists_the_options(override, listed):
+    proc = _run("train.py", "device=cpu", override)
+    assert proc.returncode != 0
+    assert "foo" in proc.stderr and listed in proc.stderr
+
+
+def test_reach_state_is_used_exactly_where_no_fused_grasp_is_valid():
+    """S_grasp is the fused sample in worlds with valid grasps and S_reach (p_goal, the fixed
+    uniform orientations, score 0.1) elsewhere."""
+    import warp as wp
+
+    from gamma_newton.envs.gamma_env import GammaEnv
+    from gamma_newton.perception.grasps import GraspBatch
+
+    cfg = compose(["device=cpu", "env.num_envs=2", "scene=non_cluttered", "env.settle_steps=0"], config_name="train")
+    env = GammaEnv(cfg)
+    reach = env.get_observations()["grasp"]
+    assert torch.all(reach[..., 9] == 0.1)
+    # Position of S_reach: p_goal in the trunk frame, the same for all 128 entries.
+    assert torch.allclose(reach[:, :1, :3].expand_as(reach[..., :3]), reach[..., :3])
+    # A valid cluster near world 0's goal only: three grasps in three adjacent 3 cm cells.
+    batch = GraspBatch.allocate(2, 3, env.device)
+    goal = env.sim.p_goal.clone()
+    batch.views()["position"][0] = goal[0] + torch.tensor([[0.015, 0.015, 0.015], [0.045, 0.015, 0.015], [0.075, 0.015, 0.015]])
+    batch.views()["quat_xyzw"][0] = torch.tensor([0.0, 0.0, 0.0, 1.0])
+    batch.views()["score"][0] = 0.8
+    env.fusion.insert(batch)
+    assert env.fusion.num_valid.tolist() == [3, 0]
+    obs = env._observe()["grasp"]
+    assert torch.all(obs[0, :, 9] > 0.1) and torch.all(obs[1, :, 9] == 0.1)
+    np.testing.assert_allclose(obs[1].numpy(), reach[1].numpy(), atol=1e-6)
+    # World 0 sees its fused grasps: orientation identity in the world -> base-frame rotation of the trunk.
+    assert not torch.allclose(obs[0], reach[0])
