@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
-# GPU measurements for the perception and fusion issues, run on the device machine after .gpu/install.sh.
-#   bash tools/gpu/perception.sh tests          RoI, antipodal, oracle, fusion and sim kernel tests on cuda:0
-#   bash tools/gpu/perception.sh fusion-bench   tools/bench_fusion.py, 4096 worlds x 64 grasps
-#   bash tools/gpu/perception.sh predictor N    tools/eval_predictor.py antipodal with N worlds (N views)
-#   bash tools/gpu/perception.sh fusion-eval N  tools/eval_fusion.py with N worlds
-# Several modes may follow each other: bash tools/gpu/perception.sh tests fusion-bench predictor 4096
+# GPU measurements (perception, fusion, training), run on the device machine after .gpu/install.sh.
+#   bash tools/gpu/measure.sh tests            RoI, antipodal, oracle, fusion and sim kernel tests on cuda:0
+#   bash tools/gpu/measure.sh fusion-bench     tools/bench_fusion.py, 4096 worlds x 64 grasps
+#   bash tools/gpu/measure.sh predictor N      tools/eval_predictor.py antipodal with N worlds (N views)
+#   bash tools/gpu/measure.sh fusion-eval N    tools/eval_fusion.py with N worlds
+#   bash tools/gpu/measure.sh bench N          tools/bench_env.py with N worlds
+#   bash tools/gpu/measure.sh train S ARGS     train.py for at most S seconds with Hydra overrides ARGS (rest of the line)
+# Several modes may follow each other: bash tools/gpu/measure.sh tests fusion-bench predictor 4096
 # Logs and JSON go to $OUT (the device tool brings them back).
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
@@ -38,6 +40,16 @@ while [ $# -gt 0 ]; do
       n=$1; shift
       timeout 300 python tools/bench_env.py env.num_envs="$n" bench.steps=100 bench.out="$out" hydra.run.dir="$out/hydra_$n" 2>&1 \
         | filter | tail -6 | tee "$out/bench_$n.log" ;;
+    train)
+      seconds=$1; shift
+      timeout "$seconds" python train.py train.log_dir="$out/run" train.runner.save_interval=10 "$@" 2>&1 \
+        | filter | grep --line-buffered -v "^Storing git\|^\s*(\|^\s*)\|ModuleDict\|Model(\|Encoder(\|CNN(" \
+        | tee "$out/train.log" | grep --line-buffered "^it \|^built\|^resumed\|^saved\|Error\|error"
+      last=$(ls -t "$out"/run/model_*.pt 2>/dev/null | head -1)
+      [ -n "$last" ] && cp "$last" "$out/"
+      cp "$out"/run/events.out.tfevents.* "$out"/run/policy_meta.json "$out"/run/train_config.yaml "$out/" 2>/dev/null
+      rm -rf "$out/run"
+      set -- ;;
     *) echo "unknown mode $mode"; exit 2 ;;
   esac
   rm -rf "$out"/hydra_*
