@@ -287,6 +287,8 @@ class FusionCfg:
     """Adjacent grasps connect below this times tau_angle (paper: 1.5)."""
     cluster_min_count: int = MISSING
     """tau_count: smaller clusters are not valid (the paper gives no value)."""
+    min_observations: int = MISSING
+    """A valid fused grasp merged at least this many predictions (1 = the paper's rule alone)."""
     symmetric_gripper: bool = MISSING
     """A grasp and its half turn about the approach axis are the same (parallel gripper)."""
     num_samples: int = MISSING

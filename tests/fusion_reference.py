@@ -55,18 +55,20 @@ class FusionReference:
     """One world's fused grasps, updated grasp by grasp exactly as the kernels describe."""
 
     def __init__(self, center, *, grid=64, voxel=0.03, max_cells=256, per_cell=8, angle_deg=45.0, cluster_factor=1.5,
-                 min_count=3, symmetric=True, fuse=True):
+                 min_count=3, min_observations=1, symmetric=True, fuse=True):
         self.center = np.asarray(center, dtype=np.float64)
         self.grid, self.voxel, self.max_cells, self.per_cell = grid, voxel, max_cells, per_cell
         self.angle = math.radians(angle_deg)
         self.cluster_angle = cluster_factor * self.angle
         self.min_count, self.symmetric, self.fuse = min_count, symmetric, fuse
+        self.min_observations = min_observations
         s = max_cells * per_cell
         self.keys = np.full(max_cells, -1, dtype=np.int64)
         self.count = np.zeros(max_cells, dtype=np.int64)
         self.position = np.zeros((s, 3))
         self.quat = np.tile([0.0, 0.0, 0.0, 1.0], (s, 1))
         self.score = np.zeros(s)
+        self.observations = np.zeros(s, dtype=np.int64)
         self.valid = np.zeros(s, dtype=np.int64)
         self.num_stored = 0
         self.dropped = {"nonfinite": 0, "outside": 0, "overflow": 0}
@@ -112,6 +114,7 @@ class FusionReference:
                     continue
                 i = self.num_stored
                 self.position[i], self.quat[i], self.score[i], self.valid[i] = p, q, s, 1
+                self.observations[i] = 1
                 self.num_stored += 1
                 continue
             e = self._entry(key, add=True)
@@ -126,18 +129,21 @@ class FusionReference:
                     self.dropped["overflow"] += 1
                     continue
                 self.position[base + n], self.quat[base + n], self.score[base + n] = p, q, s
+                self.observations[base + n] = 1
                 self.valid[base + n] = 0
                 self.count[e] = n + 1
                 self.num_stored += 1
                 continue
             self.merges += 1
             rounds = 0
+            seen = 1
             while True:
                 sf = self.score[base + cur]
                 w = s / (sf + s)
                 self.position[base + cur] = (1 - w) * self.position[base + cur] + w * p
                 self.quat[base + cur] = merge_quat(self.quat[base + cur], q, w, self.symmetric)
                 self.score[base + cur] = sf + s
+                self.observations[base + cur] += seen
                 n = self.count[e]
                 others = [(rotation_angle(self.quat[base + k], self.quat[base + cur], self.symmetric), k)
                           for k in range(n) if k != cur]
@@ -147,11 +153,13 @@ class FusionReference:
                 rounds += 1
                 other = min(others)[1]
                 p, q, s = self.position[base + cur].copy(), self.quat[base + cur].copy(), self.score[base + cur]
+                seen = self.observations[base + cur]
                 last = n - 1
                 if cur != last:
                     self.position[base + cur] = self.position[base + last]
                     self.quat[base + cur] = self.quat[base + last]
                     self.score[base + cur] = self.score[base + last]
+                    self.observations[base + cur] = self.observations[base + last]
                     if other == last:
                         other = cur
                 self.score[base + last] = 0.0
@@ -189,9 +197,8 @@ class FusionReference:
                         label[b] = start
                         frontier.append(b)
                         members.append(b)
-            ok = int(len(members) >= self.min_count)
             for m in members:
-                self.valid[m] = ok
+                self.valid[m] = int(len(members) >= self.min_count and self.observations[m] >= self.min_observations)
         self.valid[[i for i in range(len(self.valid)) if i not in set(slots)]] = 0
 
     def valid_set(self):

@@ -84,6 +84,7 @@ def _assert_same(fusion, refs):
         np.testing.assert_allclose(quat[w, slots] * sign, ref.quat[slots], atol=1e-5, err_msg=f"world {w}: quats")
         np.testing.assert_allclose(score[w, slots], ref.score[slots], rtol=1e-5, atol=1e-6)
         np.testing.assert_array_equal(valid[w], ref.valid, err_msg=f"world {w}: valid flags")
+        np.testing.assert_array_equal(fusion.observations[w].cpu().numpy()[slots], ref.observations[slots])
         assert int(fusion.num_valid[w]) == int(ref.valid.sum())
         np.testing.assert_allclose(float(fusion.score_sum[w]), ref.score[ref.valid == 1].sum(), rtol=1e-5, atol=1e-5)
         assert int(fusion.dropped_nonfinite[w]) == ref.dropped["nonfinite"]
@@ -94,7 +95,7 @@ def _assert_same(fusion, refs):
 # Table sizes: the default, and a small one that overflows cells and the table.
 CASES = {
     "default": dict(max_cells=256, grasps_per_cell=8),
-    "small": dict(max_cells=12, grasps_per_cell=3),
+    "small": dict(max_cells=12, grasps_per_cell=3, min_observations=2),
 }
 
 
@@ -109,7 +110,8 @@ def test_fusion_matches_numpy_reference_on_random_streams(case, kind):
     params = CASES[case]
     fusion = _fusion(n, centers, **params)
     refs = [FusionReference(centers[w].astype(np.float32), max_cells=params["max_cells"],
-                            per_cell=params["grasps_per_cell"]) for w in range(n)]
+                            per_cell=params["grasps_per_cell"], min_observations=params.get("min_observations", 1))
+            for w in range(n)]
     for t in range(steps):
         arrays = tuple(np.stack([streams[w][t][i] for w in range(n)]) for i in range(3))
         fusion.insert(_batch(arrays, n, m))

@@ -124,7 +124,7 @@ def main(cfg: DictConfig) -> None:
         cams.append(env.cameras.camera_transforms(camera).cpu().clone())
         for w in range(n):
             f = pred["score"][w] > 0
-            raw[w].append((pred["position"][w][f], pred["quat_xyzw"][w][f]))
+            raw[w].append((pred["position"][w][f], pred["quat_xyzw"][w][f], pred["score"][w][f]))
     wall = time.perf_counter() - start
 
     names = sorted({s.object_names[int(env.target_slot[w])] for w, s in enumerate(env.world.scenes)})
@@ -150,13 +150,14 @@ def main(cfg: DictConfig) -> None:
         stored = fused["score"][w] > 0
         valid = (fused["valid"][w] > 0) & stored
         lf = last["score"][w] > 0
+        cat = lambda i, dim: torch.cat([r[i] for r in raw[w]] or [torch.zeros((0, dim) if dim else 0)])  # noqa: E731
         sets = {
-            "raw": (torch.cat([p for p, _ in raw[w]] or [torch.zeros(0, 3)]), torch.cat([q for _, q in raw[w]] or [torch.zeros(0, 4)])),
-            "fused_all": (fused["position"][w][stored], fused["quat"][w][stored]),
-            "fused": (fused["position"][w][valid], fused["quat"][w][valid]),
-            "last_frame": (last["position"][w][lf], last["quat_xyzw"][w][lf]),
+            "raw": (cat(0, 3), cat(1, 4), cat(2, 0)),
+            "fused_all": (fused["position"][w][stored], fused["quat"][w][stored], fused["score"][w][stored]),
+            "fused": (fused["position"][w][valid], fused["quat"][w][valid], fused["score"][w][valid]),
+            "last_frame": (last["position"][w][lf], last["quat_xyzw"][w][lf], last["score"][w][lf]),
         }
-        for set_name, (p_p, p_q) in sets.items():
+        for set_name, (p_p, p_q, p_s) in sets.items():
             paper = match_matrix(p_p, p_q, g_p, g_q, max_distance=paper_d, max_angle_deg=paper_a)
             strict = match_matrix(p_p, p_q, g_p, g_q, max_distance=strict_d, max_angle_deg=strict_a)
             for key in ("all", name):
@@ -164,6 +165,8 @@ def main(cfg: DictConfig) -> None:
                 row["worlds"] += 1
                 row["predicted"] += len(p_p)
                 row["matched_paper"] += int(paper.any(1).sum())
+                row["score"] += float(p_s.sum())
+                row["score_matched_paper"] += float(p_s[paper.any(1)].sum())
                 row["matched_strict"] += int(strict.any(1).sum())
                 row["facing_gt"] += int(facing.sum())
                 row["covered"] += int(strict[:, facing].any(0).sum())
@@ -174,7 +177,8 @@ def main(cfg: DictConfig) -> None:
     def summarise(row):
         ratio = lambda a, b: row[a] / row[b] if row[b] else float("nan")  # noqa: E731
         return {"worlds": int(row["worlds"]), "precision_paper": ratio("matched_paper", "predicted"),
-                "precision_strict": ratio("matched_strict", "predicted"), "coverage": ratio("covered", "facing_gt"),
+                "precision_strict": ratio("matched_strict", "predicted"),
+                "precision_paper_score_weighted": ratio("score_matched_paper", "score"), "coverage": ratio("covered", "facing_gt"),
                 "grasps": row["predicted"] / max(row["worlds"], 1), "redundancy": ratio("duplicates", "predicted")}
 
     result = {s: summarise(totals[s]["all"]) for s in SETS}
@@ -187,11 +191,12 @@ def main(cfg: DictConfig) -> None:
                    "config": OmegaConf.to_container(cfg, resolve=True)})
     (out / "fusion_eval.json").write_text(json.dumps(result, indent=2))
     print(f"{n} worlds, {len(cams)} predictions each ({cfg.grasp.name}), {wall:.0f} s on {env.device}")
-    print(f"{'set':>11} | precision_paper | precision_strict | coverage | grasps/world | near-duplicates per grasp")
+    print(f"{'set':>11} | precision_paper | score-weighted | precision_strict | coverage | grasps/world | "
+          f"near-duplicates per grasp")
     for s in SETS:
         r = result[s]
-        print(f"{s:>11} | {r['precision_paper']:15.3f} | {r['precision_strict']:16.3f} | {r['coverage']:8.3f} | "
-              f"{r['grasps']:12.1f} | {r['redundancy']:8.2f}")
+        print(f"{s:>11} | {r['precision_paper']:15.3f} | {r['precision_paper_score_weighted']:14.3f} | "
+              f"{r['precision_strict']:16.3f} | {r['coverage']:8.3f} | {r['grasps']:12.1f} | {r['redundancy']:8.2f}")
     # Figure: the world with the most valid fused grasps.
     counts = fusion.num_valid.cpu()
     w = int(counts.argmax())

@@ -9,6 +9,7 @@ grasps_per_cell: 8         # the paper sees about 4 per cell
 angle_threshold_deg: 45.0  # tau_angle = pi/4 (the paper's code used pi/2)
 cluster_angle_factor: 1.5
 cluster_min_count: 3       # tau_count: not given in the paper
+min_observations: 1        # > 1 also needs that many merged predictions per valid grasp (1 = the paper; docs/FUSION.md)
 symmetric_gripper: true    # a parallel gripper's grasp equals its half turn about the approach axis
 num_samples: 128           # K of S_grasp
 dgg_beta_position: 0.3     # beta1

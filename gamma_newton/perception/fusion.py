@@ -44,6 +44,8 @@ class GraspFusion:
         angle_threshold_deg: tau_angle [deg] (paper: 45).
         cluster_angle_factor: Grasps of adjacent cells connect below this times tau_angle (paper: 1.5).
         cluster_min_count: tau_count, the smallest cluster whose grasps are valid.
+        min_observations: A valid grasp must also have merged at least this many predictions (1 =
+            the paper's rule alone; 2 drops grasps predicted once, see docs/FUSION.md).
         symmetric_gripper: A grasp and its half turn about the approach axis are the same grasp (a
             parallel gripper), for every angle comparison and merge.
         num_samples: Grasps drawn per world by :meth:`sample` (paper: 128).
@@ -64,6 +66,7 @@ class GraspFusion:
         angle_threshold_deg: float = 45.0,
         cluster_angle_factor: float = 1.5,
         cluster_min_count: int = 3,
+        min_observations: int = 1,
         symmetric_gripper: bool = True,
         num_samples: int = 128,
         dgg_beta_position: float = 0.3,
@@ -72,7 +75,8 @@ class GraspFusion:
     ):
         problems = [f"{name}={value} (must be >= 1)" for name, value in
                     (("grid_size", grid_size), ("max_cells", max_cells), ("grasps_per_cell", grasps_per_cell),
-                     ("cluster_min_count", cluster_min_count), ("num_samples", num_samples)) if value < 1]
+                     ("cluster_min_count", cluster_min_count), ("min_observations", min_observations),
+                     ("num_samples", num_samples)) if value < 1]
         if voxel_size <= 0 or not 0 < angle_threshold_deg <= 180 or cluster_angle_factor <= 0:
             problems.append(f"voxel_size={voxel_size}, angle_threshold_deg={angle_threshold_deg}, "
                             f"cluster_angle_factor={cluster_angle_factor} (need > 0, angle in (0, 180])")
@@ -88,6 +92,7 @@ class GraspFusion:
         self.angle_threshold = math.radians(angle_threshold_deg)
         self.cluster_angle = cluster_angle_factor * self.angle_threshold
         self.cluster_min_count = int(cluster_min_count)
+        self.min_observations = int(min_observations)
         self.symmetric = int(bool(symmetric_gripper))
         self.num_samples = int(num_samples)
         self.beta_position, self.beta_angle = float(dgg_beta_position), float(dgg_beta_angle)
@@ -104,6 +109,7 @@ class GraspFusion:
         self._quat = wp.full((n, s), wp.quat_identity(), dtype=wp.quat, device=device)
         self._score = z((n, s), wp.float32)
         self._valid = z((n, s), wp.int32)
+        self._observations = z((n, s), wp.int32)
         self._parent = z((n, s), wp.int32)
         self._cluster_size = z((n, s), wp.int32)
         self._num_stored = z(n, wp.int32)
@@ -128,6 +134,8 @@ class GraspFusion:
         """(N, S) fused scores (sums of merged scores); 0 in empty slots."""
         self.valid: torch.Tensor = t(self._valid)
         """(N, S) int32 mask: 1 for fused grasps that passed the cluster verification."""
+        self.observations: torch.Tensor = t(self._observations)
+        """(N, S) int32 predictions merged into each fused grasp."""
         self.num_valid: torch.Tensor = t(self._num_valid)
         """(N,) int32 valid fused grasps."""
         self.num_stored: torch.Tensor = t(self._num_stored)
@@ -155,7 +163,7 @@ class GraspFusion:
     def from_config(cls, num_worlds: int, device: str, cfg, seed: int = 0) -> GraspFusion:
         """From a ``fusion`` config group (see ``conf/fusion/gamma.yaml``)."""
         keys = ("enabled", "grid_size", "voxel_size", "max_cells", "grasps_per_cell", "angle_threshold_deg",
-                "cluster_angle_factor", "cluster_min_count", "symmetric_gripper", "num_samples",
+                "cluster_angle_factor", "cluster_min_count", "min_observations", "symmetric_gripper", "num_samples",
                 "dgg_beta_position", "dgg_beta_angle")
         return cls(num_worlds, device, seed=seed, **{k: cfg[k] for k in keys})
 
@@ -191,8 +199,8 @@ class GraspFusion:
         wp.launch(fk.insert_grasps, dim=n,
                   inputs=[grasps.position, grasps.quat, grasps.score, self._center, self.voxel_size, self.grid_size,
                           self.angle_threshold, self.symmetric, int(self.enabled)],
-                  outputs=[self._cell_keys, self._cell_count, self._position, self._quat, self._score, self._valid,
-                           self._num_stored, self._dropped_nonfinite, self._dropped_outside, self._dropped_overflow],
+                  outputs=[self._cell_keys, self._cell_count, self._position, self._quat, self._score,
+                           self._observations, self._valid, self._num_stored, self._dropped_nonfinite, self._dropped_outside, self._dropped_overflow],
                   device=self.device)
         if not verify:
             return
@@ -212,7 +220,7 @@ class GraspFusion:
                   outputs=[self._cluster_size], device=self.device)
         wp.launch(fk.cluster_mark, dim=(n, c),
                   inputs=[self._cell_keys, self._cell_count, self._parent, self._cluster_size, self._score,
-                          self.cluster_min_count],
+                          self._observations, self.cluster_min_count, self.min_observations],
                   outputs=[self._valid, self._cell_valid, self._cell_score], device=self.device)
         self._totals()
 

@@ -143,6 +143,7 @@ def insert_grasps(
     position: wp.array2d[wp.vec3],
     quat: wp.array2d[wp.quat],
     score: wp.array2d[wp.float32],
+    observations: wp.array2d[wp.int32],
     valid: wp.array2d[wp.int32],
     num_stored: wp.array[wp.int32],
     dropped_nonfinite: wp.array[wp.int32],
@@ -159,7 +160,8 @@ def insert_grasps(
     s = s_fused + s_new; then, while another grasp of the cell lies within the threshold of the
     result, the closest one absorbs the result the same way (the result's slot is freed; the cell's
     last slot moves into it). Without a match the grasp is appended to its cell. Without ``fuse``
-    the grasp is appended to the flat list.
+    the grasp is appended to the flat list. ``observations`` counts the predictions merged into
+    each fused grasp (summed by every merge).
     """
     w = wp.tid()
     grasps_per_cell = position.shape[1] // cell_keys.shape[1]
@@ -189,6 +191,7 @@ def insert_grasps(
             position[w, slot] = p
             quat[w, slot] = q
             score[w, slot] = s
+            observations[w, slot] = 1
             valid[w, slot] = 1
             num_stored[w] = slot + 1
             continue
@@ -212,17 +215,20 @@ def insert_grasps(
             position[w, base + n] = p
             quat[w, base + n] = q
             score[w, base + n] = s
+            observations[w, base + n] = 1
             valid[w, base + n] = 0
             cell_count[w, e] = n + 1
             num_stored[w] = num_stored[w] + 1
             continue
         # Merge (p, q, s) into slot cur; repeat while the result comes within the threshold of another.
+        seen = int(1)
         for _round in range(grasps_per_cell):
             sf = score[w, base + cur]
             weight = s / (sf + s)
             position[w, base + cur] = (1.0 - weight) * position[w, base + cur] + weight * p
             quat[w, base + cur] = merge_quat(quat[w, base + cur], q, weight, symmetric)
             score[w, base + cur] = sf + s
+            observations[w, base + cur] = observations[w, base + cur] + seen
             n = cell_count[w, e]
             other = int(-1)
             best = angle_threshold
@@ -237,11 +243,13 @@ def insert_grasps(
             p = position[w, base + cur]
             q = quat[w, base + cur]
             s = score[w, base + cur]
+            seen = observations[w, base + cur]
             last = n - 1
             if cur != last:
                 position[w, base + cur] = position[w, base + last]
                 quat[w, base + cur] = quat[w, base + last]
                 score[w, base + cur] = score[w, base + last]
+                observations[w, base + cur] = observations[w, base + last]
                 if other == last:
                     other = cur
             score[w, base + last] = 0.0
@@ -345,13 +353,15 @@ def cluster_mark(
     parent: wp.array2d[wp.int32],
     cluster_size: wp.array2d[wp.int32],
     score: wp.array2d[wp.float32],
+    observations: wp.array2d[wp.int32],
     min_count: int,
+    min_observations: int,
     valid: wp.array2d[wp.int32],
     cell_valid: wp.array2d[wp.int32],
     cell_score: wp.array2d[wp.float32],
 ):
-    """A grasp is valid when its set holds at least ``min_count`` grasps; per-entry valid count and
-    valid score sum. Launch dim (N, C)."""
+    """A grasp is valid when its set holds at least ``min_count`` grasps and it merged at least
+    ``min_observations`` predictions; per-entry valid count and valid score sum. Launch dim (N, C)."""
     w, e = wp.tid()
     grasps_per_cell = parent.shape[1] // cell_keys.shape[1]
     n = int(0)
@@ -363,7 +373,7 @@ def cluster_mark(
         slot = e * grasps_per_cell + a
         ok = int(0)
         if a < n:
-            if cluster_size[w, uf_find(parent, w, slot)] >= min_count:
+            if cluster_size[w, uf_find(parent, w, slot)] >= min_count and observations[w, slot] >= min_observations:
                 ok = 1
                 count += 1
                 total += score[w, slot]
