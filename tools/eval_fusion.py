@@ -69,15 +69,17 @@ def plot_fused(path: Path, points: np.ndarray, pos: np.ndarray, quat: np.ndarray
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
     if len(points):
-        ax.scatter(*points.T, s=2, c="0.6", alpha=0.5, label="RoI points (last view)")
+        ax.scatter(*points.T, s=4, c="0.45", alpha=0.6, label="RoI points (last view)")
     cmap = plt.get_cmap("viridis")
-    top = max(float(score[valid].max()) if valid.any() else 1.0, 1e-6)
+    # Fused scores are sums over merged predictions and span decades: a log scale shows them all.
+    scores = score[valid] if valid.any() else np.ones(1)
+    norm = matplotlib.colors.LogNorm(vmin=max(float(scores.min()), 1e-3), vmax=max(float(scores.max()), 1e-3) * 1.0001)
     for p, a, s, v in zip(pos, approach, score, valid):
         start = p - 0.02 * a
-        color = cmap(s / top) if v else (0.8, 0.3, 0.3, 0.6)
+        color = cmap(norm(max(s, norm.vmin))) if v else (0.8, 0.3, 0.3, 0.6)
         ax.plot(*np.stack([start, p]).T, color=color, lw=2.0 if v else 1.0)
-    sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, top))
-    fig.colorbar(sm, ax=ax, shrink=0.7, label="fused score (valid); red = removed by cluster check")
+    sm = plt.cm.ScalarMappable(cmap=cmap, norm=norm)
+    fig.colorbar(sm, ax=ax, shrink=0.7, label="fused score (valid, log scale); red = removed by cluster check")
     ax.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]", title=title)
     lo, hi = pos.min(0) if len(pos) else np.zeros(3), pos.max(0) if len(pos) else np.ones(3)
     mid, half = (lo + hi) / 2, max(float((hi - lo).max()) / 2, 0.05)
