@@ -2,6 +2,7 @@
 # GPU measurements (perception, fusion, training), run on the device machine after .gpu/install.sh.
 #   bash tools/gpu/measure.sh tests            RoI, antipodal, oracle, fusion and sim kernel tests on cuda:0
 #   bash tools/gpu/measure.sh fusion-bench     tools/bench_fusion.py, 4096 worlds x 64 grasps
+#   bash tools/gpu/measure.sh perception-bench N  tools/bench_perception.py: RoI + antipodal, N worlds, analytic depth
 #   bash tools/gpu/measure.sh predictor N      tools/eval_predictor.py antipodal with N worlds (N views)
 #   bash tools/gpu/measure.sh fusion-eval N    tools/eval_fusion.py with N worlds
 #   bash tools/gpu/measure.sh bench N          tools/bench_env.py with N worlds
@@ -26,6 +27,10 @@ while [ $# -gt 0 ]; do
     fusion-bench)
       timeout 200 python tools/bench_fusion.py num_envs=4096 grasps_per_env=64 device=cuda out="$out" \
         hydra.run.dir="$out/hydra_bf" 2>&1 | filter | tail -5 | tee "$out/bench_fusion.log" ;;
+    perception-bench)
+      n=$1; shift
+      timeout 200 python tools/bench_perception.py env.num_envs="$n" device=cuda bench.out="$out" \
+        hydra.run.dir="$out/hydra_bp" 2>&1 | filter | tail -3 | tee "$out/bench_perception.log" ;;
     predictor)
       n=$1; shift
       timeout 400 python tools/eval_predictor.py env.num_envs="$n" eval.views="$n" eval.out="$out/predictor_$n" \
