@@ -105,3 +105,12 @@ def test_reach_state_is_used_exactly_where_no_fused_grasp_is_valid():
     np.testing.assert_allclose(obs[1].numpy(), reach[1].numpy(), atol=1e-6)
     # World 0 sees its fused grasps: orientation identity in the world -> base-frame rotation of the trunk.
     assert not torch.allclose(obs[0], reach[0])
+
+
+def test_sweep_runs_each_job_in_its_own_folder(tmp_path):
+    proc = _run("train.py", "-m", "reward=o2g,reach", "device=cpu", "env.num_envs=4", "train.max_iterations=1",
+                f"hydra.sweep.dir={tmp_path}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    for job, reward in (("0", "o2g"), ("1", "reach")):
+        assert (tmp_path / job / "model_0.pt").is_file()
+        assert f"name: {reward}" in (tmp_path / job / "train_config.yaml").read_text()
