@@ -100,3 +100,23 @@ def test_matches_numpy_reference_and_respects_mask():
                 break
     np.testing.assert_array_equal(got, expected)
     assert 0 < expected.sum() < mask.sum()  # both outcomes occur
+
+
+def test_gaze_success_boundaries():
+    """Camera 14.9 / 15.1 cm from the target; optical axis 9.9 / 10.1 deg off the ray; q and -q."""
+    import torch
+
+    from gamma_newton.mdp.observations import gaze_success
+
+    cam_q = _axis_angle([0.2, -0.5, 1.0], 1.1)  # some camera orientation
+    axis = _rotate(cam_q, np.array([0.0, 0.0, -1.0]))
+    side = np.cross(axis, [0.0, 0.0, 1.0])
+    side /= np.linalg.norm(side)
+    cases, expected = [], []
+    for dist, ang, sign, ok in [(0.149, 0.0, 1, 1), (0.151, 0.0, 1, 0), (0.1, 9.9, 1, 1), (0.1, 10.1, 1, 0), (0.1, 5.0, -1, 1)]:
+        ray = math.cos(math.radians(ang)) * axis + math.sin(math.radians(ang)) * side
+        cases.append((np.concatenate([[0.3, 0.1, 0.9], sign * cam_q]), np.array([0.3, 0.1, 0.9]) + dist * ray))
+        expected.append(ok)
+    pose = torch.tensor(np.array([c[0] for c in cases]), dtype=torch.float64)
+    target = torch.tensor(np.array([c[1] for c in cases]), dtype=torch.float64)
+    np.testing.assert_array_equal(gaze_success(pose, target, 0.15, 10.0).numpy(), expected)

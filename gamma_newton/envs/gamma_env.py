@@ -25,7 +25,7 @@ import warp as wp
 from tensordict import TensorDict
 
 from gamma_newton.envs.mm_env import MobileManipEnv
-from gamma_newton.mdp.observations import (grasp_features, matrix_from_quat, quat_conjugate, quat_multiply,
+from gamma_newton.mdp.observations import (gaze_success, grasp_features, matrix_from_quat, quat_conjugate, quat_multiply,
                                            quat_rotate, reach_features, uniform_quaternions)
 from gamma_newton.mdp.rewards import RewardContext, make_reward
 from gamma_newton.mdp.stats import EpisodeStats
@@ -133,17 +133,9 @@ class GammaEnv:
         self.fusion.insert(self.grasp_batch)
 
     def _gaze_success(self) -> torch.Tensor:
-        """GazeSR: the gripper camera within ``task.gaze_distance`` of the target and its optical
-        axis within ``task.gaze_angle_deg`` of the camera-to-target ray."""
         cam = self.sim.cameras.camera_transforms(self.camera)
         target = self.sim.object_poses()[torch.arange(self.num_envs, device=self.device), self.sim.target_slot.long(), :3]
-        to_target = target - cam[:, :3]
-        dist = torch.linalg.norm(to_target, dim=-1)
-        # Newton's cameras look along their local -Z.
-        axis = quat_rotate(cam[:, 3:], torch.tensor([0.0, 0.0, -1.0], device=self.device).expand(self.num_envs, 3))
-        cos = (axis * to_target).sum(-1) / dist.clamp_min(1e-9)
-        return ((dist < float(self.cfg.task.gaze_distance))
-                & (cos > math.cos(math.radians(float(self.cfg.task.gaze_angle_deg))))).float()
+        return gaze_success(cam, target, float(self.cfg.task.gaze_distance), float(self.cfg.task.gaze_angle_deg))
 
     def _observe(self) -> TensorDict:
         n = self.num_envs

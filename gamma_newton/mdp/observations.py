@@ -6,7 +6,7 @@ import math
 
 import torch
 
-__all__ = ["grasp_features", "matrix_from_quat", "quat_conjugate", "quat_multiply", "quat_rotate", "reach_features",
+__all__ = ["gaze_success", "grasp_features", "matrix_from_quat", "quat_conjugate", "quat_multiply", "quat_rotate", "reach_features",
            "rotation_6d", "uniform_quaternions"]
 
 
@@ -68,3 +68,15 @@ def reach_features(p_goal: torch.Tensor, quats: torch.Tensor, score: float, to_f
     position = p_goal[:, None].expand(n, k, 3)
     quat = quats[None].expand(n, k, 4)
     return grasp_features(position, quat, torch.full((n, k), score, device=p_goal.device), to_frame)
+
+
+def gaze_success(camera_pose: torch.Tensor, target: torch.Tensor, max_distance: float, max_angle_deg: float) -> torch.Tensor:
+    """GazeSR (N,) float: 1 where the camera (pose (N, 7) xyz + quat xyzw, looking along its local
+    -Z as Newton's cameras do) is within ``max_distance`` [m] of ``target`` (N, 3) and its optical
+    axis within ``max_angle_deg`` of the camera-to-target ray, else 0."""
+    to_target = target - camera_pose[:, :3]
+    dist = torch.linalg.norm(to_target, dim=-1)
+    minus_z = torch.tensor([0.0, 0.0, -1.0], dtype=camera_pose.dtype, device=camera_pose.device).expand(camera_pose.shape[0], 3)
+    axis = quat_rotate(camera_pose[:, 3:], minus_z)
+    cos = (axis * to_target).sum(-1) / dist.clamp_min(1e-9)
+    return ((dist <= max_distance) & (cos >= math.cos(math.radians(max_angle_deg)))).float()
