@@ -98,6 +98,7 @@ class GammaEnv:
         self.common_step = 0
         self.stats = EpisodeStats(("success", "gaze_sr", "grasp_sr", "episode_steps"), int(task.stats_window), d)
         self.extras: dict = {}
+        self._blowup_count = wp.to_torch(self.sim._blowup_count)
         self._update_gripper()
         self.prev_ee_distance.copy_(self._ee_distance())
         self._obs = self._observe()
@@ -227,5 +228,7 @@ class GammaEnv:
         log = {f"Episode/{k}": v for k, v in self.stats.means().items()}
         log.update({f"Reward/{k}": v.mean() for k, v in parts.items()})
         log["Perception/valid_fused_grasps"] = self.fusion.num_valid.float().mean()
+        # Worlds reset after a numeric blow-up since the start (a device counter; never a crash).
+        log["Sim/blow_up_resets"] = self._blowup_count.float()
         self.extras = {"time_outs": time_out & ~grasp_called, "log": log}
         return self._obs, reward, ended.float(), self.extras
