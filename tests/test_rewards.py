@@ -47,7 +47,7 @@ def test_weighted_terms_hand_values():
     reward = make_reward({"o2g": {"weight": 1.0}, "success": {"weight": 10.0, "params": {"radius": 0.15}},
                           "slack": {"weight": -0.01}, "force": {"weight": -1e-4}, "reach": {"weight": 2.0}})
     total, parts = reward(_ctx())
-    s0, s1, s2 = 1 / (1 + math.exp(0.5)), 0.5, 1 / (1 + math.exp(-0.5))
+    s0, s1 = 1 / (1 + math.exp(0.5)), 0.5
     o2g = [(1 - s0) * 1.5 + s0 * 0.3, (1 - s1) * 0.0 + s1 * 0.0, 0.0]
     np.testing.assert_allclose(parts["o2g"].numpy(), o2g, rtol=1e-6)
     np.testing.assert_allclose(parts["success"].numpy(), [10.0, 0.0, 0.0])  # 0.149 < 0.15 m; 0.151 is not; no call

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
 import warp as wp
 
 from gamma_newton.mdp.success_kernels import grasp_matches_ground_truth

@@ -81,7 +81,6 @@ def test_unknown_robot_or_reward_lists_the_options(override, listed):
 def test_reach_state_is_used_exactly_where_no_fused_grasp_is_valid():
     """S_grasp is the fused sample in worlds with valid grasps and S_reach (p_goal, the fixed
     uniform orientations, score 0.1) elsewhere."""
-    import warp as wp
 
     from gamma_newton.envs.gamma_env import GammaEnv
     from gamma_newton.perception.grasps import GraspBatch

@@ -65,10 +65,8 @@ def analytic_views(n: int, cam, device: str, seed: int):
 @hydra.main(version_base=None, config_path="../conf", config_name="bench_perception")
 def main(cfg: DictConfig) -> None:
     from gamma_newton.envs.mm_env import resolve_device, resolve_num_envs
-    from gamma_newton.perception.antipodal import AntipodalPredictor
+    from gamma_newton.perception.build import antipodal_from_config, roi_from_config
     from gamma_newton.perception.grasps import GraspBatch
-    from gamma_newton.perception.roi import RoiExtractor
-    from gamma_newton.sensors.depth import pinhole_intrinsics
 
     if cfg.grasp.name != "antipodal":
         raise ValueError(f"bench_perception times the image-based predictor (grasp=antipodal), not {cfg.grasp.name!r}")
@@ -81,15 +79,9 @@ def main(cfg: DictConfig) -> None:
     depth = wp.from_torch(depth_t)
     tfs = wp.from_torch(tf_t, dtype=wp.transform)
     centers = wp.from_torch(center_t, dtype=wp.vec3)
-    p = cfg.perception
-    roi = RoiExtractor(n, cam.height, cam.width, pinhole_intrinsics(cam), radius=p.roi_radius, max_points=p.roi_max_points,
-                       max_range=cam.max_range, normal_max_jump=p.normal_max_jump, contour_normals=p.contour_normals,
-                       device=device)
-    g = cfg.grasp
-    predictor = AntipodalPredictor(cfg.robot.gripper_geometry, device, friction=g.friction, num_angles=g.num_angles,
-                                   approach_spread_deg=g.approach_spread_deg, min_width=g.min_width, clearance=g.clearance,
-                                   contact_offsets=list(g.contact_offsets))
-    batch = GraspBatch.allocate(n, g.capacity, device)
+    roi = roi_from_config(n, cam, cfg.perception, device)
+    predictor = antipodal_from_config(cfg.robot.gripper_geometry, cfg.grasp, device)
+    batch = GraspBatch.allocate(n, cfg.grasp.capacity, device)
 
     def run_roi():
         roi.update(depth, tfs, centers)

@@ -38,6 +38,7 @@ from omegaconf import DictConfig, OmegaConf  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from gamma_newton.config import register_configs  # noqa: E402
+from gamma_newton.mdp.observations import quat_rotate  # noqa: E402
 from gamma_newton.utils.runs import run_dir  # noqa: E402
 
 register_configs()
@@ -45,16 +46,6 @@ register_configs()
 SETS = ("raw", "fused_all", "fused", "last_frame")
 
 
-def _quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    ax, ay, az, aw = a.unbind(-1)
-    bx, by, bz, bw = b.unbind(-1)
-    return torch.stack([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
-                        aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz], -1)
-
-
-def _quat_rotate(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    u, w = q[..., :3], q[..., 3:]
-    return v + 2.0 * torch.cross(u, torch.cross(u, v, dim=-1) + w * v, dim=-1)
 
 
 def plot_fused(path: Path, points: np.ndarray, pos: np.ndarray, quat: np.ndarray, score: np.ndarray,
@@ -65,7 +56,7 @@ def plot_fused(path: Path, points: np.ndarray, pos: np.ndarray, quat: np.ndarray
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    approach = _quat_rotate(torch.as_tensor(quat), torch.tensor([1.0, 0.0, 0.0]).expand(len(quat), 3)).numpy()
+    approach = quat_rotate(torch.as_tensor(quat), torch.tensor([1.0, 0.0, 0.0]).expand(len(quat), 3)).numpy()
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
     if len(points):
@@ -98,7 +89,7 @@ def main(cfg: DictConfig) -> None:
     from gamma_newton.perception.build import make_predictor, make_roi
     from gamma_newton.perception.fusion import GraspFusion
     from gamma_newton.perception.grasp_annotation import load_ground_truth_grasps
-    from gamma_newton.perception.metrics import match_matrix
+    from gamma_newton.perception.metrics import grasps_in_world, match_matrix
 
     ecfg = cfg.eval_fusion
     out = run_dir(ecfg.out)
@@ -142,9 +133,8 @@ def main(cfg: DictConfig) -> None:
         slot = int(env.target_slot[w])
         name = env.world.scenes[w].object_names[slot]
         pose = objects[w, slot]
-        g_p = _quat_rotate(pose[3:].expand(len(gt[name]["position"]), 4), gt[name]["position"]) + pose[:3]
-        g_q = _quat_mul(pose[3:].expand(len(gt[name]["quat_xyzw"]), 4), gt[name]["quat_xyzw"])
-        approach = _quat_rotate(g_q, torch.tensor([1.0, 0.0, 0.0]).expand_as(g_p))
+        g_p, g_q = grasps_in_world(gt[name]["position"], gt[name]["quat_xyzw"], pose)
+        approach = quat_rotate(g_q, torch.tensor([1.0, 0.0, 0.0]).expand_as(g_p))
         facing = torch.zeros(len(g_p), dtype=torch.bool)
         for cam in cams:
             to = torch.nn.functional.normalize(g_p - cam[w, :3], dim=-1)

@@ -32,21 +32,12 @@ from tqdm import tqdm  # noqa: E402
 
 import newton  # noqa: E402
 from gamma_newton.config import register_configs  # noqa: E402
+from gamma_newton.mdp.observations import quat_rotate  # noqa: E402
 from gamma_newton.utils.runs import run_dir, synchronize  # noqa: E402
 
 register_configs()
 
 
-def _quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    ax, ay, az, aw = a.unbind(-1)
-    bx, by, bz, bw = b.unbind(-1)
-    return torch.stack([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
-                        aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz], -1)
-
-
-def _quat_rotate(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    u, w = q[..., :3], q[..., 3:]
-    return v + 2.0 * torch.cross(u, torch.cross(u, v, dim=-1) + w * v, dim=-1)
 
 
 def _place_views(env, rng: np.random.Generator, cfg) -> None:
@@ -85,7 +76,7 @@ def main(cfg: DictConfig) -> None:
     from gamma_newton.envs.mm_env import MobileManipEnv
     from gamma_newton.perception.build import make_predictor, make_roi
     from gamma_newton.perception.grasp_annotation import load_ground_truth_grasps
-    from gamma_newton.perception.metrics import match_matrix
+    from gamma_newton.perception.metrics import grasps_in_world, match_matrix
 
     out = run_dir(cfg.eval.out)
     env = MobileManipEnv(cfg)
@@ -122,9 +113,8 @@ def main(cfg: DictConfig) -> None:
             slot = int(env.target_slot[w])
             name = env.world.scenes[w].object_names[slot]
             pose = objects[w, slot]
-            g_p = _quat_rotate(pose[3:].expand(len(gt[name]["position"]), 4), gt[name]["position"]) + pose[:3]
-            g_q = _quat_mul(pose[3:].expand(len(gt[name]["quat_xyzw"]), 4), gt[name]["quat_xyzw"])
-            approach = _quat_rotate(g_q, torch.tensor([1.0, 0.0, 0.0]).expand_as(g_p))
+            g_p, g_q = grasps_in_world(gt[name]["position"], gt[name]["quat_xyzw"], pose)
+            approach = quat_rotate(g_q, torch.tensor([1.0, 0.0, 0.0]).expand_as(g_p))
             to = torch.nn.functional.normalize(g_p - cams[w, :3], dim=-1)
             facing = (approach * to).sum(-1) >= facing_cos
             filled = pred["score"][w] > 0

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import torch
 import warp as wp
 from tensordict import TensorDict
@@ -81,8 +80,6 @@ class GammaEnv:
         self._grasp_body = torch.as_tensor(lay.grasp_body_idx, dtype=torch.long, device=d)
         self._base_body = torch.as_tensor(lay.base_body_idx, dtype=torch.long, device=d)
         self._grasp_offset = torch.tensor(list(cfg.robot.grasp_offset), dtype=torch.float32, device=d)
-        cam_idx = self.sim.cameras.names.index(self.camera)
-        self._camera_index = cam_idx
         self._reach_quats = uniform_quaternions(cfg.fusion.num_samples, seed=int(cfg.seed), device=d)
 
         # Per-step buffers (reused; rsl-rl reads them).
@@ -178,8 +175,6 @@ class GammaEnv:
         actions = actions.clamp(-1.0, 1.0)
         sim.step(actions, auto_reset=False)
         blown = sim.blown_up.bool()
-        # Worlds the guard reset start a new episode: empty their fused sets too.
-        self.fusion.reset(sim._p_goal, wp.from_torch(sim.blown_up))
         if self.common_step % self.grasp_every == 0:
             self._perceive()
         self.common_step += 1
@@ -217,11 +212,13 @@ class GammaEnv:
         # One render per step: a world that starts a new episode here sees the depth of the frame
         # before its reset in its first observation (one step stale); its fused set starts empty.
         sim.reset_where(done.int(), render=False)
-        self.fusion.reset(sim._p_goal, wp.from_torch(done.int().contiguous()))
+        # Ended worlds (grasp call, time-out, blow-up) start with an empty fused set on their new goal;
+        # a blown-up world's grasps inserted above belonged to its new episode's first frame and go too.
+        self.fusion.reset(sim._p_goal, wp.from_torch(ended.int()))
         self._update_gripper()
-        self.prev_score_sum = torch.where(ended, torch.zeros_like(self.fusion.score_sum), self.fusion.score_sum)
-        self.prev_gripper_distance = torch.where(ended, torch.full_like(distance, math.inf),
-                                                 self.fusion.gripper_distance(self._gripper_wp).clone())
+        self.prev_score_sum = self.fusion.score_sum.clone()  # 0 in the worlds just reset
+        # The fused sets of running worlds did not change since D_gg above; reset worlds have none.
+        self.prev_gripper_distance = torch.where(ended, torch.full_like(distance, math.inf), distance)
         self.prev_ee_distance = self._ee_distance()
         self.prev_actions = torch.where(ended[:, None], torch.zeros_like(actions), actions)
         self._obs = self._observe()

@@ -8,7 +8,24 @@ from gamma_newton.perception.oracle import OraclePredictor
 from gamma_newton.perception.roi import RoiExtractor
 from gamma_newton.sensors.depth import pinhole_intrinsics
 
-__all__ = ["PREDICTORS", "make_predictor", "make_roi"]
+__all__ = ["PREDICTORS", "antipodal_from_config", "make_predictor", "make_roi", "roi_from_config"]
+
+
+def roi_from_config(num_worlds: int, cam, perception, device: str) -> RoiExtractor:
+    """RoI extractor for depth images of camera config ``cam`` with the ``perception`` settings."""
+    return RoiExtractor(num_worlds, cam.height, cam.width, pinhole_intrinsics(cam), radius=perception.roi_radius,
+                        max_points=perception.roi_max_points, max_range=cam.max_range,
+                        normal_max_jump=perception.normal_max_jump, contour_normals=perception.contour_normals,
+                        device=device)
+
+
+def antipodal_from_config(geometry, grasp, device: str) -> AntipodalPredictor:
+    """The antipodal predictor for gripper ``geometry`` with the ``grasp`` (``grasp=antipodal``) settings."""
+    return AntipodalPredictor(
+        geometry, device, friction=grasp.friction, num_angles=grasp.num_angles,
+        approach_spread_deg=grasp.approach_spread_deg, min_width=grasp.min_width, clearance=grasp.clearance,
+        contact_offsets=list(grasp.contact_offsets),
+    )
 
 
 def make_roi(env, perception) -> RoiExtractor:
@@ -16,11 +33,7 @@ def make_roi(env, perception) -> RoiExtractor:
     if env.cameras is None or perception.camera not in env.cameras.names:
         raise ValueError(f"perception.camera={perception.camera!r} needs that depth camera; env cameras: "
                          f"{env.cameras.names if env.cameras else 'off (env.cameras=false)'}")
-    cam = env.cfg.robot.cameras[perception.camera]
-    return RoiExtractor(env.num_envs, cam.height, cam.width, pinhole_intrinsics(cam), radius=perception.roi_radius,
-                        max_points=perception.roi_max_points, max_range=cam.max_range,
-                        normal_max_jump=perception.normal_max_jump,
-                        contour_normals=perception.contour_normals, device=env.device)
+    return roi_from_config(env.num_envs, env.cfg.robot.cameras[perception.camera], perception, env.device)
 
 
 def _oracle(env, grasp):
@@ -32,11 +45,7 @@ def _oracle(env, grasp):
 
 
 def _antipodal(env, grasp):
-    return AntipodalPredictor(
-        env.cfg.robot.gripper_geometry, env.device, friction=grasp.friction, num_angles=grasp.num_angles,
-        approach_spread_deg=grasp.approach_spread_deg, min_width=grasp.min_width, clearance=grasp.clearance,
-        contact_offsets=list(grasp.contact_offsets),
-    )
+    return antipodal_from_config(env.cfg.robot.gripper_geometry, grasp, env.device)
 
 
 PREDICTORS = {"antipodal": _antipodal, "oracle": _oracle}

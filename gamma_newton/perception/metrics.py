@@ -14,7 +14,7 @@ import math
 
 import torch
 
-__all__ = ["coverage", "match_matrix", "precision", "rotation_angle"]
+__all__ = ["coverage", "grasps_in_world", "match_matrix", "precision", "rotation_angle"]
 
 
 def rotation_angle(q_a: torch.Tensor, q_b: torch.Tensor) -> torch.Tensor:
@@ -71,3 +71,11 @@ def coverage(matches: torch.Tensor) -> float:
     if matches.shape[1] == 0:
         return float("nan")
     return float(matches.any(dim=0).double().mean())
+
+
+def grasps_in_world(position: torch.Tensor, quat: torch.Tensor, pose: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Object-frame grasps (G, 3) [m] and (G, 4) xyzw moved by the object's ``pose`` (7,) xyz + quat xyzw."""
+    from gamma_newton.mdp.observations import quat_multiply, quat_rotate
+
+    q = pose[3:].expand(len(position), 4)
+    return quat_rotate(q, position) + pose[:3], quat_multiply(q, quat)
