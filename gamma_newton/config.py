@@ -8,7 +8,7 @@ every value a user would tune is set in YAML, and ``MISSING`` marks fields YAML 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
@@ -20,14 +20,19 @@ __all__ = [
     "CameraCfg",
     "Config",
     "EnvCfg",
+    "EvalCfg",
     "EvalPredictorCfg",
     "GripperGeometryCfg",
+    "LiftCfg",
+    "MakeEpisodesCfg",
     "OracleGraspCfg",
     "PerceptionCfg",
+    "RenderCfg",
     "RobotCfg",
     "RolloutCfg",
     "SceneCfg",
     "SimCfg",
+    "check_section",
     "register_configs",
 ]
 
@@ -349,6 +354,24 @@ class EvalFusionCfg:
 
 
 @dataclass
+class LiftCfg:
+    """LiftSR: at the grasp call, close the gripper, lift, hold, and check that the target came along."""
+
+    enabled: bool = MISSING
+    """Run the lift test at every grasp call (evaluation); off, the episode ends at the call (training)."""
+    height: float = MISSING
+    """Lift of the grasp frame [m] (10 cm)."""
+    close_steps: int = MISSING
+    """Policy steps with the gripper closing before the lift starts."""
+    lift_steps: int = MISSING
+    """Policy steps of the lift (a linear ramp of the grasp-frame height)."""
+    hold_steps: int = MISSING
+    """Policy steps held at the top before the check."""
+    min_rise: float = MISSING
+    """Success: the target's origin rose at least this far [m]."""
+
+
+@dataclass
 class TaskCfg:
     """The GAMMA task around the simulation (``gamma_newton/envs/gamma_env.py``)."""
 
@@ -372,6 +395,8 @@ class TaskCfg:
     """GraspSR: [distance m, angle deg] to the nearest ground-truth grasp (paper: 0.10, 10)."""
     stats_window: int = MISSING
     """Success rates are means over this many most recent episodes."""
+    lift: LiftCfg = MISSING
+    """The LiftSR test (evaluation)."""
 
 
 @dataclass
@@ -408,6 +433,50 @@ class BenchCfg:
 
 
 @dataclass
+class MakeEpisodesCfg:
+    """``tools/make_episodes.py``: the fixed evaluation episode sets."""
+
+    sets: list[str] = MISSING
+    """Sets to write; each is made with ``conf/scene/<set>.yaml``."""
+    set_seeds: dict[str, int] = MISSING
+    """Scene-generator seed of each set (apart from the training seeds)."""
+    num_scenes: int = MISSING
+    """Scenes per set (= worlds an evaluation of the whole set builds)."""
+    num_rounds: int = MISSING
+    """Episodes per scene."""
+
+
+@dataclass
+class EvalCfg:
+    """``tools/eval.py``: a policy on a fixed episode set."""
+
+    num_episodes: int | None = None
+    """Evaluate the first N episodes of the set (null = all)."""
+    out: str | None = None
+    """Folder of the JSON result and the markdown row (null = the Hydra run folder)."""
+    method: str | None = None
+    """Name in the results row (null = from the run: gamma, reachmm, gamma_no_fusion, or oracle)."""
+    max_steps: int | None = None
+    """Stop after this many policy steps even if episodes remain (null = until all are done)."""
+
+
+@dataclass
+class RenderCfg:
+    """``tools/render.py``: figures and a video of one evaluation episode."""
+
+    episode: int = MISSING
+    """Episode index in the set."""
+    compare: str | None = None
+    """A second checkpoint (e.g. ReachMM) drawn beside the main policy in the figure."""
+    out: str | None = None
+    max_steps: int = MISSING
+    """Stop the episode after this many policy steps."""
+    frame_every: int = MISSING
+    """Policy steps per video frame."""
+    fps: int = MISSING
+
+
+@dataclass
 class Config:
     device: str = MISSING
     """``auto`` (CUDA when present), ``cpu``, ``cuda`` or ``cuda:N``."""
@@ -420,12 +489,39 @@ class Config:
     fusion: FusionCfg = MISSING
     rollout: RolloutCfg | None = None
     grasp: Any = None
-    eval: EvalPredictorCfg | None = None
+    eval: Any = None
+    """Each tool's own section, validated by the tool: EvalPredictorCfg (eval_predictor), EvalCfg (eval)."""
+    episodes: str | None = None
+    """Evaluation episode set (``tools/eval.py``): non_cluttered or cluttered."""
+    checkpoint: str | None = None
+    """A trained policy, ``model_<it>.pt`` in its run folder (``tools/eval.py``, ``tools/render.py``)."""
+    policy: str | None = None
+    """A scripted policy in place of a checkpoint: ``oracle`` (``tools/eval.py``, ``tools/render.py``)."""
+    make_episodes: MakeEpisodesCfg | None = None
+    render: Any = None
+    """``tools/render.py``'s section (RenderCfg), validated by the tool."""
     eval_fusion: EvalFusionCfg | None = None
     task: TaskCfg | None = None
     reward: RewardCfg | None = None
     train: TrainCfg | None = None
     bench: BenchCfg | None = None
+
+
+def check_section(cfg, key: str, schema: type) -> None:
+    """Validate the tool-specific section ``cfg[key]`` against ``schema`` (in place): an unknown key
+    or a wrong type fails with the key's name and the known ones."""
+    from omegaconf import OmegaConf, open_dict
+    from omegaconf.errors import OmegaConfBaseException
+
+    if cfg.get(key) is None:
+        raise ValueError(f"the config has no {key!r} section; this tool's YAML under conf/ must define it")
+    try:
+        node = OmegaConf.merge(OmegaConf.structured(schema), cfg[key])
+    except OmegaConfBaseException as err:
+        known = ", ".join(f.name for f in fields(schema))
+        raise ValueError(f"{key}: {str(err).splitlines()[0]} (known keys of {key}: {known})") from None
+    with open_dict(cfg):
+        cfg[key] = node
 
 
 def register_configs() -> None:

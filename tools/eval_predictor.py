@@ -31,7 +31,7 @@ from omegaconf import DictConfig, OmegaConf  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 import newton  # noqa: E402
-from gamma_newton.config import register_configs  # noqa: E402
+from gamma_newton.config import EvalPredictorCfg, check_section, register_configs  # noqa: E402
 from gamma_newton.mdp.observations import quat_rotate  # noqa: E402
 from gamma_newton.utils.runs import run_dir, synchronize  # noqa: E402
 
@@ -78,6 +78,7 @@ def main(cfg: DictConfig) -> None:
     from gamma_newton.perception.grasp_annotation import load_ground_truth_grasps
     from gamma_newton.perception.metrics import grasps_in_world, match_matrix
 
+    check_section(cfg, "eval", EvalPredictorCfg)
     out = run_dir(cfg.eval.out)
     env = MobileManipEnv(cfg)
     roi = make_roi(env, cfg.perception)

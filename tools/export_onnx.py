@@ -18,37 +18,13 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import hydra  # noqa: E402
-from omegaconf import DictConfig, OmegaConf  # noqa: E402
-
-
-def build_actor(run: Path, checkpoint: dict):
-    """The actor of the run in ``run`` with the checkpoint's weights."""
-    import torch
-    from rsl_rl.utils import resolve_callable
-    from tensordict import TensorDict
-
-    cfg_path, meta_path = run / "train_config.yaml", run / "policy_meta.json"
-    for path in (cfg_path, meta_path):
-        if not path.is_file():
-            raise FileNotFoundError(f"{path} is missing: export needs the run folder that train.py wrote "
-                                    f"(train_config.yaml and policy_meta.json beside the checkpoint)")
-    cfg = OmegaConf.load(cfg_path)
-    meta = json.loads(meta_path.read_text())
-    runner = OmegaConf.to_container(cfg.train.runner, resolve=True)
-    shapes = meta["observation_groups"]
-    obs = TensorDict({k: torch.zeros((1, *v)) for k, v in shapes.items()}, batch_size=[1])
-    actor_cfg = dict(runner["actor"])
-    cls = resolve_callable(actor_cfg.pop("class_name"))
-    num_actions = len(meta["action_layout"])
-    actor = cls(obs, runner["obs_groups"], "actor", num_actions, **actor_cfg)
-    actor.load_state_dict(checkpoint["actor_state_dict"])
-    actor.eval()
-    return actor, meta
+from omegaconf import DictConfig  # noqa: E402
 
 
 @hydra.main(version_base=None, config_path="../conf", config_name="export_onnx")
 def main(cfg: DictConfig) -> None:
     from gamma_newton.rl.export import export_onnx
+    from gamma_newton.rl.policy import build_actor
     from gamma_newton.rl.train import load_checkpoint
 
     path = Path(cfg.checkpoint)

@@ -11,3 +11,10 @@ gaze_distance: 0.15        # GazeSR (paper)
 gaze_angle_deg: 10.0
 grasp_sr_tolerance: [0.10, 10.0]   # GraspSR (paper)
 stats_window: 256
+lift:                      # LiftSR (not in the paper): tools/eval.py turns it on
+  enabled: false           # training: the episode ends at the grasp call
+  height: 0.10             # close the gripper, lift 10 cm ...
+  close_steps: 25          # 0.5 s closing
+  lift_steps: 50           # 1 s lifting
+  hold_steps: 25           # 0.5 s holding
+  min_rise: 0.05           # ... held = the target rose at least 5 cm

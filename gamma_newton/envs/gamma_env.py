@@ -39,16 +39,24 @@ GRASP_OBSERVATIONS = ("fused", "reach")
 
 class GammaEnv:
     """rsl-rl 5.5.1 VecEnv of the GAMMA task. ``cfg`` is the composed Hydra config (``conf/config.yaml``
-    with ``reward``, ``task``, ``fusion`` and ``grasp`` groups)."""
+    with ``reward``, ``task``, ``fusion`` and ``grasp`` groups); ``episodes`` = (scenes, episodes[w][k])
+    plays a stored evaluation set (``gamma_newton/eval/episodes.py``) instead of generated episodes.
 
-    def __init__(self, cfg, *, device: str | None = None):
+    With ``task.lift.enabled`` (evaluation) a grasp call does not end the episode at once: the env
+    takes over that world's actions, closes the gripper, lifts the grasp frame by ``task.lift.height``
+    and holds it, then ends the episode; LiftSR is 1 when the target rose at least
+    ``task.lift.min_rise``. Success, GazeSR and GraspSR are always measured at the grasp call.
+    ``extras["episode_end"]`` holds, after every step, the worlds whose episode ended (``done``) and
+    their metrics (N,) each; the tensors are reused, so read them before the next step."""
+
+    def __init__(self, cfg, *, device: str | None = None, episodes=None):
         if cfg.get("reward") is None or cfg.get("task") is None or cfg.get("grasp") is None:
             raise ValueError("GammaEnv needs the reward, task and grasp config groups (e.g. reward=o2g grasp=antipodal)")
         if cfg.reward.grasp_observation not in GRASP_OBSERVATIONS:
             raise ValueError(f"reward.grasp_observation={cfg.reward.grasp_observation!r}; "
                              f"available: {', '.join(GRASP_OBSERVATIONS)}")
         self.reward = make_reward(cfg.reward.terms)
-        self.sim = MobileManipEnv(cfg, device=device)
+        self.sim = MobileManipEnv(cfg, device=device, episodes=episodes)
         if self.sim.cameras is None:
             raise ValueError("the GAMMA task needs the depth cameras (env.cameras=true)")
         self.cfg = cfg
@@ -93,7 +101,24 @@ class GammaEnv:
         self.prev_gripper_distance = torch.full((n,), math.inf, device=d)
         self.prev_ee_distance = torch.zeros(n, device=d)
         self.common_step = 0
-        self.stats = EpisodeStats(("success", "gaze_sr", "grasp_sr", "episode_steps"), int(task.stats_window), d)
+        self.lift = task.lift
+        self.lift_test = bool(task.lift.enabled)
+        self._lift_total = int(task.lift.close_steps) + int(task.lift.lift_steps) + int(task.lift.hold_steps)
+        if self.lift_test and (int(task.lift.lift_steps) < 1 or min(int(task.lift.close_steps), int(task.lift.hold_steps)) < 0):
+            raise ValueError(f"task.lift: lift_steps must be >= 1 and close_steps, hold_steps >= 0; got {dict(task.lift)}")
+        self.kinematics = None
+        if self.lift_test:
+            from gamma_newton.sim.kinematics import ArmKinematics
+
+            self.kinematics = ArmKinematics.from_model(self.sim.model, lay, cfg.robot, d)
+        self._lift_step = torch.zeros(n, dtype=torch.long, device=d)
+        """0: not lifting; k: the k-th step of the lift test of this world."""
+        self._lift_start = torch.zeros((n, 7), device=d)
+        self._lift_object_z = torch.zeros(n, device=d)
+        self._at_call = {k: torch.zeros(n, device=d) for k in ("success", "gaze_sr", "grasp_sr", "episode_steps")}
+        self._lift_sr = torch.zeros(n, device=d)
+        keys = ("success", "gaze_sr", "grasp_sr", "episode_steps") + (("lift_sr",) if self.lift_test else ())
+        self.stats = EpisodeStats(keys, int(task.stats_window), d)
         self.extras: dict = {}
         self._blowup_count = wp.to_torch(self.sim._blowup_count)
         self._update_gripper()
@@ -170,9 +195,34 @@ class GammaEnv:
         return TensorDict({"grasp": grasp, "depth": depth.contiguous(), "state": state}, batch_size=[n], device=self.device)
 
     # -------------------------------------------------------------------------------------- #
+    def _target_height(self) -> torch.Tensor:
+        return self.sim.object_poses()[torch.arange(self.num_envs, device=self.device), self.sim.target_slot.long(), 2]
+
+    def _lift_actions(self) -> torch.Tensor:
+        """(N, A) actions of the lift test: base still, gripper closed, the arm tracking the grasp
+        frame of the call raised along a ramp (one damped-least-squares step of the arm Jacobian)."""
+        from gamma_newton.sim.kinematics import damped_step, rotation_error
+
+        sim, lift = self.sim, self.lift
+        rise = ((self._lift_step - int(lift.close_steps)).clamp(min=0).float() / float(lift.lift_steps)).clamp(max=1.0)
+        target_p = self._lift_start[:, :3].clone()
+        target_p[:, 2] += float(lift.height) * rise
+        base, arm_q = sim.base_pose(), sim.arm_q()
+        error = torch.cat([target_p - self._gripper[:, :3], rotation_error(self._lift_start[:, 3:], self._gripper[:, 3:])], -1)
+        jac = self.kinematics.jacobian(base, arm_q)[:, :, 3:]
+        step = damped_step(jac, error)
+        arm = ((arm_q + step - sim.arm_target()) / float(self.cfg.robot.arm_action_scale)).clamp(-1.0, 1.0)
+        actions = torch.zeros((self.num_envs, self.num_actions), device=self.device)
+        actions[:, 3:3 + arm.shape[1]] = arm
+        actions[:, -1] = 1.0
+        return actions
+
     def step(self, actions: torch.Tensor):
         sim = self.sim
         actions = actions.clamp(-1.0, 1.0)
+        lifting = self._lift_step > 0
+        if self.lift_test:
+            actions = torch.where(lifting[:, None], self._lift_actions(), actions)
         sim.step(actions, auto_reset=False)
         blown = sim.blown_up.bool()
         if self.common_step % self.grasp_every == 0:
@@ -191,13 +241,14 @@ class GammaEnv:
                             grasp_called=grasp_called, ee_target_distance=ee_distance,
                             prev_ee_target_distance=self.prev_ee_distance, contact_force=force)
         reward, parts = self.reward(ctx)
-        # A blown-up world's step is meaningless: no reward, the episode just ends.
-        reward = torch.where(blown, torch.zeros_like(reward), reward)
+        # A blown-up world's step is meaningless: no reward, the episode just ends; so is a lift test's.
+        reward = torch.where(blown | lifting, torch.zeros_like(reward), reward)
 
-        time_out = sim.episode_length_buf >= self.max_episode_length
-        done = (grasp_called | time_out) & ~blown
-        success = (grasp_called & (ee_distance < float(self.cfg.task.success_radius))).float()
-        self._done_wp.assign(wp.from_torch(done))
+        calls = grasp_called & ~lifting
+        time_out = (sim.episode_length_buf >= self.max_episode_length) & ~lifting
+        at_call = (calls | time_out) & ~blown
+        success = (calls & (ee_distance < float(self.cfg.task.success_radius))).float()
+        self._done_wp.assign(wp.from_torch(at_call))
         tol_d, tol_a = self.cfg.task.grasp_sr_tolerance
         gt = self._gt
         wp.launch(grasp_matches_ground_truth, dim=self.num_envs,
@@ -205,8 +256,26 @@ class GammaEnv:
                           sim.state_0.body_q, self._gripper_wp, self._done_wp, float(tol_d), math.radians(float(tol_a)),
                           int(self.fusion.symmetric)],
                   outputs=[self._grasp_sr_wp], device=self.device)
-        self.stats.record(done, {"success": success, "gaze_sr": self._gaze_success(), "grasp_sr": self._grasp_sr,
-                                 "episode_steps": sim.episode_length_buf.float()})
+        for key, value in (("success", success), ("gaze_sr", self._gaze_success()), ("grasp_sr", self._grasp_sr),
+                           ("episode_steps", sim.episode_length_buf.float())):
+            self._at_call[key] = torch.where(at_call, value, self._at_call[key])
+        if self.lift_test:
+            start = calls & ~blown
+            finished = lifting & (self._lift_step >= self._lift_total) & ~blown
+            risen = self._target_height() - self._lift_object_z
+            self._lift_sr = torch.where(finished, (risen >= float(self.lift.min_rise)).float(), torch.zeros_like(risen))
+            self._lift_start = torch.where(start[:, None], self._gripper, self._lift_start)
+            self._lift_object_z = torch.where(start, self._target_height(), self._lift_object_z)
+            running = lifting & ~finished & ~blown
+            self._lift_step = torch.where(start, torch.ones_like(self._lift_step),
+                                          torch.where(running, self._lift_step + 1, torch.zeros_like(self._lift_step)))
+            done = (time_out & ~calls & ~blown) | finished
+        else:
+            done = at_call
+        metrics = dict(self._at_call)
+        if self.lift_test:
+            metrics["lift_sr"] = self._lift_sr
+        self.stats.record(done, metrics)
 
         ended = done | blown
         # One render per step: a world that starts a new episode here sees the depth of the frame
@@ -227,5 +296,10 @@ class GammaEnv:
         log["Perception/valid_fused_grasps"] = self.fusion.num_valid.float().mean()
         # Worlds reset after a numeric blow-up since the start (a device counter; never a crash).
         log["Sim/blow_up_resets"] = self._blowup_count.float()
-        self.extras = {"time_outs": time_out & ~grasp_called, "log": log}
+        # A world that blew up before its grasp call has no measurement: its metrics read 0; one that
+        # blew up during the lift test keeps those of its call and fails the lift.
+        no_call = blown & ~lifting
+        episode_end = {k: torch.where(no_call, torch.zeros_like(v), v) for k, v in metrics.items()}
+        self.extras = {"time_outs": time_out & ~calls, "log": log,
+                       "episode_end": {"done": ended, "blown_up": blown, **episode_end}}
         return self._obs, reward, ended.float(), self.extras

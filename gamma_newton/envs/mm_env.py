@@ -52,15 +52,17 @@ class MobileManipEnv:
     Args:
         cfg: The composed configuration (see ``gamma_newton.config.Config``).
         device: Overrides ``cfg.device`` when given.
+        episodes: ``(scenes, episodes[w][k])`` to play instead of generated ones (an evaluation set);
+            the number of worlds is then ``len(scenes)``.
     """
 
-    def __init__(self, cfg: Config, *, device: str | None = None):
+    def __init__(self, cfg: Config, *, device: str | None = None, episodes=None):
         self.cfg = cfg
         self.device = resolve_device(device or cfg.device)
-        self.num_envs = resolve_num_envs(cfg, self.device)
+        self.num_envs = len(episodes[0]) if episodes is not None else resolve_num_envs(cfg, self.device)
         wp.set_device(self.device)
         with wp.ScopedDevice(self.device):
-            self.world: BuiltWorld = build_world(cfg, self.num_envs, self.device)
+            self.world: BuiltWorld = build_world(cfg, self.num_envs, self.device, episodes)
         model = self.world.model
         self.model = model
         lay = self.world.layout

@@ -150,8 +150,13 @@ def _pose(p, q) -> wp.transform:
     return wp.transform(wp.vec3(*[float(v) for v in p]), wp.quat(*[float(v) for v in q]))
 
 
-def build_world(cfg: Config, num_envs: int, device: str) -> BuiltWorld:
-    """Build ``num_envs`` worlds for ``cfg`` on ``device`` (scenes from ``cfg.seed``)."""
+def build_world(cfg: Config, num_envs: int, device: str,
+                episodes: tuple[list[Scene], list[list[Episode]]] | None = None) -> BuiltWorld:
+    """Build ``num_envs`` worlds for ``cfg`` on ``device``.
+
+    Scenes and episodes come from the generator with ``cfg.seed``, or from ``episodes`` = (scenes,
+    episodes[w][k]) when given (a stored evaluation set, ``gamma_newton/eval/episodes.py``): one
+    scene per world and the same number of episodes in each."""
     if num_envs < 1:
         raise ValueError(f"env.num_envs must be >= 1, got {num_envs}")
     robot_builder = build_robot_builder(cfg.robot)
@@ -169,11 +174,21 @@ def build_world(cfg: Config, num_envs: int, device: str) -> BuiltWorld:
     # generation reads the config in its inner loops.
     scene_cfg = OmegaConf.to_object(cfg.scene) if OmegaConf.is_config(cfg.scene) else cfg.scene
 
-    n_episodes = int(cfg.scene.episodes_per_world)
-    if n_episodes < 1:
-        raise ValueError(f"scene.episodes_per_world must be >= 1, got {n_episodes}")
-    scenes = [make_scene(scene_cfg, infos, pool, cfg.seed, w) for w in range(num_envs)]
-    episodes = [[make_episode(scene_cfg, s, infos, cfg.seed, k) for k in range(n_episodes)] for s in scenes]
+    if episodes is None:
+        n_episodes = int(cfg.scene.episodes_per_world)
+        if n_episodes < 1:
+            raise ValueError(f"scene.episodes_per_world must be >= 1, got {n_episodes}")
+        scenes = [make_scene(scene_cfg, infos, pool, cfg.seed, w) for w in range(num_envs)]
+        episodes = [[make_episode(scene_cfg, s, infos, cfg.seed, k) for k in range(n_episodes)] for s in scenes]
+    else:
+        scenes, episodes = list(episodes[0]), [list(row) for row in episodes[1]]
+        if len(scenes) != num_envs or len(episodes) != num_envs or len({len(row) for row in episodes}) != 1:
+            raise ValueError(f"given episodes: {len(scenes)} scenes and {len(episodes)} episode lists for {num_envs} "
+                             f"worlds; need one scene per world and the same number of episodes in each")
+        unknown = sorted({name for sc in scenes for name in sc.object_names} - set(pool))
+        if unknown:
+            raise ValueError(f"the episodes use objects {unknown} outside scene.objects={list(cfg.scene.objects)}; "
+                             f"use the scene config the episode set was made with")
 
     max_obstacles = int(cfg.scene.num_obstacles[1])
     builder = newton.ModelBuilder()

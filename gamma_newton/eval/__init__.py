@@ -1,0 +1,1 @@
+"""Evaluation: fixed episode sets, metrics, scripted policies."""

@@ -1,0 +1,175 @@
+"""Fixed evaluation episode sets: generated once from seeds, stored as small files, read by evaluation.
+
+An episode set holds ``S`` scenes (receptacle, obstacles, object meshes) and ``R`` rounds of
+episodes on each (object placement, target, robot spawn): ``S * R`` episodes, ordered round-major,
+so episode ``i`` is round ``i // S`` of scene ``i % S``. The first ``N`` episodes therefore spread
+over ``min(N, S)`` scenes, which evaluation builds as that many worlds, each playing its rounds one
+after another. Everything a world needs is stored explicitly (not just the seeds), so a later change
+to the generator cannot change a stored set; ``tools/make_episodes.py`` writes them and records the
+seed and the scene configuration it used.
+
+Files: ``episodes/<robot>/<name>.npz`` (``name`` = ``non_cluttered`` or ``cluttered``).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gamma_newton.sim.scene import Box, Episode, Scene
+
+__all__ = ["EPISODE_SETS", "EpisodeSet", "episode_set_path", "generate_episode_set", "load_episode_set"]
+
+EPISODE_SETS = ("non_cluttered", "cluttered")
+"""Names ``episodes=`` takes; each names the scene config (``conf/scene/<name>.yaml``) it was made with."""
+_ROOT = Path(__file__).resolve().parents[2] / "episodes"
+_FORMAT = 1
+
+
+def episode_set_path(robot: str, name: str) -> Path:
+    """``episodes/<robot>/<name>.npz`` in the repository."""
+    return _ROOT / robot / f"{name}.npz"
+
+
+def _boxes_to_array(boxes: tuple[Box, ...], count: int) -> np.ndarray:
+    out = np.zeros((count, 7))
+    for i, b in enumerate(boxes):
+        out[i] = (*b.center, *b.half_extents, b.yaw)
+    return out
+
+
+def _boxes_from_array(rows: np.ndarray) -> tuple[Box, ...]:
+    return tuple(Box(tuple(float(v) for v in r[:3]), tuple(float(v) for v in r[3:6]), float(r[6])) for r in rows)
+
+
+@dataclass
+class EpisodeSet:
+    """A stored episode set (see the module docstring for the ordering)."""
+
+    name: str
+    robot: str
+    meta: dict
+    """seed, scene config (``scene``), counts, generator commit."""
+    scenes: list[Scene]
+    episodes: list[list[Episode]]
+    """episodes[s][r]: round r of scene s."""
+
+    @property
+    def num_scenes(self) -> int:
+        return len(self.scenes)
+
+    @property
+    def num_rounds(self) -> int:
+        return len(self.episodes[0])
+
+    def __len__(self) -> int:
+        return self.num_scenes * self.num_rounds
+
+    def episode_id(self, scene: int, round_: int) -> int:
+        return round_ * self.num_scenes + scene
+
+    def subset(self, num_episodes: int | None) -> tuple[list[Scene], list[list[Episode]], np.ndarray]:
+        """The worlds that play the first ``num_episodes`` episodes (all when ``None``).
+
+        Returns ``(scenes, episodes, rounds)``: ``min(N, S)`` scenes, each with the full round list
+        (a world cycles through all rounds so that every world has the same bank size), and
+        ``rounds`` (worlds,) int: how many of a world's rounds belong to the first N episodes."""
+        total = len(self)
+        n = total if num_episodes is None else int(num_episodes)
+        if not 1 <= n <= total:
+            raise ValueError(f"eval.num_episodes={num_episodes}: the {self.name} set of {self.robot} has {total} episodes; "
+                             f"give 1..{total} or null for all")
+        worlds = min(n, self.num_scenes)
+        rounds = np.array([len(range(s, n, self.num_scenes)) for s in range(worlds)], dtype=np.int64)
+        return self.scenes[:worlds], self.episodes[:worlds], rounds
+
+    def save(self, path: Path) -> None:
+        """Write the set as one compressed npz (a few hundred KiB for 1000 episodes)."""
+        s, r = self.num_scenes, self.num_rounds
+        k = len(self.scenes[0].object_names)
+        max_obstacles = max([len(sc.obstacles) for sc in self.scenes] + [1])
+        eps = [self.episodes[i % s][i // s] for i in range(s * r)]  # round-major, as stored
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(
+            path,
+            meta=np.array(json.dumps({**self.meta, "format": _FORMAT, "name": self.name, "robot": self.robot})),
+            receptacle_kind=np.array([sc.receptacle_kind for sc in self.scenes]),
+            receptacle_yaw=np.array([sc.receptacle_yaw for sc in self.scenes]),
+            top_height=np.array([sc.top_height for sc in self.scenes]),
+            top_half_extents=np.array([sc.top_half_extents for sc in self.scenes]),
+            receptacle_boxes=np.stack([_boxes_to_array(sc.receptacle_boxes, len(sc.receptacle_boxes)) for sc in self.scenes]),
+            obstacles=np.stack([_boxes_to_array(sc.obstacles, max_obstacles) for sc in self.scenes]),
+            obstacle_count=np.array([len(sc.obstacles) for sc in self.scenes]),
+            object_names=np.array([sc.object_names for sc in self.scenes]).reshape(s, k),
+            object_poses=np.stack([e.object_poses for e in eps]),
+            object_placed=np.stack([e.object_placed for e in eps]),
+            target_slot=np.array([e.target_slot for e in eps]),
+            p_goal=np.stack([e.p_goal for e in eps]),
+            robot_pose=np.stack([e.robot_pose for e in eps]),
+        )
+
+
+def load_episode_set(robot: str, name: str, path: Path | None = None) -> EpisodeSet:
+    """Read ``episodes/<robot>/<name>.npz`` (or ``path``); errors name the problem and the fix."""
+    if name not in EPISODE_SETS:
+        raise ValueError(f"episodes={name!r} is not an episode set; available: {', '.join(EPISODE_SETS)}")
+    path = Path(path) if path is not None else episode_set_path(robot, name)
+    if not path.is_file():
+        have = sorted(p.name for p in _ROOT.iterdir()) if _ROOT.is_dir() else []
+        raise FileNotFoundError(f"episode set {path} does not exist (robots with episode sets: {have or 'none'}); "
+                                f"make it with: python tools/make_episodes.py robot={robot}")
+    try:
+        data = np.load(path, allow_pickle=False)
+        meta = json.loads(str(data["meta"]))
+        arrays = {key: data[key] for key in data.files if key != "meta"}
+    except Exception as err:
+        raise ValueError(f"episode set {path} cannot be read ({type(err).__name__}: {err}); regenerate it with "
+                         f"python tools/make_episodes.py robot={robot}") from err
+    if meta.get("format") != _FORMAT or meta.get("robot") != robot:
+        raise ValueError(f"episode set {path} has format {meta.get('format')} for robot {meta.get('robot')!r}; "
+                         f"expected format {_FORMAT} for {robot!r}")
+    s = len(arrays["receptacle_kind"])
+    total = len(arrays["target_slot"])
+    if total % s:
+        raise ValueError(f"episode set {path}: {total} episodes do not split into rounds of {s} scenes")
+    scenes = []
+    for i in range(s):
+        scenes.append(Scene(
+            scene_index=i,
+            receptacle_kind=str(arrays["receptacle_kind"][i]),
+            receptacle_yaw=float(arrays["receptacle_yaw"][i]),
+            top_height=float(arrays["top_height"][i]),
+            top_half_extents=tuple(float(v) for v in arrays["top_half_extents"][i]),
+            receptacle_boxes=_boxes_from_array(arrays["receptacle_boxes"][i]),
+            obstacles=_boxes_from_array(arrays["obstacles"][i][: int(arrays["obstacle_count"][i])]),
+            object_names=tuple(str(v) for v in arrays["object_names"][i]),
+        ))
+    episodes: list[list[Episode]] = [[] for _ in range(s)]
+    for i in range(total):
+        episodes[i % s].append(Episode(
+            scene_index=i % s, episode_index=i // s,
+            object_poses=arrays["object_poses"][i].astype(np.float64),
+            object_placed=arrays["object_placed"][i].astype(bool),
+            target_slot=int(arrays["target_slot"][i]),
+            p_goal=arrays["p_goal"][i].astype(np.float64),
+            robot_pose=arrays["robot_pose"][i].astype(np.float64),
+        ))
+    return EpisodeSet(name=name, robot=robot, meta=meta, scenes=scenes, episodes=episodes)
+
+
+def generate_episode_set(name: str, robot: str, scene_cfg, objects: dict, pool: list[str], seed: int,
+                         num_scenes: int, num_rounds: int) -> EpisodeSet:
+    """``num_scenes`` scenes x ``num_rounds`` episodes from the scene generator (``sim/scene.py``)."""
+    from omegaconf import OmegaConf
+
+    from gamma_newton.sim.scene import make_episode, make_scene
+
+    plain = OmegaConf.to_object(scene_cfg) if OmegaConf.is_config(scene_cfg) else scene_cfg
+    scenes = [make_scene(plain, objects, pool, seed, s) for s in range(num_scenes)]
+    episodes = [[make_episode(plain, sc, objects, seed, r) for r in range(num_rounds)] for sc in scenes]
+    scene_dict = OmegaConf.to_container(scene_cfg, resolve=True) if OmegaConf.is_config(scene_cfg) else dict(vars(plain))
+    meta = {"seed": int(seed), "num_scenes": num_scenes, "num_rounds": num_rounds, "scene": scene_dict}
+    return EpisodeSet(name=name, robot=robot, meta=meta, scenes=scenes, episodes=episodes)

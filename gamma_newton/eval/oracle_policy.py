@@ -1,0 +1,259 @@
+"""Scripted oracle policy: drive to the best reachable ground-truth grasp of the target and grasp it.
+
+An upper bound that shows the task and the metrics are sound: it reads privileged state (the
+target's pose and its ground-truth grasps) that a learned policy never sees.
+
+At the start of an episode (``reset``) it samples ``num_candidates`` ground-truth grasps of the
+target and keeps those whose fingers stay above the receptacle top and that do not approach from
+below; for each it places the base behind the grasp along its approach direction and solves
+whole-body IK (base x, y, yaw + arm). A candidate is feasible when the IK converges and the robot's
+footprint (a rectangle, ``footprint`` half sizes) stays clear of the receptacle and the floor
+obstacles; the feasible one with the shortest base travel wins. Then, every step:
+
+1. ``drive``: base velocity towards the planned base pose, arm held, gripper open;
+2. ``pregrasp``: arm to the grasp pose backed off by ``pregrasp_offset`` along the approach axis
+   (arm-only IK from the measured state, so it corrects base errors and PD sag);
+3. ``approach``: the offset shrinks to 0 along the approach axis;
+4. ``call``: within ``call_tolerance`` of the grasp (or after ``phase_timeout`` steps), the grasp is
+   called (gripper action +1).
+
+The grasp is held in the target's frame, so a target that shifts is followed. Planning runs only
+for the worlds that start an episode (one host sync per reset step: this is a scripted baseline,
+not the training path).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from gamma_newton.mdp.observations import matrix_from_quat, quat_multiply, quat_rotate
+
+__all__ = ["OracleArmPolicy", "OraclePolicyCfg"]
+
+DRIVE, PREGRASP, APPROACH, CALL = 0, 1, 2, 3
+
+
+@dataclass
+class OraclePolicyCfg:
+    num_candidates: int = 96
+    """Ground-truth grasps tried per episode."""
+    standoff: float = 0.70
+    """Initial guess of the horizontal distance from the base origin to the grasp [m]."""
+    footprint: tuple[float, float] = (0.62, 0.32)
+    """Half length, half width of the robot's floor rectangle around the base origin [m]."""
+    table_clearance: float = 0.015
+    """The fingers' lowest point stays this far above the receptacle top [m]."""
+    max_upward: float = 0.3
+    """Largest upward component of the approach axis (no grasps from below)."""
+    ik_tolerance: tuple[float, float] = (0.01, math.radians(3.0))
+    """Plan: IK converged within [m, rad]."""
+    pregrasp_offset: float = 0.08
+    """Backed-off distance along the approach axis before the final approach [m]."""
+    approach_steps: int = 25
+    """Policy steps of the final approach."""
+    base_tolerance: tuple[float, float] = (0.03, math.radians(3.0))
+    """Drive done within [m, rad] of the planned base pose."""
+    pregrasp_tolerance: tuple[float, float] = (0.02, math.radians(5.0))
+    call_tolerance: tuple[float, float] = (0.012, math.radians(4.0))
+    phase_timeout: int = 300
+    """Steps after which a phase gives up and moves on (the grasp is then called as it is)."""
+    base_gain: float = 2.0
+    """Base velocity per metre / radian of error [1/s]."""
+    arm_gain: float = 0.5
+    """Share of the IK joint step commanded per policy step."""
+    seed: int = 0
+
+
+def _wrap(angle: torch.Tensor) -> torch.Tensor:
+    return torch.atan2(torch.sin(angle), torch.cos(angle))
+
+
+def _rectangles_overlap(c1, h1, yaw1, c2, h2, yaw2) -> torch.Tensor:
+    """Whether oriented rectangles overlap (separating axis test); centres (..., 2), half sizes (..., 2),
+    yaws (...). Broadcasts."""
+    axes = []
+    for yaw in (yaw1, yaw2):
+        c, s = torch.cos(yaw), torch.sin(yaw)
+        axes.append(torch.stack([c, s], -1))
+        axes.append(torch.stack([-s, c], -1))
+    d = c2 - c1
+    a1x, a1y, a2x, a2y = axes
+    separated = torch.zeros(torch.broadcast_shapes(d.shape[:-1], yaw1.shape, yaw2.shape), dtype=torch.bool, device=d.device)
+    for axis in axes:
+        r1 = h1[..., 0] * (a1x * axis).sum(-1).abs() + h1[..., 1] * (a1y * axis).sum(-1).abs()
+        r2 = h2[..., 0] * (a2x * axis).sum(-1).abs() + h2[..., 1] * (a2y * axis).sum(-1).abs()
+        separated |= (d * axis).sum(-1).abs() > r1 + r2
+    return ~separated
+
+
+class OracleArmPolicy:
+    """The scripted oracle for a :class:`GammaEnv` (see the module docstring). ``policy(obs, env)``."""
+
+    def __init__(self, env, cfg: OraclePolicyCfg | None = None):
+        from gamma_newton.sim.kinematics import ArmKinematics
+
+        self.cfg = cfg or OraclePolicyCfg()
+        self.env = env
+        sim = env.sim
+        d = self.device = env.device
+        n = self.num_envs = env.num_envs
+        self.kin = env.kinematics or ArmKinematics.from_model(sim.model, sim.world.layout, env.cfg.robot, d)
+        gt = env._gt
+        import warp as wp
+
+        self._gt_position = wp.to_torch(gt._position)
+        self._gt_quat = wp.to_torch(gt._quat)
+        self._gt_start = wp.to_torch(gt._type_start).long()
+        self._slot_type = wp.to_torch(gt._slot_type).long()
+        scenes = sim.world.scenes
+        self._top_height = torch.tensor([s.top_height for s in scenes], device=d)
+        self._top_center = torch.zeros((n, 2), device=d)  # receptacles are centred at the origin
+        self._top_half = torch.tensor([s.top_half_extents for s in scenes], device=d)
+        self._top_yaw = torch.tensor([s.receptacle_yaw for s in scenes], device=d)
+        k = max([len(s.obstacles) for s in scenes] + [1])
+        obstacles = np.zeros((n, k, 5), dtype=np.float32)
+        obstacles[:, :, 2:4] = -1.0  # padding: negative half sizes never overlap
+        for w, s in enumerate(scenes):
+            for i, b in enumerate(s.obstacles):
+                obstacles[w, i] = (b.center[0], b.center[1], b.half_extents[0], b.half_extents[1], b.yaw)
+        self._obstacles = torch.as_tensor(obstacles, device=d)
+        geo = env.cfg.robot.gripper_geometry
+        self._finger_reach = (float(geo.tip_to_grasp), float(geo.finger_width) / 2,
+                              float(geo.max_opening) / 2 + float(geo.finger_thickness))
+        self._arm_init = torch.tensor(list(env.cfg.robot.arm_init), device=d)
+        self._generator = torch.Generator(device=d).manual_seed(int(self.cfg.seed))
+        self.phase = torch.zeros(n, dtype=torch.long, device=d)
+        self.phase_steps = torch.zeros(n, dtype=torch.long, device=d)
+        self.grasp_local = torch.zeros((n, 7), device=d)
+        self.grasp_local[:, 6] = 1.0
+        self.base_goal = torch.zeros((n, 3), device=d)
+        self.feasible = torch.zeros(n, dtype=torch.bool, device=d)
+        """Whether the last plan of each world found a feasible candidate (diagnostics)."""
+
+    # ---------------------------------------------------------------------------------- #
+    def _target_pose(self, worlds: torch.Tensor) -> torch.Tensor:
+        sim = self.env.sim
+        return sim.object_poses()[worlds, sim.target_slot.long()[worlds]]
+
+    def _candidates(self, worlds: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(W, C, 7) random ground-truth grasps of the targets of ``worlds`` in the object frame and
+        the same in the world frame."""
+        c = self.cfg.num_candidates
+        t = self._slot_type[worlds, self.env.sim.target_slot.long()[worlds]]
+        start, end = self._gt_start[t], self._gt_start[t + 1]
+        u = torch.rand((len(worlds), c), generator=self._generator, device=self.device)
+        idx = start[:, None] + (u * (end - start)[:, None].float()).long().clamp(max=(end - start - 1)[:, None])
+        local = torch.cat([self._gt_position[idx], self._gt_quat[idx]], -1)
+        pose = self._target_pose(worlds)[:, None].expand(-1, c, 7)
+        world = torch.cat([pose[..., :3] + quat_rotate(pose[..., 3:], local[..., :3]),
+                           quat_multiply(pose[..., 3:], local[..., 3:])], -1)
+        return local, world
+
+    def _plan(self, worlds: torch.Tensor) -> None:
+        cfg = self.cfg
+        sim = self.env.sim
+        local, world = self._candidates(worlds)
+        w_count, c = local.shape[:2]
+        axes = matrix_from_quat(world[..., 3:])  # columns: approach x, closing y, z
+        approach, closing, normal = axes[..., :, 0], axes[..., :, 1], axes[..., :, 2]
+        tip, half_width, half_span = self._finger_reach
+        lowest = (world[..., 2] + tip * approach[..., 2] - half_width * normal[..., 2].abs()
+                  - half_span * closing[..., 2].abs())
+        ok = (lowest >= self._top_height[worlds, None] + cfg.table_clearance) & (approach[..., 2] <= cfg.max_upward)
+
+        # Base guess: behind the grasp along its horizontal approach (towards the spawn for top-down grasps).
+        base_now = sim.base_pose()[worlds]
+        flat = approach[..., :2]
+        to_goal = sim.p_goal[worlds, :2] - base_now[:, :2]
+        to_goal = to_goal / to_goal.norm(dim=-1, keepdim=True).clamp_min(1e-6)
+        length = flat.norm(dim=-1, keepdim=True)
+        direction = torch.where(length > 0.3, flat / length.clamp_min(1e-6), to_goal[:, None].expand(-1, c, 2))
+        guess = torch.cat([world[..., :2] - cfg.standoff * direction, torch.atan2(direction[..., 1:2], direction[..., 0:1])], -1)
+        flat_n = w_count * c
+        arm0 = self._arm_init.expand(flat_n, -1)
+        base, arm, pos_err, ang_err = self.kin.solve(world.reshape(flat_n, 7), guess.reshape(flat_n, 3), arm0,
+                                                     move_base=True, iterations=60)
+        base, pos_err, ang_err = base.view(w_count, c, 3), pos_err.view(w_count, c), ang_err.view(w_count, c)
+        converged = (pos_err < cfg.ik_tolerance[0]) & (ang_err < cfg.ik_tolerance[1])
+
+        half = torch.tensor(cfg.footprint, device=self.device).expand(w_count, c, 2)
+        hits_top = _rectangles_overlap(base[..., :2], half, base[..., 2], self._top_center[worlds, None],
+                                       self._top_half[worlds, None], self._top_yaw[worlds, None])
+        obs = self._obstacles[worlds]  # (W, K, 5)
+        hits_obstacle = _rectangles_overlap(base[:, :, None, :2], half[:, :, None], base[:, :, None, 2],
+                                            obs[:, None, :, :2], obs[:, None, :, 2:4], obs[:, None, :, 4]).any(-1)
+        feasible = ok & converged & ~hits_top & ~hits_obstacle
+        travel = (base[..., :2] - base_now[:, None, :2]).norm(dim=-1) + 0.3 * _wrap(base[..., 2] - base_now[:, None, 2]).abs()
+        # Infeasible candidates rank after every feasible one, by how far they miss.
+        cost = torch.where(feasible, travel, 1e3 + pos_err * 100 + ang_err + (~ok).float() * 1e3)
+        best = cost.argmin(dim=1)
+        rows = torch.arange(w_count, device=self.device)
+        self.grasp_local[worlds] = local[rows, best]
+        self.base_goal[worlds] = base[rows, best]
+        self.feasible[worlds] = feasible[rows, best]
+
+    def reset(self, mask: torch.Tensor) -> None:
+        """Plan for the worlds where ``mask`` (N,) is set (they start a new episode)."""
+        worlds = torch.nonzero(mask).squeeze(1)
+        if worlds.numel() == 0:
+            return
+        self._plan(worlds)
+        self.phase[worlds] = DRIVE
+        self.phase_steps[worlds] = 0
+
+    # ---------------------------------------------------------------------------------- #
+    def __call__(self, obs, env) -> torch.Tensor:
+        cfg = self.cfg
+        sim = env.sim
+        n = self.num_envs
+        all_worlds = torch.arange(n, device=self.device)
+        pose = self._target_pose(all_worlds)
+        grasp = torch.cat([pose[:, :3] + quat_rotate(pose[:, 3:], self.grasp_local[:, :3]),
+                           quat_multiply(pose[:, 3:], self.grasp_local[:, 3:])], -1)
+        approach = matrix_from_quat(grasp[:, 3:])[..., :, 0]
+        base, arm_q = sim.base_pose(), sim.arm_q()
+        gripper = env._gripper
+
+        # Phase transitions on the state before this step's action.
+        base_err = self.base_goal - base
+        base_dist = base_err[:, :2].norm(dim=-1)
+        yaw_err = _wrap(base_err[:, 2])
+        progress = (self.phase_steps.float() / cfg.approach_steps).clamp(max=1.0)
+        offset = torch.where(self.phase == APPROACH, cfg.pregrasp_offset * (1.0 - progress),
+                             torch.full_like(progress, cfg.pregrasp_offset))
+        target = torch.cat([grasp[:, :3] - offset[:, None] * approach, grasp[:, 3:]], -1)
+        pos_err = (target[:, :3] - gripper[:, :3]).norm(dim=-1)
+        ang_err = self.kin.angle_between(target[:, 3:], gripper[:, 3:], symmetric=True)
+        timeout = self.phase_steps >= cfg.phase_timeout
+        at_base = (base_dist < cfg.base_tolerance[0]) & (yaw_err.abs() < cfg.base_tolerance[1])
+        at_pregrasp = (pos_err < cfg.pregrasp_tolerance[0]) & (ang_err < cfg.pregrasp_tolerance[1])
+        at_grasp = (progress >= 1.0) & (pos_err < cfg.call_tolerance[0]) & (ang_err < cfg.call_tolerance[1])
+        advance = torch.where(self.phase == DRIVE, at_base | timeout,
+                              torch.where(self.phase == PREGRASP, at_pregrasp | timeout,
+                                          torch.where(self.phase == APPROACH, at_grasp | timeout, torch.zeros_like(at_base))))
+        self.phase = torch.where(advance, (self.phase + 1).clamp(max=CALL), self.phase)
+        self.phase_steps = torch.where(advance, torch.zeros_like(self.phase_steps), self.phase_steps + 1)
+
+        # Base: drive to the plan in every phase (holding it once there), body-frame command.
+        c, s = torch.cos(base[:, 2]), torch.sin(base[:, 2])
+        vx = c * base_err[:, 0] + s * base_err[:, 1]
+        vy = -s * base_err[:, 0] + c * base_err[:, 1]
+        robot = env.cfg.robot
+        lin = torch.stack([vx, vy], -1) * cfg.base_gain / float(robot.base_max_lin_vel)
+        lin = lin / lin.norm(dim=-1, keepdim=True).clamp_min(1.0)  # keep the direction when saturating
+        yaw_rate = (cfg.base_gain * yaw_err / float(robot.base_max_yaw_rate)).clamp(-1.0, 1.0)
+
+        # Arm: held in the drive phase, then IK towards the (recomputed) target from the measured state.
+        progress = (self.phase_steps.float() / cfg.approach_steps).clamp(max=1.0)
+        offset = torch.where(self.phase == APPROACH, cfg.pregrasp_offset * (1.0 - progress),
+                             torch.where(self.phase == CALL, torch.zeros_like(progress), torch.full_like(progress, cfg.pregrasp_offset)))
+        target = torch.cat([grasp[:, :3] - offset[:, None] * approach, grasp[:, 3:]], -1)
+        _, q_des, _, _ = self.kin.solve(target, base, arm_q, move_base=False, iterations=8)
+        arm = (cfg.arm_gain * (q_des - arm_q) / float(robot.arm_action_scale)).clamp(-1.0, 1.0)
+        arm = torch.where((self.phase == DRIVE)[:, None], torch.zeros_like(arm), arm)
+        gripper_action = torch.where(self.phase == CALL, torch.ones(n, device=self.device), -torch.ones(n, device=self.device))
+        return torch.cat([lin, yaw_rate[:, None], arm, gripper_action[:, None]], -1)

@@ -1,0 +1,63 @@
+"""What evaluation and rendering play: a trained checkpoint (with its run's task config) or a
+scripted policy, and the name it goes by in the results table."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from omegaconf import DictConfig, open_dict
+
+__all__ = ["SCRIPTED_POLICIES", "load_policy_checkpoint", "make_policy", "method_name", "task_config"]
+
+SCRIPTED_POLICIES = ("oracle",)
+
+
+def method_name(cfg) -> str:
+    """Results-table name of the run that ``cfg`` trained."""
+    if cfg.reward.name == "reach":
+        return "ReachMM"
+    return "GAMMA" if cfg.fusion.enabled else "GAMMA w/o fusion"
+
+
+def task_config(cfg: DictConfig, checkpoint: str | None, policy: str | None) -> DictConfig:
+    """The config the env is built with: the run config of ``checkpoint`` (its robot, reward,
+    fusion, perception and predictor) with this config's device, seed, tool sections and
+    ``task.lift``; or ``cfg`` itself for a scripted ``policy``."""
+    if (checkpoint is None) == (policy is None):
+        raise ValueError("give exactly one of checkpoint=PATH (a trained model_<it>.pt) or policy=oracle")
+    if policy is not None and policy not in SCRIPTED_POLICIES:
+        raise ValueError(f"policy={policy!r} is not a scripted policy; available: {', '.join(SCRIPTED_POLICIES)} "
+                         f"(or give checkpoint=PATH)")
+    if checkpoint is None:
+        return cfg
+    from gamma_newton.rl.policy import load_run_config
+
+    run_cfg, _ = load_run_config(Path(checkpoint).parent)
+    with open_dict(run_cfg):
+        for key in ("device", "seed", "eval", "episodes", "render"):
+            if key in cfg:
+                run_cfg[key] = cfg[key]
+        run_cfg.checkpoint, run_cfg.policy = checkpoint, None
+        run_cfg.task.lift = cfg.task.lift
+    return run_cfg
+
+
+def load_policy_checkpoint(checkpoint: str | None) -> dict | None:
+    """The checkpoint's tensors (``weights_only``), read before any env is built so a bad path fails fast."""
+    if checkpoint is None:
+        return None
+    from gamma_newton.rl.train import load_checkpoint
+
+    return load_checkpoint(checkpoint)
+
+
+def make_policy(cfg: DictConfig, env, checkpoint_data: dict | None):
+    """``(policy, method)`` for ``env``: ``policy(obs, env) -> actions (N, A)``, deterministic."""
+    if checkpoint_data is not None:
+        from gamma_newton.rl.policy import build_actor
+
+        actor, _ = build_actor(Path(cfg.checkpoint).parent, checkpoint_data, env.device)
+        return (lambda obs, _env: actor(obs)), method_name(cfg)
+    from gamma_newton.eval.oracle_policy import OracleArmPolicy, OraclePolicyCfg
+
+    return OracleArmPolicy(env, OraclePolicyCfg(seed=int(cfg.seed))), "Scripted oracle (IK)"

@@ -1,0 +1,93 @@
+"""Play a policy on a fixed episode set and measure GazeSR, GraspSR, LiftSR and success per episode.
+
+World ``w`` plays the rounds of scene ``w`` one after another (see ``episodes.py``); an episode
+counts once, at its end: the grasp call and lift test, a time-out (a failure on every metric), or a
+numeric blow-up (a failure, counted separately). Results stay on the device until the end; the host
+looks at the progress every ``sync_every`` steps only.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from gamma_newton.eval.episodes import EpisodeSet
+
+__all__ = ["METRICS", "EpisodeResults", "run_episodes"]
+
+METRICS = ("gaze_sr", "grasp_sr", "lift_sr", "success", "episode_steps")
+
+
+class EpisodeResults(dict):
+    """Per-episode arrays (episode order of the set): the METRICS, ``blown_up`` and ``finished``."""
+
+    def summary(self) -> dict:
+        done = self["finished"]
+        out = {k: float(np.mean(self[k][done])) if done.any() else float("nan") for k in METRICS}
+        out["episodes"] = int(done.sum())
+        out["blow_ups"] = int(self["blown_up"][done].sum())
+        return out
+
+
+def run_episodes(env, policy: Callable, episode_set: EpisodeSet, rounds: np.ndarray, *, max_steps: int | None = None,
+                 sync_every: int = 25, progress: bool = True) -> tuple[EpisodeResults, dict]:
+    """Step ``env`` (a GammaEnv built on ``episode_set.subset(...)``) with ``policy`` until every world
+    has played its ``rounds`` (worlds,) episodes, or ``max_steps`` policy steps.
+
+    ``policy(obs, env) -> actions (N, A)``; a policy with a ``reset(mask)`` method hears which worlds
+    start a new episode (before its first action there). Returns the per-episode results and
+    timing (``steps``, ``wall_s``, ``env_steps_per_s``)."""
+    n, dev = env.num_envs, env.device
+    rounds_t = torch.as_tensor(rounds, dtype=torch.long, device=dev)
+    max_rounds = int(rounds.max())
+    played = torch.zeros(n, dtype=torch.long, device=dev)
+    values = {k: torch.zeros((n, max_rounds + 1), device=dev) for k in (*METRICS, "blown_up")}  # last: discard
+    finished = torch.zeros((n, max_rounds + 1), dtype=torch.bool, device=dev)
+    total = int(rounds.sum())
+    rows = torch.arange(n, device=dev)
+    reset = getattr(policy, "reset", None)
+    if reset is not None:
+        reset(torch.ones(n, dtype=torch.bool, device=dev))
+    obs = env.get_observations()
+    bar = tqdm(total=total, desc=f"{episode_set.name}", unit="ep", disable=not progress, dynamic_ncols=True)
+    steps, seen = 0, 0
+    t0 = time.perf_counter()
+    with torch.inference_mode():
+        while True:
+            obs, _, _, extras = env.step(policy(obs, env))
+            steps += 1
+            end = extras["episode_end"]
+            counts = end["done"] & (played < rounds_t)
+            column = torch.where(counts, played, torch.full_like(played, max_rounds))
+            for key in METRICS:
+                value = end.get(key)
+                if value is not None:
+                    values[key][rows, column] = value.float()
+            values["blown_up"][rows, column] = end["blown_up"].float()
+            finished[rows, column] = True
+            played += end["done"].long()
+            if reset is not None:
+                reset(end["done"])
+            if steps % sync_every == 0 or (max_steps is not None and steps >= max_steps):
+                now = int(torch.minimum(played, rounds_t).sum())
+                bar.update(now - seen)
+                seen = now
+                if now >= total or (max_steps is not None and steps >= max_steps):
+                    break
+    wall = time.perf_counter() - t0
+    bar.close()
+    # Back to the set's episode order: world w, round r is episode r * S + w.
+    results = EpisodeResults()
+    ids = np.array([[episode_set.episode_id(w, r) for r in range(max_rounds)] for w in range(n)])
+    valid = (np.arange(max_rounds)[None, :] < rounds[:, None])
+    order = np.argsort(ids[valid])
+    for key, tensor in values.items():
+        results[key] = tensor[:, :max_rounds].cpu().numpy()[valid][order]
+    results["finished"] = finished[:, :max_rounds].cpu().numpy()[valid][order]
+    results["episode_id"] = ids[valid][order]
+    timing = {"steps": steps, "wall_s": wall, "env_steps_per_s": steps * n / max(wall, 1e-9)}
+    return results, timing

@@ -1,0 +1,43 @@
+"""A trained actor rebuilt from its run folder (``train_config.yaml``, ``policy_meta.json``) and a
+checkpoint, for export and evaluation."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+__all__ = ["build_actor", "load_run_config"]
+
+
+def load_run_config(run: Path) -> tuple[DictConfig, dict]:
+    """(resolved training config, policy metadata) of the run folder ``run``."""
+    cfg_path, meta_path = run / "train_config.yaml", run / "policy_meta.json"
+    for path in (cfg_path, meta_path):
+        if not path.is_file():
+            raise FileNotFoundError(f"{path} is missing: a policy needs the run folder that train.py wrote "
+                                    f"(train_config.yaml and policy_meta.json beside the checkpoint)")
+    return OmegaConf.load(cfg_path), json.loads(meta_path.read_text())
+
+
+def build_actor(run: Path, checkpoint: dict, device: str = "cpu"):
+    """The actor of the run in ``run`` with the checkpoint's weights, in eval mode on ``device``.
+
+    Returns ``(actor, meta)``; ``actor(obs)`` gives the deterministic actions (B, A) of a TensorDict
+    of the observation groups."""
+    from rsl_rl.utils import resolve_callable
+    from tensordict import TensorDict
+
+    cfg, meta = load_run_config(run)
+    runner = OmegaConf.to_container(cfg.train.runner, resolve=True)
+    shapes = meta["observation_groups"]
+    obs = TensorDict({k: torch.zeros((1, *v)) for k, v in shapes.items()}, batch_size=[1])
+    actor_cfg = dict(runner["actor"])
+    cls = resolve_callable(actor_cfg.pop("class_name"))
+    num_actions = len(meta["action_layout"])
+    actor = cls(obs, runner["obs_groups"], "actor", num_actions, **actor_cfg)
+    actor.load_state_dict(checkpoint["actor_state_dict"])
+    actor.eval()
+    return actor.to(device), meta

@@ -1,0 +1,73 @@
+"""Evaluate a policy on a fixed episode set: GazeSR, GraspSR (paper, Sec. VI) and LiftSR.
+
+    python tools/eval.py checkpoint=outputs/.../model_1499.pt episodes=cluttered
+    python tools/eval.py policy=oracle episodes=non_cluttered eval.num_episodes=100 eval.out=DIR
+
+Writes ``DIR/eval_<robot>_<set>_<method>.json`` (the rates, ``episodes``, per-episode values, timing,
+seed, commit) and ``DIR/eval_<robot>_<set>_<method>.md``, one markdown row of the results table
+(robot, episode set, method, GazeSR, GraspSR, LiftSR, episodes, seed, commit), and prints the row.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import hydra  # noqa: E402
+from omegaconf import DictConfig, OmegaConf, open_dict  # noqa: E402
+
+from gamma_newton.config import EvalCfg, check_section, register_configs  # noqa: E402
+
+register_configs()
+
+ROW_HEADER = "| robot | episodes | method | GazeSR | GraspSR | LiftSR | success | n | seed | commit |\n|---|---|---|---:|---:|---:|---:|---:|---:|---|"
+
+
+@hydra.main(version_base=None, config_path="../conf", config_name="eval")
+def main(cfg: DictConfig) -> None:
+
+    from gamma_newton.envs.gamma_env import GammaEnv
+    from gamma_newton.eval.episodes import load_episode_set
+    from gamma_newton.eval.policies import load_policy_checkpoint, make_policy, task_config
+    from gamma_newton.eval.runner import run_episodes
+    from gamma_newton.utils.git import commit_id
+    from gamma_newton.utils.runs import run_dir
+
+    check_section(cfg, "eval", EvalCfg)
+    cfg = task_config(cfg, cfg.checkpoint, cfg.policy)
+    checkpoint = load_policy_checkpoint(cfg.checkpoint)
+    episode_set = load_episode_set(cfg.robot.name, cfg.episodes)
+    scenes, episodes, rounds = episode_set.subset(cfg.eval.num_episodes)
+    with open_dict(cfg):
+        cfg.scene = OmegaConf.merge(cfg.scene, episode_set.meta["scene"])
+    out = run_dir(cfg.eval.out)
+    env = GammaEnv(cfg, episodes=(scenes, episodes))
+    policy, method = make_policy(cfg, env, checkpoint)
+    method = cfg.eval.method or method
+    print(f"{episode_set.name}: {int(rounds.sum())} episodes on {env.num_envs} worlds ({env.device}); method {method}",
+          flush=True)
+    results, timing = run_episodes(env, policy, episode_set, rounds, max_steps=cfg.eval.max_steps)
+    summary = results.summary()
+    commit = commit_id()
+    slug = method.lower().replace(" ", "_").replace("/", "").replace("(", "").replace(")", "")
+    stem = f"eval_{cfg.robot.name}_{episode_set.name}_{slug}"
+    record = {**summary, "robot": cfg.robot.name, "episode_set": episode_set.name, "method": method,
+              "checkpoint": cfg.checkpoint, "seed": int(cfg.seed), "commit": commit, "device": env.device,
+              "num_envs": env.num_envs, **timing, "blow_up_resets": env.sim.nan_reset_count(),
+              "per_episode": {k: v.tolist() for k, v in results.items()}}
+    if cfg.policy == "oracle":
+        record["oracle_feasible_plans"] = float(policy.feasible.float().mean())
+    (out / f"{stem}.json").write_text(json.dumps(record, indent=1))
+    row = (f"| {cfg.robot.name} | {episode_set.name} | {method} | {summary['gaze_sr']:.3f} | {summary['grasp_sr']:.3f} | "
+           f"{summary['lift_sr']:.3f} | {summary['success']:.3f} | {summary['episodes']} | {int(cfg.seed)} | {commit} |")
+    (out / f"{stem}.md").write_text(ROW_HEADER + "\n" + row + "\n")
+    print(ROW_HEADER + "\n" + row)
+    print(f"{timing['steps']} steps in {timing['wall_s']:.1f} s ({timing['env_steps_per_s']:.0f} env-steps/s); "
+          f"blow-ups {summary['blow_ups']}; wrote {out / (stem + '.json')}")
+
+
+if __name__ == "__main__":
+    main()
