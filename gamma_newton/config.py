@@ -103,6 +103,9 @@ class RobotCfg:
     """Arm joint names in action order."""
     arm_init: list[float] = MISSING
     """Arm joint positions at episode start [rad]."""
+    arm_stow: list[float] = MISSING
+    """Arm folded over the base with the gripper behind the robot's front (scripted policies drive
+    near furniture with it) [rad]."""
     arm_action_scale: float = MISSING
     """Action +-1 changes the arm position target by this much per policy step [rad]."""
     arm_stiffness: list[float] = MISSING

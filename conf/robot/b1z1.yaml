@@ -12,13 +12,14 @@ base_drive_kd: 4000.0       # velocity drive of the D6 x/y joint [N s/m]
 base_drive_kd_yaw: 1500.0   # [N m s/rad]
 arm_joints: [joint1, joint2, joint3, joint4, joint5, joint6]
 arm_init: [0.0, 1.2, -1.0, 0.3, 0.0, 0.0]   # arm raised, gripper pitched 29 deg down (pitch = q2 + q3 + q4)
+arm_stow: [0.0, 0.6, -1.8, 1.2, 0.0, 0.0]   # gripper 0.37 m ahead of the base origin, 1.08 m high (behind the hips' 0.45 m)
 arm_action_scale: 0.05      # [rad per policy step at |a| = 1]
 arm_stiffness: [200.0, 300.0, 300.0, 100.0, 60.0, 30.0]
 arm_damping: [10.0, 15.0, 15.0, 5.0, 3.0, 1.5]
 arm_effort_limit: [33.0, 33.0, 33.0, 33.0, 33.0, 12.0]   # Unitree Z1 joint torques [N m]
 arm_armature: 0.01
 gripper_joint: jointGripper
-gripper_open: -1.2          # jointGripper: 0 = closed, -1.571 = fully open (79 mm jaw gap)
+gripper_open: -1.55         # jointGripper: 0 = closed, -1.571 = fully open (79 mm jaw gap); nearly fully open, as the ground-truth grasps (up to 74 mm wide) need
 gripper_closed: 0.0
 gripper_stiffness: 40.0
 gripper_damping: 2.0

@@ -10,12 +10,16 @@ whole-body IK (base x, y, yaw + arm). A candidate is feasible when the IK conver
 footprint (a rectangle, ``footprint`` half sizes) stays clear of the receptacle and the floor
 obstacles; the feasible one with the shortest base travel wins. Then, every step:
 
-1. ``drive``: base velocity towards the planned base pose, arm held, gripper open;
-2. ``pregrasp``: arm to the grasp pose backed off by ``pregrasp_offset`` along the approach axis
+1. ``drive``: base velocity towards the planned base pose, around the receptacle through a corner
+   of its (inflated) footprint when the straight line would cross it; the arm folds to
+   ``robot.arm_stow`` so the gripper cannot sweep the receptacle; gripper open;
+2. ``transit``: arm to ``transit_height`` above the pre-grasp pose, so it reaches over the receptacle
+   and the target instead of sweeping through them;
+3. ``pregrasp``: arm to the grasp pose backed off by ``pregrasp_offset`` along the approach axis
    (arm-only IK from the measured state, so it corrects base errors and PD sag);
-3. ``approach``: the offset shrinks to 0 along the approach axis;
-4. ``call``: within ``call_tolerance`` of the grasp (or after ``phase_timeout`` steps), the grasp is
-   called (gripper action +1).
+4. ``approach``: the offset shrinks to 0 along the approach axis;
+5. ``call``: once within ``call_tolerance`` of the grasp (or after ``phase_timeout`` steps), the grasp
+   is called (gripper action +1).
 
 The grasp is held in the target's frame, so a target that shifts is followed. Planning runs only
 for the worlds that start an episode (one host sync per reset step: this is a scripted baseline,
@@ -34,31 +38,43 @@ from gamma_newton.mdp.observations import matrix_from_quat, quat_multiply, quat_
 
 __all__ = ["OracleArmPolicy", "OraclePolicyCfg"]
 
-DRIVE, PREGRASP, APPROACH, CALL = 0, 1, 2, 3
+DRIVE, TRANSIT, PREGRASP, APPROACH, CALL = 0, 1, 2, 3, 4
 
 
 @dataclass
 class OraclePolicyCfg:
-    num_candidates: int = 96
+    num_candidates: int = 192
     """Ground-truth grasps tried per episode."""
-    standoff: float = 0.70
-    """Initial guess of the horizontal distance from the base origin to the grasp [m]."""
-    footprint: tuple[float, float] = (0.62, 0.32)
-    """Half length, half width of the robot's floor rectangle around the base origin [m]."""
-    table_clearance: float = 0.015
+    standoff: float = 0.6
+    """Least horizontal distance from the base origin to the grasp in the IK's initial guess [m]."""
+    edge_margin: float = 0.08
+    """The initial guess keeps the footprint's front this far from the receptacle top [m]."""
+    footprint: tuple[float, float, float] = (0.45, 0.70, 0.30)
+    """The robot's floor rectangle: reach ahead of and behind the base origin, half width [m]
+    (b1z1: hips and trunk box in front, rear legs behind; the arm reaches over the receptacle)."""
+    base_weight: float = 0.1
+    """IK weight of the base columns: below 1 the arm does more of the motion."""
+    table_clearance: float = 0.005
     """The fingers' lowest point stays this far above the receptacle top [m]."""
     max_upward: float = 0.3
     """Largest upward component of the approach axis (no grasps from below)."""
     ik_tolerance: tuple[float, float] = (0.01, math.radians(3.0))
     """Plan: IK converged within [m, rad]."""
-    pregrasp_offset: float = 0.08
+    transit_height: float = 0.12
+    """Height of the transit waypoint above the pre-grasp pose [m]."""
+    detour_margin: float = 0.15
+    """Base detours keep the footprint's half width plus this from the receptacle top [m]."""
+    arm_lead: float = 0.15
+    """Largest lead of an arm joint's target over its measured position [rad] (no wind-up against contacts)."""
+    pregrasp_offset: float = 0.12
     """Backed-off distance along the approach axis before the final approach [m]."""
-    approach_steps: int = 25
+    approach_steps: int = 40
     """Policy steps of the final approach."""
     base_tolerance: tuple[float, float] = (0.03, math.radians(3.0))
     """Drive done within [m, rad] of the planned base pose."""
+    transit_tolerance: tuple[float, float] = (0.04, math.radians(10.0))
     pregrasp_tolerance: tuple[float, float] = (0.02, math.radians(5.0))
-    call_tolerance: tuple[float, float] = (0.012, math.radians(4.0))
+    call_tolerance: tuple[float, float] = (0.015, math.radians(5.0))
     phase_timeout: int = 300
     """Steps after which a phase gives up and moves on (the grasp is then called as it is)."""
     base_gain: float = 2.0
@@ -88,6 +104,17 @@ def _rectangles_overlap(c1, h1, yaw1, c2, h2, yaw2) -> torch.Tensor:
         r2 = h2[..., 0] * (a2x * axis).sum(-1).abs() + h2[..., 1] * (a2y * axis).sum(-1).abs()
         separated |= (d * axis).sum(-1).abs() > r1 + r2
     return ~separated
+
+
+def _segment_hits_box(a: torch.Tensor, b: torch.Tensor, half: torch.Tensor) -> torch.Tensor:
+    """Whether segments a -> b (..., 2) meet the origin-centred box of half sizes ``half`` (..., 2)
+    (slab test)."""
+    d = b - a
+    safe = torch.where(d.abs() > 1e-9, d, torch.full_like(d, 1e-9))
+    t1, t2 = (-half - a) / safe, (half - a) / safe
+    t_near = torch.minimum(t1, t2).max(-1).values
+    t_far = torch.maximum(t1, t2).min(-1).values
+    return (t_near <= t_far) & (t_far >= 0.0) & (t_near <= 1.0)
 
 
 class OracleArmPolicy:
@@ -125,6 +152,7 @@ class OracleArmPolicy:
         self._finger_reach = (float(geo.tip_to_grasp), float(geo.finger_width) / 2,
                               float(geo.max_opening) / 2 + float(geo.finger_thickness))
         self._arm_init = torch.tensor(list(env.cfg.robot.arm_init), device=d)
+        self._arm_stow = torch.tensor(list(env.cfg.robot.arm_stow), device=d)
         self._generator = torch.Generator(device=d).manual_seed(int(self.cfg.seed))
         self.phase = torch.zeros(n, dtype=torch.long, device=d)
         self.phase_steps = torch.zeros(n, dtype=torch.long, device=d)
@@ -153,6 +181,20 @@ class OracleArmPolicy:
                            quat_multiply(pose[..., 3:], local[..., 3:])], -1)
         return local, world
 
+    def _top_exit_distance(self, worlds: torch.Tensor, point: torch.Tensor, direction: torch.Tensor) -> torch.Tensor:
+        """(W, C) distance [m] from ``point`` (W, C, 2) along unit ``direction`` (W, C, 2) to where the
+        ray leaves the receptacle top of its world (0 outside it)."""
+        yaw = self._top_yaw[worlds, None]
+        c, s = torch.cos(yaw), torch.sin(yaw)
+        rel = point - self._top_center[worlds, None]
+        local_p = torch.stack([c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1]], -1)
+        local_d = torch.stack([c * direction[..., 0] + s * direction[..., 1], -s * direction[..., 0] + c * direction[..., 1]], -1)
+        half = self._top_half[worlds, None]
+        safe = torch.where(local_d.abs() > 1e-6, local_d, torch.full_like(local_d, 1e-6))
+        t = (torch.sign(safe) * half - local_p) / safe  # per axis: where the ray crosses that axis' far side
+        inside = (local_p.abs() <= half).all(-1)
+        return torch.where(inside, t.min(-1).values.clamp(min=0.0), torch.zeros_like(t[..., 0]))
+
     def _plan(self, worlds: torch.Tensor) -> None:
         cfg = self.cfg
         sim = self.env.sim
@@ -165,26 +207,33 @@ class OracleArmPolicy:
                   - half_span * closing[..., 2].abs())
         ok = (lowest >= self._top_height[worlds, None] + cfg.table_clearance) & (approach[..., 2] <= cfg.max_upward)
 
-        # Base guess: behind the grasp along its horizontal approach (towards the spawn for top-down grasps).
+        # Base guess: behind the grasp along its horizontal approach (towards the spawn for top-down
+        # grasps), just far enough that the footprint's front clears the receptacle top.
         base_now = sim.base_pose()[worlds]
         flat = approach[..., :2]
         to_goal = sim.p_goal[worlds, :2] - base_now[:, :2]
         to_goal = to_goal / to_goal.norm(dim=-1, keepdim=True).clamp_min(1e-6)
         length = flat.norm(dim=-1, keepdim=True)
         direction = torch.where(length > 0.3, flat / length.clamp_min(1e-6), to_goal[:, None].expand(-1, c, 2))
-        guess = torch.cat([world[..., :2] - cfg.standoff * direction, torch.atan2(direction[..., 1:2], direction[..., 0:1])], -1)
+        exit_distance = self._top_exit_distance(worlds, world[..., :2], -direction)
+        standoff = (exit_distance + cfg.footprint[0] + cfg.edge_margin).clamp(min=cfg.standoff)
+        guess = torch.cat([world[..., :2] - standoff[..., None] * direction,
+                           torch.atan2(direction[..., 1:2], direction[..., 0:1])], -1)
         flat_n = w_count * c
         arm0 = self._arm_init.expand(flat_n, -1)
         base, arm, pos_err, ang_err = self.kin.solve(world.reshape(flat_n, 7), guess.reshape(flat_n, 3), arm0,
-                                                     move_base=True, iterations=60)
+                                                     move_base=True, iterations=60, base_weight=cfg.base_weight)
         base, pos_err, ang_err = base.view(w_count, c, 3), pos_err.view(w_count, c), ang_err.view(w_count, c)
         converged = (pos_err < cfg.ik_tolerance[0]) & (ang_err < cfg.ik_tolerance[1])
 
-        half = torch.tensor(cfg.footprint, device=self.device).expand(w_count, c, 2)
-        hits_top = _rectangles_overlap(base[..., :2], half, base[..., 2], self._top_center[worlds, None],
+        front, rear, half_width = cfg.footprint
+        heading = torch.stack([torch.cos(base[..., 2]), torch.sin(base[..., 2])], -1)
+        centre = base[..., :2] + 0.5 * (front - rear) * heading
+        half = torch.tensor([(front + rear) / 2, half_width], device=self.device).expand(w_count, c, 2)
+        hits_top = _rectangles_overlap(centre, half, base[..., 2], self._top_center[worlds, None],
                                        self._top_half[worlds, None], self._top_yaw[worlds, None])
         obs = self._obstacles[worlds]  # (W, K, 5)
-        hits_obstacle = _rectangles_overlap(base[:, :, None, :2], half[:, :, None], base[:, :, None, 2],
+        hits_obstacle = _rectangles_overlap(centre[:, :, None], half[:, :, None], base[:, :, None, 2],
                                             obs[:, None, :, :2], obs[:, None, :, 2:4], obs[:, None, :, 4]).any(-1)
         feasible = ok & converged & ~hits_top & ~hits_obstacle
         travel = (base[..., :2] - base_now[:, None, :2]).norm(dim=-1) + 0.3 * _wrap(base[..., 2] - base_now[:, None, 2]).abs()
@@ -206,10 +255,44 @@ class OracleArmPolicy:
         self.phase_steps[worlds] = 0
 
     # ---------------------------------------------------------------------------------- #
+    def _waypoint(self, base: torch.Tensor) -> torch.Tensor:
+        """(N, 2) where the base heads now: the planned pose, or the corner of the inflated receptacle
+        top that leads around it when the straight line to the plan crosses the top."""
+        cfg = self.cfg
+        yaw = self._top_yaw
+        c, s = torch.cos(yaw), torch.sin(yaw)
+
+        def to_local(p):
+            rel = p - self._top_center
+            return torch.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], -1)
+
+        half = self._top_half + cfg.footprint[2] + cfg.detour_margin
+        start, goal = to_local(base[:, :2]), to_local(self.base_goal[:, :2])
+        crosses = _segment_hits_box(start, goal, half * 0.98)
+        corners = torch.stack([half * torch.tensor(sign, device=self.device) for sign in ((1, 1), (1, -1), (-1, 1), (-1, -1))], 1)
+        clear = ~_segment_hits_box(start[:, None].expand_as(corners), corners, half[:, None] * 0.98)
+        cost = (corners - start[:, None]).norm(dim=-1) + (goal[:, None] - corners).norm(dim=-1) + (~clear).float() * 100
+        corner = corners[torch.arange(self.num_envs, device=self.device), cost.argmin(1)]
+        # Past the corner (within 10 cm), head for the goal or the next corner.
+        local = torch.where((crosses & ((corner - start).norm(dim=-1) > 0.1))[:, None], corner, goal)
+        return torch.stack([c * local[:, 0] - s * local[:, 1], s * local[:, 0] + c * local[:, 1]], -1) + self._top_center
+
+    def _arm_targets(self, target: torch.Tensor, base: torch.Tensor, arm_q: torch.Tensor, arm_target: torch.Tensor,
+                     scale: float) -> torch.Tensor:
+        """(N, n_arm) arm actions towards the grasp-frame pose ``target`` (IK from the measured state)."""
+        cfg = self.cfg
+        _, q_des, _, _ = self.kin.solve(target, base, arm_q, move_base=False, iterations=8)
+        # The target integrates the joint error (it absorbs the PD's sag under gravity) but never
+        # leads the measured joint by more than arm_lead, so a blocked arm does not push ever harder.
+        wanted = arm_target + cfg.arm_gain * (q_des - arm_q)
+        wanted = torch.minimum(torch.maximum(wanted, arm_q - cfg.arm_lead), arm_q + cfg.arm_lead)
+        return ((wanted - arm_target) / scale).clamp(-1.0, 1.0)
+
     def __call__(self, obs, env) -> torch.Tensor:
         cfg = self.cfg
         sim = env.sim
         n = self.num_envs
+        robot = env.cfg.robot
         all_worlds = torch.arange(n, device=self.device)
         pose = self._target_pose(all_worlds)
         grasp = torch.cat([pose[:, :3] + quat_rotate(pose[:, 3:], self.grasp_local[:, :3]),
@@ -217,43 +300,52 @@ class OracleArmPolicy:
         approach = matrix_from_quat(grasp[:, 3:])[..., :, 0]
         base, arm_q = sim.base_pose(), sim.arm_q()
         gripper = env._gripper
+        up = torch.tensor([0.0, 0.0, 1.0], device=self.device)
+
+        def arm_goal(phase, steps):
+            """Grasp-frame goal of each world's phase (N, 7)."""
+            progress = (steps.float() / cfg.approach_steps).clamp(max=1.0)
+            offset = torch.where(phase == APPROACH, cfg.pregrasp_offset * (1.0 - progress),
+                                 torch.where(phase >= CALL, torch.zeros_like(progress),
+                                             torch.full_like(progress, cfg.pregrasp_offset)))
+            p = grasp[:, :3] - offset[:, None] * approach
+            p = p + torch.where((phase <= TRANSIT)[:, None], cfg.transit_height * up, torch.zeros_like(up))
+            return torch.cat([p, grasp[:, 3:]], -1), progress
 
         # Phase transitions on the state before this step's action.
         base_err = self.base_goal - base
-        base_dist = base_err[:, :2].norm(dim=-1)
-        yaw_err = _wrap(base_err[:, 2])
-        progress = (self.phase_steps.float() / cfg.approach_steps).clamp(max=1.0)
-        offset = torch.where(self.phase == APPROACH, cfg.pregrasp_offset * (1.0 - progress),
-                             torch.full_like(progress, cfg.pregrasp_offset))
-        target = torch.cat([grasp[:, :3] - offset[:, None] * approach, grasp[:, 3:]], -1)
-        pos_err = (target[:, :3] - gripper[:, :3]).norm(dim=-1)
-        ang_err = self.kin.angle_between(target[:, 3:], gripper[:, 3:], symmetric=True)
-        timeout = self.phase_steps >= cfg.phase_timeout
-        at_base = (base_dist < cfg.base_tolerance[0]) & (yaw_err.abs() < cfg.base_tolerance[1])
-        at_pregrasp = (pos_err < cfg.pregrasp_tolerance[0]) & (ang_err < cfg.pregrasp_tolerance[1])
-        at_grasp = (progress >= 1.0) & (pos_err < cfg.call_tolerance[0]) & (ang_err < cfg.call_tolerance[1])
-        advance = torch.where(self.phase == DRIVE, at_base | timeout,
-                              torch.where(self.phase == PREGRASP, at_pregrasp | timeout,
-                                          torch.where(self.phase == APPROACH, at_grasp | timeout, torch.zeros_like(at_base))))
-        self.phase = torch.where(advance, (self.phase + 1).clamp(max=CALL), self.phase)
+        at_base = (base_err[:, :2].norm(dim=-1) < cfg.base_tolerance[0]) & (_wrap(base_err[:, 2]).abs() < cfg.base_tolerance[1])
+        goal, progress = arm_goal(self.phase, self.phase_steps)
+        pos_err = (goal[:, :3] - gripper[:, :3]).norm(dim=-1)
+        ang_err = self.kin.angle_between(goal[:, 3:], gripper[:, 3:], symmetric=True)
+        near = lambda tol: (pos_err < tol[0]) & (ang_err < tol[1])  # noqa: E731
+        stowed = (arm_q - self._arm_stow).abs().max(dim=-1).values < 0.1
+        # The grasp is called as soon as the gripper is within call_tolerance of the grasp itself (not
+        # of the moving approach goal): the last millimetres only push the target.
+        at_grasp = ((grasp[:, :3] - gripper[:, :3]).norm(dim=-1) < cfg.call_tolerance[0]) & (
+            self.kin.angle_between(grasp[:, 3:], gripper[:, 3:], symmetric=True) < cfg.call_tolerance[1])
+        reached = torch.stack([at_base & stowed, near(cfg.transit_tolerance), near(cfg.pregrasp_tolerance),
+                               at_grasp | ((progress >= 1.0) & near(cfg.call_tolerance)), torch.zeros_like(at_base)], 1)
+        advance = reached[all_worlds, self.phase] | ((self.phase_steps >= cfg.phase_timeout) & (self.phase < CALL))
+        self.phase = torch.where(advance, self.phase + 1, self.phase)
         self.phase_steps = torch.where(advance, torch.zeros_like(self.phase_steps), self.phase_steps + 1)
 
-        # Base: drive to the plan in every phase (holding it once there), body-frame command.
+        # Base: towards the waypoint while driving, then hold the plan; body-frame command.
+        aim = torch.where((self.phase == DRIVE)[:, None], self._waypoint(base), self.base_goal[:, :2])
+        err_xy = aim - base[:, :2]
+        yaw_err = _wrap(self.base_goal[:, 2] - base[:, 2])
         c, s = torch.cos(base[:, 2]), torch.sin(base[:, 2])
-        vx = c * base_err[:, 0] + s * base_err[:, 1]
-        vy = -s * base_err[:, 0] + c * base_err[:, 1]
-        robot = env.cfg.robot
-        lin = torch.stack([vx, vy], -1) * cfg.base_gain / float(robot.base_max_lin_vel)
+        lin = torch.stack([c * err_xy[:, 0] + s * err_xy[:, 1], -s * err_xy[:, 0] + c * err_xy[:, 1]], -1)
+        lin = lin * cfg.base_gain / float(robot.base_max_lin_vel)
         lin = lin / lin.norm(dim=-1, keepdim=True).clamp_min(1.0)  # keep the direction when saturating
         yaw_rate = (cfg.base_gain * yaw_err / float(robot.base_max_yaw_rate)).clamp(-1.0, 1.0)
 
-        # Arm: held in the drive phase, then IK towards the (recomputed) target from the measured state.
-        progress = (self.phase_steps.float() / cfg.approach_steps).clamp(max=1.0)
-        offset = torch.where(self.phase == APPROACH, cfg.pregrasp_offset * (1.0 - progress),
-                             torch.where(self.phase == CALL, torch.zeros_like(progress), torch.full_like(progress, cfg.pregrasp_offset)))
-        target = torch.cat([grasp[:, :3] - offset[:, None] * approach, grasp[:, 3:]], -1)
-        _, q_des, _, _ = self.kin.solve(target, base, arm_q, move_base=False, iterations=8)
-        arm = (cfg.arm_gain * (q_des - arm_q) / float(robot.arm_action_scale)).clamp(-1.0, 1.0)
-        arm = torch.where((self.phase == DRIVE)[:, None], torch.zeros_like(arm), arm)
-        gripper_action = torch.where(self.phase == CALL, torch.ones(n, device=self.device), -torch.ones(n, device=self.device))
+        # Arm: folding while driving, then IK towards the phase's goal.
+        goal, _ = arm_goal(self.phase, self.phase_steps)
+        scale = float(robot.arm_action_scale)
+        arm = self._arm_targets(goal, base, arm_q, sim.arm_target(), scale)
+        stow = ((self._arm_stow - sim.arm_target()) / scale).clamp(-1.0, 1.0)
+        arm = torch.where((self.phase == DRIVE)[:, None], stow, arm)
+        ones = torch.ones(n, device=self.device)
+        gripper_action = torch.where(self.phase == CALL, ones, -ones)
         return torch.cat([lin, yaw_rate[:, None], arm, gripper_action[:, None]], -1)
