@@ -36,7 +36,10 @@ gripper_geometry:
   palm_width: 0.069         # along the closing axis [m]
   palm_height: 0.082        # along z [m]
   tip_to_grasp: 0.030       # grasp point sits this far behind the fingertips [m]
-grasp_offset: [0.170, -0.009, 0.0]   # fingertip centre when closed, link06 frame (docs/ASSETS.md)
+# The grasp frame sits midway between the open jaws (the Z1's fixed jaw's inner face is at y = -0.009,
+# the moving one opens to y = +0.070), 3 cm behind the fingertips: there the symmetric two-finger model
+# of the predictors and the ground truth matches the real, one-sided gripper (docs/ASSETS.md).
+grasp_offset: [0.170, 0.0305, 0.0]
 cameras:
   gripper:
     # Intel RealSense D415 depth (the paper's gripper camera): 65 x 40 deg depth FOV.
