@@ -22,7 +22,8 @@ while [ $# -gt 0 ]; do
   case "$mode" in
     tests)
       GAMMA_TEST_DEVICE=cuda:0 timeout 300 python -m pytest -q -p no:cacheprovider tests/test_kernels.py tests/test_roi.py \
-        tests/test_oracle.py tests/test_antipodal.py tests/test_fusion.py tests/test_success.py tests/test_rewards.py 2>&1 | tail -15 | tee "$out/tests_cuda.log"
+        tests/test_oracle.py tests/test_antipodal.py tests/test_fusion.py tests/test_success.py tests/test_rewards.py 2>&1 \
+        | grep --line-buffered -v "^Module " | tee "$out/tests_cuda.log" | tail -15
       [ "${PIPESTATUS[0]}" = 0 ] || status=1 ;;
     fusion-bench)
       timeout 200 python tools/bench_fusion.py num_envs=4096 grasps_per_env=64 device=cuda out="$out" \

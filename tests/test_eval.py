@@ -1,0 +1,105 @@
+"""Evaluation: the episode runner's bookkeeping (fake env), the eval and render tools end to end on
+CPU with the scripted oracle, and bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import REPO
+from gamma_newton.eval.episodes import load_episode_set
+from gamma_newton.eval.runner import run_episodes
+
+
+class _FakeEnv:
+    """Worlds whose episodes end after fixed lengths; metric values encode (world, episode)."""
+
+    def __init__(self, lengths: list[list[int]]):
+        self.lengths = lengths
+        self.num_envs = len(lengths)
+        self.device = "cpu"
+        self.t = torch.zeros(self.num_envs, dtype=torch.long)
+        self.k = torch.zeros(self.num_envs, dtype=torch.long)
+
+    def get_observations(self):
+        return None
+
+    def step(self, actions):
+        self.t += 1
+        limit = torch.tensor([row[min(int(k), len(row) - 1)] for row, k in zip(self.lengths, self.k)])
+        done = self.t >= limit
+        code = torch.arange(self.num_envs) * 10 + self.k
+        end = {"done": done, "blown_up": done & (code == 21), "grasp_sr": code.float(), "gaze_sr": (code % 2).float(),
+               "lift_sr": torch.zeros(self.num_envs), "success": torch.ones(self.num_envs),
+               "episode_steps": self.t.float()}
+        self.t = torch.where(done, torch.zeros_like(self.t), self.t)
+        self.k += done.long()
+        return None, None, None, {"episode_end": end}
+
+
+def test_runner_maps_worlds_and_rounds_to_episode_ids():
+    episode_set = load_episode_set("b1z1", "non_cluttered")
+    s = episode_set.num_scenes
+    # Three worlds playing 2, 2 and 1 rounds (the first 5 episodes of a set of 3 scenes would do this).
+    env = _FakeEnv([[3, 5, 7], [4, 2, 9], [6, 1, 1]])
+    reset_calls = []
+
+    class Policy:
+        def __call__(self, obs, env):
+            return torch.zeros((env.num_envs, 1))
+
+        def reset(self, mask):
+            reset_calls.append(mask.clone())
+
+    results, timing = run_episodes(env, Policy(), episode_set, np.array([2, 2, 1]), sync_every=1, progress=False)
+    # World w, round r is episode r * S + w; values come back in episode order.
+    assert results["episode_id"].tolist() == [0, 1, 2, s, s + 1]
+    assert results["grasp_sr"].tolist() == [0, 10, 20, 1, 11]
+    assert results["episode_steps"].tolist() == [3, 4, 6, 5, 2]
+    assert results["blown_up"].tolist() == [0, 0, 0, 0, 0]  # world 2's second episode (code 21) is past its rounds
+    assert results["finished"].all()
+    summary = results.summary()
+    assert summary["episodes"] == 5 and summary["grasp_sr"] == pytest.approx(np.mean([0, 10, 20, 1, 11]))
+    assert reset_calls[0].all() and timing["steps"] == 8  # the last episode (world 0, round 1) ends at step 3 + 5
+
+
+def _run(tool: str, *args: str, timeout: int = 900) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(REPO / "tools" / tool), "device=cpu", *args], capture_output=True,
+                          text=True, timeout=timeout, cwd=REPO)
+
+
+def test_eval_tool_rejects_bad_input(tmp_path):
+    both = _run("eval.py", "policy=oracle", f"checkpoint={tmp_path / 'model_1.pt'}")
+    assert both.returncode != 0 and "exactly one of checkpoint=PATH" in both.stderr
+    unknown = _run("eval.py", "policy=human")
+    assert unknown.returncode != 0 and "available: oracle" in unknown.stderr
+    missing = _run("eval.py", f"checkpoint={tmp_path / 'model_1.pt'}")
+    assert missing.returncode != 0 and "train_config.yaml" in missing.stderr
+    bad_set = _run("eval.py", "policy=oracle", "episodes=kitchen")
+    assert bad_set.returncode != 0 and "available: non_cluttered, cluttered" in bad_set.stderr
+    typo = _run("eval.py", "policy=oracle", "+eval.num_episode=3")
+    assert typo.returncode != 0 and "num_episode" in typo.stderr and "known keys of eval" in typo.stderr
+    too_many = _run("eval.py", "policy=oracle", "eval.num_episodes=5000")
+    assert too_many.returncode != 0 and "has 1000 episodes" in too_many.stderr
+
+
+@pytest.mark.slow
+def test_eval_tool_with_the_oracle_writes_json_and_row(tmp_path):
+    out = tmp_path / "eval"
+    run = _run("eval.py", "policy=oracle", "episodes=non_cluttered", "eval.num_episodes=4", f"eval.out={out}")
+    assert run.returncode == 0, run.stderr[-3000:]
+    record = json.loads((out / "eval_b1z1_non_cluttered_scripted_oracle_ik.json").read_text())
+    for key in ("gaze_sr", "grasp_sr", "lift_sr", "success", "episodes", "seed", "commit"):
+        assert key in record
+    assert record["episodes"] == 4 and record["per_episode"]["episode_id"] == [0, 1, 2, 3]
+    # The scripted oracle grasps these four episodes (3 of 4 at least on CPU, seed 0): the task, the
+    # ground truth and the GraspSR check agree with each other.
+    assert record["grasp_sr"] >= 0.75
+    row = (out / "eval_b1z1_non_cluttered_scripted_oracle_ik.md").read_text()
+    assert "| b1z1 | non_cluttered | Scripted oracle (IK) |" in row and "GraspSR" in row
