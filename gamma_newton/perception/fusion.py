@@ -214,7 +214,7 @@ class GraspFusion:
         n, c = self.num_worlds, self.max_cells
         wp.launch(fk.cluster_init, dim=(n, self.capacity), inputs=[self._parent, self._cluster_size], device=self.device)
         wp.launch(fk.cluster_union, dim=(n, c),
-                  inputs=[self._cell_keys, self._cell_count, self._quat, self.grid_size, self.cluster_angle,
+                  inputs=[self._cell_keys, self._cell_count, self._quat, self.grid_size, math.cos(0.5 * self.cluster_angle),
                           self.symmetric], outputs=[self._parent], device=self.device)
         wp.launch(fk.cluster_count, dim=(n, c), inputs=[self._cell_keys, self._cell_count, self._parent],
                   outputs=[self._cluster_size], device=self.device)

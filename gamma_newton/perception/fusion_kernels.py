@@ -289,24 +289,44 @@ def uf_union(parent: wp.array2d[wp.int32], w: int, a: int, b: int):
         y = ry
 
 
+@wp.func
+def rotation_within(a: wp.quat, b: wp.quat, cos_half: float, symmetric: int) -> bool:
+    """``rotation_angle(a, b) < angle`` for ``cos_half = cos(angle / 2)``, without the arccosine."""
+    d = wp.abs(wp.dot(a, b))
+    if symmetric != 0:
+        d = wp.max(d, wp.abs(wp.dot(a, b * FLIP_X)))
+    return d > cos_half
+
+
 @wp.kernel(enable_backward=False)
 def cluster_union(
     cell_keys: wp.array2d[wp.int32],
     cell_count: wp.array2d[wp.int32],
     quat: wp.array2d[wp.quat],
     grid: int,
-    cluster_angle: float,
+    cluster_cos_half: float,
     symmetric: int,
     parent: wp.array2d[wp.int32],
 ):
     """Connect grasps of the same or adjacent voxels (26-neighbourhood) whose rotation angle is below
-    ``cluster_angle`` [rad] into sets of ``parent`` (initialised to the identity). Launch dim (N, C)."""
+    the cluster angle (given as ``cos(angle / 2)``) into sets of ``parent`` (initialised to the
+    identity). Launch dim (N, C).
+
+    Each unordered pair is tested once: within a voxel, pairs (a, b > a); across voxels, only from
+    the voxel with the smaller key (the 13 "forward" neighbours), which halves the work of testing
+    all 26 from both sides."""
     w, e = wp.tid()
     key = cell_keys[w, e]
     if key < 0:
         return
     grasps_per_cell = quat.shape[1] // cell_keys.shape[1]
     n = cell_count[w, e]
+    base = e * grasps_per_cell
+    for a in range(n):
+        qa = quat[w, base + a]
+        for b in range(a + 1, n):
+            if rotation_within(qa, quat[w, base + b], cluster_cos_half, symmetric):
+                uf_union(parent, w, base + a, base + b)
     i0 = key // (grid * grid)
     j0 = (key // grid) % grid
     k0 = key % grid
@@ -318,16 +338,19 @@ def cluster_union(
                 k1 = k0 + dk
                 if i1 < 0 or j1 < 0 or k1 < 0 or i1 >= grid or j1 >= grid or k1 >= grid:
                     continue
-                e2 = find_cell(cell_keys, w, (i1 * grid + j1) * grid + k1)
+                key1 = (i1 * grid + j1) * grid + k1
+                if key1 <= key:
+                    continue
+                e2 = find_cell(cell_keys, w, key1)
                 if e2 < 0:
                     continue
                 n2 = cell_count[w, e2]
+                base2 = e2 * grasps_per_cell
                 for a in range(n):
-                    sa = e * grasps_per_cell + a
+                    qa = quat[w, base + a]
                     for b in range(n2):
-                        sb = e2 * grasps_per_cell + b
-                        if sb > sa and rotation_angle(quat[w, sa], quat[w, sb], symmetric) < cluster_angle:
-                            uf_union(parent, w, sa, sb)
+                        if rotation_within(qa, quat[w, base2 + b], cluster_cos_half, symmetric):
+                            uf_union(parent, w, base + a, base2 + b)
 
 
 @wp.kernel(enable_backward=False)
