@@ -60,10 +60,10 @@ class OraclePolicyCfg:
     """Largest upward component of the approach axis (no grasps from below)."""
     ik_tolerance: tuple[float, float] = (0.01, math.radians(3.0))
     """Plan: IK converged within [m, rad]."""
-    transit_height: float = 0.12
+    transit_height: float = 0.08
     """Height of the transit waypoint above the pre-grasp pose [m]."""
-    detour_margin: float = 0.15
-    """Base detours keep the footprint's half width plus this from the receptacle top [m]."""
+    detour_margin: float = 0.05
+    """Base detours keep the footprint's farthest point plus this from the receptacle top [m]."""
     arm_lead: float = 0.15
     """Largest lead of an arm joint's target over its measured position [rad] (no wind-up against contacts)."""
     pregrasp_offset: float = 0.12
@@ -75,8 +75,11 @@ class OraclePolicyCfg:
     transit_tolerance: tuple[float, float] = (0.04, math.radians(10.0))
     pregrasp_tolerance: tuple[float, float] = (0.02, math.radians(5.0))
     call_tolerance: tuple[float, float] = (0.015, math.radians(5.0))
-    phase_timeout: int = 300
-    """Steps after which a phase gives up and moves on (the grasp is then called as it is)."""
+    phase_timeout: tuple[int, int, int, int] = (450, 60, 150, 150)
+    """Steps after which drive, transit, pregrasp and approach give up and move on (the transit
+    waypoint is only a via point; after the approach the grasp is called as it is)."""
+    min_speed: float = 0.4
+    """Least base speed command while farther than base_tolerance from the aim [m/s]."""
     base_gain: float = 2.0
     """Base velocity per metre / radian of error [1/s]."""
     arm_gain: float = 0.5
@@ -154,11 +157,13 @@ class OracleArmPolicy:
         self._arm_init = torch.tensor(list(env.cfg.robot.arm_init), device=d)
         self._arm_stow = torch.tensor(list(env.cfg.robot.arm_stow), device=d)
         self._generator = torch.Generator(device=d).manual_seed(int(self.cfg.seed))
+        self._phase_timeout = torch.tensor(list(self.cfg.phase_timeout), dtype=torch.long, device=d)
         self.phase = torch.zeros(n, dtype=torch.long, device=d)
         self.phase_steps = torch.zeros(n, dtype=torch.long, device=d)
         self.grasp_local = torch.zeros((n, 7), device=d)
         self.grasp_local[:, 6] = 1.0
         self.base_goal = torch.zeros((n, 3), device=d)
+        self._detouring = torch.zeros(n, dtype=torch.bool, device=d)
         self.feasible = torch.zeros(n, dtype=torch.bool, device=d)
         """Whether the last plan of each world found a feasible candidate (diagnostics)."""
 
@@ -237,6 +242,17 @@ class OracleArmPolicy:
                                             obs[:, None, :, :2], obs[:, None, :, 2:4], obs[:, None, :, 4]).any(-1)
         feasible = ok & converged & ~hits_top & ~hits_obstacle
         travel = (base[..., :2] - base_now[:, None, :2]).norm(dim=-1) + 0.3 * _wrap(base[..., 2] - base_now[:, None, 2]).abs()
+        # A straight drive through a floor obstacle (inflated by the footprint) is penalised: the
+        # drive only detours around the receptacle.
+        start = base_now[:, None, None, :2].expand(-1, c, obs.shape[1], 2)
+        end = base[:, :, None, :2].expand(-1, -1, obs.shape[1], 2)
+        yaw_o = obs[:, None, :, 4]
+        co, so = torch.cos(yaw_o), torch.sin(yaw_o)
+        rel_a, rel_b = start - obs[:, None, :, :2], end - obs[:, None, :, :2]
+        in_box = lambda r: torch.stack([co * r[..., 0] + so * r[..., 1], -so * r[..., 0] + co * r[..., 1]], -1)  # noqa: E731
+        inflated = obs[:, None, :, 2:4] + cfg.footprint[2]
+        blocked = (_segment_hits_box(in_box(rel_a), in_box(rel_b), inflated) & (obs[:, None, :, 2] > 0)).any(-1)
+        travel = travel + 5.0 * blocked.float()
         # Infeasible candidates rank after every feasible one, by how far they miss.
         cost = torch.where(feasible, travel, 1e3 + pos_err * 100 + ang_err + (~ok).float() * 1e3)
         best = cost.argmin(dim=1)
@@ -266,15 +282,19 @@ class OracleArmPolicy:
             rel = p - self._top_center
             return torch.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], -1)
 
-        half = self._top_half + cfg.footprint[2] + cfg.detour_margin
+        # The base turns in place, so the detour clears the footprint's farthest point.
+        half = self._top_half + math.hypot(max(cfg.footprint[0], cfg.footprint[1]), cfg.footprint[2]) + cfg.detour_margin
         start, goal = to_local(base[:, :2]), to_local(self.base_goal[:, :2])
         crosses = _segment_hits_box(start, goal, half * 0.98)
         corners = torch.stack([half * torch.tensor(sign, device=self.device) for sign in ((1, 1), (1, -1), (-1, 1), (-1, -1))], 1)
         clear = ~_segment_hits_box(start[:, None].expand_as(corners), corners, half[:, None] * 0.98)
-        cost = (corners - start[:, None]).norm(dim=-1) + (goal[:, None] - corners).norm(dim=-1) + (~clear).float() * 100
+        to_corner = (corners - start[:, None]).norm(dim=-1)
+        # A corner the base stands at (within 10 cm) is done: the next visible one leads on.
+        usable = clear & (to_corner > 0.1)
+        cost = to_corner + (goal[:, None] - corners).norm(dim=-1) + (~usable).float() * 100
         corner = corners[torch.arange(self.num_envs, device=self.device), cost.argmin(1)]
-        # Past the corner (within 10 cm), head for the goal or the next corner.
-        local = torch.where((crosses & ((corner - start).norm(dim=-1) > 0.1))[:, None], corner, goal)
+        local = torch.where(crosses[:, None], corner, goal)
+        self._detouring = crosses
         return torch.stack([c * local[:, 0] - s * local[:, 1], s * local[:, 0] + c * local[:, 1]], -1) + self._top_center
 
     def _arm_targets(self, target: torch.Tensor, base: torch.Tensor, arm_q: torch.Tensor, arm_target: torch.Tensor,
@@ -326,18 +346,27 @@ class OracleArmPolicy:
             self.kin.angle_between(grasp[:, 3:], gripper[:, 3:], symmetric=True) < cfg.call_tolerance[1])
         reached = torch.stack([at_base & stowed, near(cfg.transit_tolerance), near(cfg.pregrasp_tolerance),
                                at_grasp | ((progress >= 1.0) & near(cfg.call_tolerance)), torch.zeros_like(at_base)], 1)
-        advance = reached[all_worlds, self.phase] | ((self.phase_steps >= cfg.phase_timeout) & (self.phase < CALL))
+        limit = self._phase_timeout[self.phase.clamp(max=APPROACH)]
+        advance = reached[all_worlds, self.phase] | ((self.phase_steps >= limit) & (self.phase < CALL))
         self.phase = torch.where(advance, self.phase + 1, self.phase)
         self.phase_steps = torch.where(advance, torch.zeros_like(self.phase_steps), self.phase_steps + 1)
 
         # Base: towards the waypoint while driving, then hold the plan; body-frame command.
         aim = torch.where((self.phase == DRIVE)[:, None], self._waypoint(base), self.base_goal[:, :2])
         err_xy = aim - base[:, :2]
-        yaw_err = _wrap(self.base_goal[:, 2] - base[:, 2])
+        # The base turns to the planned heading on the last, straight leg only (it is long: turning
+        # beside the receptacle would sweep it).
+        yaw_err = torch.where((self.phase == DRIVE) & self._detouring, torch.zeros_like(base[:, 2]),
+                              _wrap(self.base_goal[:, 2] - base[:, 2]))
         c, s = torch.cos(base[:, 2]), torch.sin(base[:, 2])
         lin = torch.stack([c * err_xy[:, 0] + s * err_xy[:, 1], -s * err_xy[:, 0] + c * err_xy[:, 1]], -1)
         lin = lin * cfg.base_gain / float(robot.base_max_lin_vel)
-        lin = lin / lin.norm(dim=-1, keepdim=True).clamp_min(1.0)  # keep the direction when saturating
+        # Saturate keeping the direction; far from the aim, never below min_speed (the feet's floor
+        # friction stalls a gentle command).
+        norm = lin.norm(dim=-1, keepdim=True)
+        far = err_xy.norm(dim=-1, keepdim=True) > cfg.base_tolerance[0]
+        floor = torch.where(far, torch.full_like(norm, cfg.min_speed / float(robot.base_max_lin_vel)), torch.zeros_like(norm))
+        lin = lin / norm.clamp_min(1e-9) * torch.maximum(norm, floor).clamp(max=1.0)
         yaw_rate = (cfg.base_gain * yaw_err / float(robot.base_max_yaw_rate)).clamp(-1.0, 1.0)
 
         # Arm: folding while driving, then IK towards the phase's goal.
