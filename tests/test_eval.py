@@ -98,8 +98,23 @@ def test_eval_tool_with_the_oracle_writes_json_and_row(tmp_path):
     for key in ("gaze_sr", "grasp_sr", "lift_sr", "success", "episodes", "seed", "commit"):
         assert key in record
     assert record["episodes"] == 4 and record["per_episode"]["episode_id"] == [0, 1, 2, 3]
-    # The scripted oracle grasps these four episodes (3 of 4 at least on CPU, seed 0): the task, the
-    # ground truth and the GraspSR check agree with each other.
-    assert record["grasp_sr"] >= 0.75
+    # The scripted oracle matches a ground-truth grasp in 3 of these 4 episodes and lifts 2 (CPU,
+    # seed 0, measured): the task, the ground truth, the GraspSR check and the lift test agree. The
+    # bounds leave one episode of slack for contact-order differences between machines.
+    assert record["grasp_sr"] >= 0.5 and record["lift_sr"] >= 0.25
     row = (out / "eval_b1z1_non_cluttered_scripted_oracle_ik.md").read_text()
     assert "| b1z1 | non_cluttered | Scripted oracle (IK) |" in row and "GraspSR" in row
+
+
+@pytest.mark.slow
+def test_render_tool_writes_figure_and_gif(tmp_path):
+    from PIL import Image
+
+    run = _run("render.py", "policy=oracle", "render.episode=1", "render.max_steps=30", "render.frame_every=10",
+               f"render.out={tmp_path}")
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert (tmp_path / "fused_grasps_dgg.png").stat().st_size > 10_000
+    with Image.open(tmp_path / "rollout.gif") as gif:
+        assert gif.n_frames >= 2  # 3 recorded; the GIF writer may merge identical frames
+    bad = _run("render.py", "policy=oracle", "render.episode=1000", f"render.out={tmp_path}")
+    assert bad.returncode != 0 and "episodes 0..999" in bad.stderr

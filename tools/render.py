@@ -64,11 +64,12 @@ def record_episode(cfg: DictConfig, checkpoint: str | None, policy_name: str | N
             if frames and len(series["valid_fused"]) % int(cfg.render.frame_every) == 0:
                 f = env.fusion
                 keep = (f.score[0] > 0).cpu().numpy()
+                # np.array copies: on the CPU device .cpu().numpy() would alias the live buffers.
                 series["frames"].append({
-                    "depth": env.sim.depth[:, 0].cpu().numpy(), "cameras": list(env.sim.cameras.names),
+                    "depth": np.array(env.sim.depth[:, 0].cpu()), "cameras": list(env.sim.cameras.names),
                     "grasps": f.position[0].cpu().numpy()[keep], "scores": f.score[0].cpu().numpy()[keep],
-                    "valid": (f.valid[0] > 0).cpu().numpy()[keep], "gripper": env._gripper[0, :3].cpu().numpy(),
-                    "target": env.sim.object_poses()[0, target_slot, :3].cpu().numpy(),
+                    "valid": (f.valid[0] > 0).cpu().numpy()[keep], "gripper": np.array(env._gripper[0, :3].cpu()),
+                    "target": np.array(env.sim.object_poses()[0, target_slot, :3].cpu()),
                     "step": len(series["valid_fused"]), "lifting": bool(env._lift_step[0] > 0),
                 })
             if end.get("done"):
@@ -90,7 +91,8 @@ def plot_series(path: Path, runs: list[dict]) -> None:
         a.plot(t, run["valid_fused"], label=run["method"])
         b.plot(t, run["dgg"], label=run["method"])
     a.set(ylabel="valid fused grasps", title=f"{runs[0]['set']} episode {runs[0]['episode']} ({runs[0]['target']})")
-    b.set(ylabel="D_gg (Eq. 6)", xlabel="time [s]")
+    # D_gg weighs distances by exp(-score) of summed fused scores: it spans decades, hence log.
+    b.set(ylabel="D_gg (Eq. 6, log scale)", xlabel="time [s]", yscale="log")
     for ax in (a, b):
         ax.grid(alpha=0.3)
         ax.legend()

@@ -78,7 +78,9 @@ class OraclePolicyCfg:
     phase_timeout: tuple[int, int, int, int] = (450, 60, 150, 150)
     """Steps after which drive, transit, pregrasp and approach give up and move on (the transit
     waypoint is only a via point; after the approach the grasp is called as it is)."""
-    min_speed: float = 0.4
+    height_cost: float = 10.0
+    """Plan cost per metre of grasp height above the target's middle (tall objects topple) [1/m]."""
+    min_speed: float = 0.0
     """Least base speed command while farther than base_tolerance from the aim [m/s]."""
     base_gain: float = 2.0
     """Base velocity per metre / radian of error [1/s]."""
@@ -253,6 +255,8 @@ class OracleArmPolicy:
         inflated = obs[:, None, :, 2:4] + cfg.footprint[2]
         blocked = (_segment_hits_box(in_box(rel_a), in_box(rel_b), inflated) & (obs[:, None, :, 2] > 0)).any(-1)
         travel = travel + 5.0 * blocked.float()
+        # Grasps far above the target's middle tip tall objects over on contact: prefer low ones.
+        travel = travel + cfg.height_cost * (world[..., 2] - sim.p_goal[worlds, None, 2]).clamp(min=0.0)
         # Infeasible candidates rank after every feasible one, by how far they miss.
         cost = torch.where(feasible, travel, 1e3 + pos_err * 100 + ang_err + (~ok).float() * 1e3)
         best = cost.argmin(dim=1)
@@ -282,12 +286,15 @@ class OracleArmPolicy:
             rel = p - self._top_center
             return torch.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], -1)
 
-        # The base turns in place, so the detour clears the footprint's farthest point.
-        half = self._top_half + math.hypot(max(cfg.footprint[0], cfg.footprint[1]), cfg.footprint[2]) + cfg.detour_margin
+        # A straight line is blocked when it passes the top closer than the footprint's half width;
+        # the detour corners clear the footprint's farthest point (the base turns at them).
+        blocking = self._top_half + cfg.footprint[2]
+        corner_half = self._top_half + math.hypot(max(cfg.footprint[0], cfg.footprint[1]), cfg.footprint[2]) + cfg.detour_margin
         start, goal = to_local(base[:, :2]), to_local(self.base_goal[:, :2])
-        crosses = _segment_hits_box(start, goal, half * 0.98)
-        corners = torch.stack([half * torch.tensor(sign, device=self.device) for sign in ((1, 1), (1, -1), (-1, 1), (-1, -1))], 1)
-        clear = ~_segment_hits_box(start[:, None].expand_as(corners), corners, half[:, None] * 0.98)
+        crosses = _segment_hits_box(start, goal, blocking)
+        corners = torch.stack([corner_half * torch.tensor(sign, device=self.device)
+                               for sign in ((1, 1), (1, -1), (-1, 1), (-1, -1))], 1)
+        clear = ~_segment_hits_box(start[:, None].expand_as(corners), corners, blocking[:, None])
         to_corner = (corners - start[:, None]).norm(dim=-1)
         # A corner the base stands at (within 10 cm) is done: the next visible one leads on.
         usable = clear & (to_corner > 0.1)
