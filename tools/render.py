@@ -64,12 +64,12 @@ def record_episode(cfg: DictConfig, checkpoint: str | None, policy_name: str | N
             if frames and len(series["valid_fused"]) % int(cfg.render.frame_every) == 0:
                 f = env.fusion
                 keep = (f.score[0] > 0).cpu().numpy()
-                # np.array copies: on the CPU device .cpu().numpy() would alias the live buffers.
+                # Copies: on the CPU device .cpu().numpy() alone would alias the live buffers.
                 series["frames"].append({
-                    "depth": np.array(env.sim.depth[:, 0].cpu()), "cameras": list(env.sim.cameras.names),
+                    "depth": env.sim.depth[:, 0].cpu().numpy().copy(), "cameras": list(env.sim.cameras.names),
                     "grasps": f.position[0].cpu().numpy()[keep], "scores": f.score[0].cpu().numpy()[keep],
-                    "valid": (f.valid[0] > 0).cpu().numpy()[keep], "gripper": np.array(env._gripper[0, :3].cpu()),
-                    "target": np.array(env.sim.object_poses()[0, target_slot, :3].cpu()),
+                    "valid": (f.valid[0] > 0).cpu().numpy()[keep], "gripper": env._gripper[0, :3].cpu().numpy().copy(),
+                    "target": env.sim.object_poses()[0, target_slot, :3].cpu().numpy().copy(),
                     "step": len(series["valid_fused"]), "lifting": bool(env._lift_step[0] > 0),
                 })
             if end.get("done"):
