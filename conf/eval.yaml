@@ -22,3 +22,25 @@ task:
 hydra:
   run:
     dir: outputs/eval/${now:%Y-%m-%d}/${now:%H-%M-%S}
+oracle:                   # the scripted IK oracle (policy=oracle); gamma_newton/eval/oracle_policy.py documents each
+  num_candidates: 192     # ground-truth grasps tried per episode
+  standoff: 0.6           # [m] least base-to-grasp distance of the IK's initial guess
+  edge_margin: 0.08       # [m] the guess keeps the footprint's front this far from the receptacle top
+  footprint: [0.45, 0.70, 0.30]   # [m] b1z1 floor rectangle: ahead of / behind the base origin, half width (hips, rear legs)
+  base_weight: 0.1        # IK weight of the base columns (the arm does most of the motion)
+  table_clearance: 0.005  # [m] fingers' lowest point above the receptacle top
+  max_upward: 0.3         # largest upward component of the approach axis
+  ik_tolerance: [0.01, 3.0]        # [m, deg] plan converged
+  transit_height: 0.08    # [m] transit waypoint above the pre-grasp pose
+  detour_margin: 0.05     # [m] detour corners clear the footprint's farthest point by this
+  arm_lead: 0.15          # [rad] an arm target leads its joint by at most this
+  pregrasp_offset: 0.12   # [m] backed off along the approach axis
+  approach_steps: 40      # policy steps of the final approach
+  base_tolerance: [0.03, 3.0]      # [m, deg]
+  transit_tolerance: [0.04, 10.0]  # [m, deg]
+  pregrasp_tolerance: [0.02, 5.0]  # [m, deg]
+  call_tolerance: [0.015, 5.0]     # [m, deg] the grasp is called this close to the grasp
+  phase_timeout: [450, 60, 150, 150]   # steps: drive, transit, pregrasp, approach
+  height_cost: 10.0       # [1/m] plan cost of grasp height above the target's middle
+  base_gain: 2.0          # [1/s]
+  arm_gain: 0.5

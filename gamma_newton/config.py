@@ -501,6 +501,8 @@ class Config:
     policy: str | None = None
     """A scripted policy in place of a checkpoint: ``oracle`` (``tools/eval.py``, ``tools/render.py``)."""
     make_episodes: MakeEpisodesCfg | None = None
+    oracle: Any = None
+    """The scripted oracle policy's section (``OraclePolicyCfg``), validated where it is built."""
     render: Any = None
     """``tools/render.py``'s section (RenderCfg), validated by the tool."""
     eval_fusion: EvalFusionCfg | None = None

@@ -8,7 +8,8 @@ target and keeps those whose fingers stay above the receptacle top and that do n
 below; for each it places the base behind the grasp along its approach direction and solves
 whole-body IK (base x, y, yaw + arm). A candidate is feasible when the IK converges and the robot's
 footprint (a rectangle, ``footprint`` half sizes) stays clear of the receptacle and the floor
-obstacles; the feasible one with the shortest base travel wins. Then, every step:
+obstacles; the feasible one of lowest cost wins (base travel, plus penalties for driving through a floor
+obstacle and for grasps high above the target's middle, which tip tall objects over). Then, every step:
 
 1. ``drive``: base velocity towards the planned base pose, around the receptacle through a corner
    of its (inflated) footprint when the straight line would cross it; the arm folds to
@@ -31,6 +32,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from omegaconf import MISSING
+
 import numpy as np
 import torch
 
@@ -43,50 +46,50 @@ DRIVE, TRANSIT, PREGRASP, APPROACH, CALL = 0, 1, 2, 3, 4
 
 @dataclass
 class OraclePolicyCfg:
-    num_candidates: int = 192
+    """The scripted oracle's settings; values in ``conf/eval.yaml`` (``oracle:``)."""
+
+    num_candidates: int = MISSING
     """Ground-truth grasps tried per episode."""
-    standoff: float = 0.6
+    standoff: float = MISSING
     """Least horizontal distance from the base origin to the grasp in the IK's initial guess [m]."""
-    edge_margin: float = 0.08
+    edge_margin: float = MISSING
     """The initial guess keeps the footprint's front this far from the receptacle top [m]."""
-    footprint: tuple[float, float, float] = (0.45, 0.70, 0.30)
-    """The robot's floor rectangle: reach ahead of and behind the base origin, half width [m]
-    (b1z1: hips and trunk box in front, rear legs behind; the arm reaches over the receptacle)."""
-    base_weight: float = 0.1
+    footprint: list[float] = MISSING
+    """The robot's floor rectangle: reach ahead of and behind the base origin, half width [m]."""
+    base_weight: float = MISSING
     """IK weight of the base columns: below 1 the arm does more of the motion."""
-    table_clearance: float = 0.005
+    table_clearance: float = MISSING
     """The fingers' lowest point stays this far above the receptacle top [m]."""
-    max_upward: float = 0.3
+    max_upward: float = MISSING
     """Largest upward component of the approach axis (no grasps from below)."""
-    ik_tolerance: tuple[float, float] = (0.01, math.radians(3.0))
-    """Plan: IK converged within [m, rad]."""
-    transit_height: float = 0.08
+    ik_tolerance: list[float] = MISSING
+    """Plan: IK converged within [m, deg]."""
+    transit_height: float = MISSING
     """Height of the transit waypoint above the pre-grasp pose [m]."""
-    detour_margin: float = 0.05
+    detour_margin: float = MISSING
     """Base detours keep the footprint's farthest point plus this from the receptacle top [m]."""
-    arm_lead: float = 0.15
+    arm_lead: float = MISSING
     """Largest lead of an arm joint's target over its measured position [rad] (no wind-up against contacts)."""
-    pregrasp_offset: float = 0.12
+    pregrasp_offset: float = MISSING
     """Backed-off distance along the approach axis before the final approach [m]."""
-    approach_steps: int = 40
+    approach_steps: int = MISSING
     """Policy steps of the final approach."""
-    base_tolerance: tuple[float, float] = (0.03, math.radians(3.0))
-    """Drive done within [m, rad] of the planned base pose."""
-    transit_tolerance: tuple[float, float] = (0.04, math.radians(10.0))
-    pregrasp_tolerance: tuple[float, float] = (0.02, math.radians(5.0))
-    call_tolerance: tuple[float, float] = (0.015, math.radians(5.0))
-    phase_timeout: tuple[int, int, int, int] = (450, 60, 150, 150)
-    """Steps after which drive, transit, pregrasp and approach give up and move on (the transit
-    waypoint is only a via point; after the approach the grasp is called as it is)."""
-    height_cost: float = 10.0
+    base_tolerance: list[float] = MISSING
+    """Drive done within [m, deg] of the planned base pose."""
+    transit_tolerance: list[float] = MISSING
+    """[m, deg]"""
+    pregrasp_tolerance: list[float] = MISSING
+    """[m, deg]"""
+    call_tolerance: list[float] = MISSING
+    """The grasp is called within [m, deg] of the grasp."""
+    phase_timeout: list[int] = MISSING
+    """Steps after which drive, transit, pregrasp and approach give up and move on."""
+    height_cost: float = MISSING
     """Plan cost per metre of grasp height above the target's middle (tall objects topple) [1/m]."""
-    min_speed: float = 0.0
-    """Least base speed command while farther than base_tolerance from the aim [m/s]."""
-    base_gain: float = 2.0
+    base_gain: float = MISSING
     """Base velocity per metre / radian of error [1/s]."""
-    arm_gain: float = 0.5
+    arm_gain: float = MISSING
     """Share of the IK joint step commanded per policy step."""
-    seed: int = 0
 
 
 def _wrap(angle: torch.Tensor) -> torch.Tensor:
@@ -125,10 +128,10 @@ def _segment_hits_box(a: torch.Tensor, b: torch.Tensor, half: torch.Tensor) -> t
 class OracleArmPolicy:
     """The scripted oracle for a :class:`GammaEnv` (see the module docstring). ``policy(obs, env)``."""
 
-    def __init__(self, env, cfg: OraclePolicyCfg | None = None):
+    def __init__(self, env, cfg: OraclePolicyCfg, seed: int = 0):
         from gamma_newton.sim.kinematics import ArmKinematics
 
-        self.cfg = cfg or OraclePolicyCfg()
+        self.cfg = cfg
         self.env = env
         sim = env.sim
         d = self.device = env.device
@@ -158,7 +161,7 @@ class OracleArmPolicy:
                               float(geo.max_opening) / 2 + float(geo.finger_thickness))
         self._arm_init = torch.tensor(list(env.cfg.robot.arm_init), device=d)
         self._arm_stow = torch.tensor(list(env.cfg.robot.arm_stow), device=d)
-        self._generator = torch.Generator(device=d).manual_seed(int(self.cfg.seed))
+        self._generator = torch.Generator(device=d).manual_seed(int(seed))
         self._phase_timeout = torch.tensor(list(self.cfg.phase_timeout), dtype=torch.long, device=d)
         self.phase = torch.zeros(n, dtype=torch.long, device=d)
         self.phase_steps = torch.zeros(n, dtype=torch.long, device=d)
@@ -231,7 +234,7 @@ class OracleArmPolicy:
         base, arm, pos_err, ang_err = self.kin.solve(world.reshape(flat_n, 7), guess.reshape(flat_n, 3), arm0,
                                                      move_base=True, iterations=60, base_weight=cfg.base_weight)
         base, pos_err, ang_err = base.view(w_count, c, 3), pos_err.view(w_count, c), ang_err.view(w_count, c)
-        converged = (pos_err < cfg.ik_tolerance[0]) & (ang_err < cfg.ik_tolerance[1])
+        converged = (pos_err < cfg.ik_tolerance[0]) & (ang_err < math.radians(cfg.ik_tolerance[1]))
 
         front, rear, half_width = cfg.footprint
         heading = torch.stack([torch.cos(base[..., 2]), torch.sin(base[..., 2])], -1)
@@ -341,16 +344,16 @@ class OracleArmPolicy:
 
         # Phase transitions on the state before this step's action.
         base_err = self.base_goal - base
-        at_base = (base_err[:, :2].norm(dim=-1) < cfg.base_tolerance[0]) & (_wrap(base_err[:, 2]).abs() < cfg.base_tolerance[1])
+        at_base = (base_err[:, :2].norm(dim=-1) < cfg.base_tolerance[0]) & (_wrap(base_err[:, 2]).abs() < math.radians(cfg.base_tolerance[1]))
         goal, progress = arm_goal(self.phase, self.phase_steps)
         pos_err = (goal[:, :3] - gripper[:, :3]).norm(dim=-1)
         ang_err = self.kin.angle_between(goal[:, 3:], gripper[:, 3:], symmetric=True)
-        near = lambda tol: (pos_err < tol[0]) & (ang_err < tol[1])  # noqa: E731
+        near = lambda tol: (pos_err < tol[0]) & (ang_err < math.radians(tol[1]))  # noqa: E731
         stowed = (arm_q - self._arm_stow).abs().max(dim=-1).values < 0.1
         # The grasp is called as soon as the gripper is within call_tolerance of the grasp itself (not
         # of the moving approach goal): the last millimetres only push the target.
         at_grasp = ((grasp[:, :3] - gripper[:, :3]).norm(dim=-1) < cfg.call_tolerance[0]) & (
-            self.kin.angle_between(grasp[:, 3:], gripper[:, 3:], symmetric=True) < cfg.call_tolerance[1])
+            self.kin.angle_between(grasp[:, 3:], gripper[:, 3:], symmetric=True) < math.radians(cfg.call_tolerance[1]))
         reached = torch.stack([at_base & stowed, near(cfg.transit_tolerance), near(cfg.pregrasp_tolerance),
                                at_grasp | ((progress >= 1.0) & near(cfg.call_tolerance)), torch.zeros_like(at_base)], 1)
         limit = self._phase_timeout[self.phase.clamp(max=APPROACH)]
@@ -368,12 +371,7 @@ class OracleArmPolicy:
         c, s = torch.cos(base[:, 2]), torch.sin(base[:, 2])
         lin = torch.stack([c * err_xy[:, 0] + s * err_xy[:, 1], -s * err_xy[:, 0] + c * err_xy[:, 1]], -1)
         lin = lin * cfg.base_gain / float(robot.base_max_lin_vel)
-        # Saturate keeping the direction; far from the aim, never below min_speed (the feet's floor
-        # friction stalls a gentle command).
-        norm = lin.norm(dim=-1, keepdim=True)
-        far = err_xy.norm(dim=-1, keepdim=True) > cfg.base_tolerance[0]
-        floor = torch.where(far, torch.full_like(norm, cfg.min_speed / float(robot.base_max_lin_vel)), torch.zeros_like(norm))
-        lin = lin / norm.clamp_min(1e-9) * torch.maximum(norm, floor).clamp(max=1.0)
+        lin = lin / lin.norm(dim=-1, keepdim=True).clamp_min(1.0)  # keep the direction when saturating
         yaw_rate = (cfg.base_gain * yaw_err / float(robot.base_max_yaw_rate)).clamp(-1.0, 1.0)
 
         # Arm: folding while driving, then IK towards the phase's goal.

@@ -34,7 +34,7 @@ def task_config(cfg: DictConfig, checkpoint: str | None, policy: str | None) -> 
 
     run_cfg, _ = load_run_config(Path(checkpoint).parent)
     with open_dict(run_cfg):
-        for key in ("device", "seed", "eval", "episodes", "render"):
+        for key in ("device", "seed", "eval", "episodes", "render", "oracle"):
             if key in cfg:
                 run_cfg[key] = cfg[key]
         run_cfg.checkpoint, run_cfg.policy = checkpoint, None
@@ -58,6 +58,10 @@ def make_policy(cfg: DictConfig, env, checkpoint_data: dict | None):
 
         actor, _ = build_actor(Path(cfg.checkpoint).parent, checkpoint_data, env.device)
         return (lambda obs, _env: actor(obs)), method_name(cfg)
+    from omegaconf import OmegaConf
+
+    from gamma_newton.config import check_section
     from gamma_newton.eval.oracle_policy import OracleArmPolicy, OraclePolicyCfg
 
-    return OracleArmPolicy(env, OraclePolicyCfg(seed=int(cfg.seed))), "Scripted oracle (IK)"
+    check_section(cfg, "oracle", OraclePolicyCfg)
+    return OracleArmPolicy(env, OmegaConf.to_object(cfg.oracle), seed=int(cfg.seed)), "Scripted oracle (IK)"
