@@ -17,7 +17,8 @@ obstacle and for grasps high above the target's middle, which tip tall objects o
 2. ``transit``: arm to ``transit_height`` above the pre-grasp pose, so it reaches over the receptacle
    and the target instead of sweeping through them;
 3. ``pregrasp``: arm to the grasp pose backed off by ``pregrasp_offset`` along the approach axis
-   (arm-only IK from the measured state, so it corrects base errors and PD sag);
+   (arm-only IK for the measured base, seeded with the plan's arm solution so it stays on the
+   plan's branch; the joint targets integrate the error, which corrects base errors and PD sag);
 4. ``approach``: the offset shrinks to 0 along the approach axis;
 5. ``call``: once within ``call_tolerance`` of the grasp (or after ``phase_timeout`` steps), the grasp
    is called (gripper action +1).
@@ -168,6 +169,9 @@ class OracleArmPolicy:
         self.grasp_local = torch.zeros((n, 7), device=d)
         self.grasp_local[:, 6] = 1.0
         self.base_goal = torch.zeros((n, 3), device=d)
+        self.arm_plan = self._arm_init.expand(n, -1).clone()
+        """(N, n_arm) the plan's arm solution at the grasp: the IK seed of every later step, which
+        keeps the arm on the plan's branch (a seed at the current joints can end on a joint limit)."""
         self._detouring = torch.zeros(n, dtype=torch.bool, device=d)
         self.feasible = torch.zeros(n, dtype=torch.bool, device=d)
         """Whether the last plan of each world found a feasible candidate (diagnostics)."""
@@ -233,7 +237,8 @@ class OracleArmPolicy:
         arm0 = self._arm_init.expand(flat_n, -1)
         base, arm, pos_err, ang_err = self.kin.solve(world.reshape(flat_n, 7), guess.reshape(flat_n, 3), arm0,
                                                      move_base=True, iterations=60, base_weight=cfg.base_weight)
-        base, pos_err, ang_err = base.view(w_count, c, 3), pos_err.view(w_count, c), ang_err.view(w_count, c)
+        base, arm = base.view(w_count, c, 3), arm.view(w_count, c, -1)
+        pos_err, ang_err = pos_err.view(w_count, c), ang_err.view(w_count, c)
         converged = (pos_err < cfg.ik_tolerance[0]) & (ang_err < math.radians(cfg.ik_tolerance[1]))
 
         front, rear, half_width = cfg.footprint
@@ -266,6 +271,7 @@ class OracleArmPolicy:
         rows = torch.arange(w_count, device=self.device)
         self.grasp_local[worlds] = local[rows, best]
         self.base_goal[worlds] = base[rows, best]
+        self.arm_plan[worlds] = arm[rows, best]
         self.feasible[worlds] = feasible[rows, best]
 
     def reset(self, mask: torch.Tensor) -> None:
@@ -311,7 +317,7 @@ class OracleArmPolicy:
                      scale: float) -> torch.Tensor:
         """(N, n_arm) arm actions towards the grasp-frame pose ``target`` (IK from the measured state)."""
         cfg = self.cfg
-        _, q_des, _, _ = self.kin.solve(target, base, arm_q, move_base=False, iterations=8)
+        _, q_des, _, _ = self.kin.solve(target, base, self.arm_plan, move_base=False, iterations=10)
         # The target integrates the joint error (it absorbs the PD's sag under gravity) but never
         # leads the measured joint by more than arm_lead, so a blocked arm does not push ever harder.
         wanted = arm_target + cfg.arm_gain * (q_des - arm_q)
