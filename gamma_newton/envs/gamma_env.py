@@ -217,6 +217,21 @@ class GammaEnv:
         actions[:, -1] = 1.0
         return actions
 
+    def _advance_lift(self, calls: torch.Tensor, time_out: torch.Tensor, blown: torch.Tensor,
+                      lifting: torch.Tensor) -> torch.Tensor:
+        """One step of the lift tests (N,) bool masks in; returns the worlds whose episode ends now:
+        a finished lift test (LiftSR measured) or a time-out without a call. A call starts a test."""
+        start = calls & ~blown
+        finished = lifting & (self._lift_step >= self._lift_total) & ~blown
+        risen = self._target_height() - self._lift_object_z
+        self._lift_sr = torch.where(finished, (risen >= float(self.lift.min_rise)).float(), torch.zeros_like(risen))
+        self._lift_start = torch.where(start[:, None], self._gripper, self._lift_start)
+        self._lift_object_z = torch.where(start, self._target_height(), self._lift_object_z)
+        running = lifting & ~finished & ~blown
+        self._lift_step = torch.where(start, torch.ones_like(self._lift_step),
+                                      torch.where(running, self._lift_step + 1, torch.zeros_like(self._lift_step)))
+        return (time_out & ~calls & ~blown) | finished
+
     def step(self, actions: torch.Tensor):
         sim = self.sim
         actions = actions.clamp(-1.0, 1.0)
@@ -259,19 +274,7 @@ class GammaEnv:
         for key, value in (("success", success), ("gaze_sr", self._gaze_success()), ("grasp_sr", self._grasp_sr),
                            ("episode_steps", sim.episode_length_buf.float())):
             self._at_call[key] = torch.where(at_call, value, self._at_call[key])
-        if self.lift_test:
-            start = calls & ~blown
-            finished = lifting & (self._lift_step >= self._lift_total) & ~blown
-            risen = self._target_height() - self._lift_object_z
-            self._lift_sr = torch.where(finished, (risen >= float(self.lift.min_rise)).float(), torch.zeros_like(risen))
-            self._lift_start = torch.where(start[:, None], self._gripper, self._lift_start)
-            self._lift_object_z = torch.where(start, self._target_height(), self._lift_object_z)
-            running = lifting & ~finished & ~blown
-            self._lift_step = torch.where(start, torch.ones_like(self._lift_step),
-                                          torch.where(running, self._lift_step + 1, torch.zeros_like(self._lift_step)))
-            done = (time_out & ~calls & ~blown) | finished
-        else:
-            done = at_call
+        done = self._advance_lift(calls, time_out, blown, lifting) if self.lift_test else at_call
         metrics = dict(self._at_call)
         if self.lift_test:
             metrics["lift_sr"] = self._lift_sr
