@@ -223,10 +223,11 @@ class GammaEnv:
         a finished lift test (LiftSR measured) or a time-out without a call. A call starts a test."""
         start = calls & ~blown
         finished = lifting & (self._lift_step >= self._lift_total) & ~blown
-        risen = self._target_height() - self._lift_object_z
+        height = self._target_height()
+        risen = height - self._lift_object_z
         self._lift_sr = torch.where(finished, (risen >= float(self.lift.min_rise)).float(), torch.zeros_like(risen))
         self._lift_start = torch.where(start[:, None], self._gripper, self._lift_start)
-        self._lift_object_z = torch.where(start, self._target_height(), self._lift_object_z)
+        self._lift_object_z = torch.where(start, height, self._lift_object_z)
         running = lifting & ~finished & ~blown
         self._lift_step = torch.where(start, torch.ones_like(self._lift_step),
                                       torch.where(running, self._lift_step + 1, torch.zeros_like(self._lift_step)))

@@ -75,25 +75,15 @@ class _Step:
 
 
 def _compose(p1, q1, p2, q2):
-    """Transform product (p1, q1) * (p2, q2), as wp.transform_multiply (numpy, float64)."""
-    return p1 + _np_rotate(q1, p2), _np_quat_mul(q1, q2)
+    """Transform product (p1, q1) * (p2, q2), as wp.transform_multiply (float64 numpy in and out,
+    through the shared torch quaternion helpers)."""
+    t = lambda a: torch.as_tensor(a, dtype=torch.float64)  # noqa: E731
+    return (p1 + quat_rotate(t(q1), t(p2)).numpy()), quat_multiply(t(q1), t(q2)).numpy()
 
 
-def _np_quat_mul(a, b):
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz])
-
-
-def _np_rotate(q, v):
-    u, w = q[:3], q[3]
-    return v + 2.0 * np.cross(u, np.cross(u, v) + w * v)
-
-
-def _np_inverse(p, q):
-    qi = np.array([-q[0], -q[1], -q[2], q[3]])
-    return -_np_rotate(qi, p), qi
+def _inverse(p, q):
+    qi = quat_conjugate(torch.as_tensor(q, dtype=torch.float64))
+    return -quat_rotate(qi, torch.as_tensor(p, dtype=torch.float64)).numpy(), qi.numpy()
 
 
 class ArmKinematics:
@@ -203,7 +193,7 @@ class ArmKinematics:
                     motion("revolute", axis[ds + n_lin], var(qs + n_lin, j))
             else:
                 raise ValueError(f"joint {model.joint_label[j]!r}: type {t} cannot be part of the grasp-body chain")
-            fixed(*_np_inverse(X_c[j, :3], X_c[j, 3:]))
+            fixed(*_inverse(X_c[j, :3], X_c[j, 3:]))
         offset = np.asarray([float(v) for v in robot_cfg.grasp_offset], dtype=np.float64)
         fixed(offset, np.array([0.0, 0.0, 0.0, 1.0]))
         steps.append(_Step("fixed", pos=acc_p.copy(), quat=acc_q.copy()))
