@@ -420,6 +420,9 @@ class TrainCfg:
     max_iterations: int = MISSING
     resume: str | None = None
     """Checkpoint (``model_*.pt``) to continue from."""
+    max_wall_s: float | None = None
+    """Stop after the first iteration that ends past this many seconds since start (env build included) and
+    save a checkpoint there; null = run all ``max_iterations``. For time-limited jobs (a 10-minute slot)."""
     log_dir: str | None = None
     """Checkpoints and TensorBoard logs; null = the Hydra run folder."""
     runner: dict[str, Any] = MISSING

@@ -59,10 +59,14 @@ def test_export_onnx_matches_torch(trained):
 
 def test_resume_continues_and_bad_checkpoints_fail_clearly(trained, tmp_path):
     out, _ = trained
-    proc = _run("train.py", "device=cpu", "env.num_envs=8", "train.max_iterations=1", f"train.resume={out / 'model_1.pt'}",
-                f"train.log_dir={tmp_path / 'resumed'}")
+    # 50 iterations asked, but a 1 s wall budget (the env build alone takes longer) stops after the first.
+    proc = _run("train.py", "device=cpu", "env.num_envs=8", "train.max_iterations=50", "train.max_wall_s=1",
+                f"train.resume={out / 'model_1.pt'}", f"train.log_dir={tmp_path / 'resumed'}")
     assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "resumed from" in proc.stdout and (tmp_path / "resumed" / "model_2.pt").is_file()
+    assert "resumed from" in proc.stdout and "stopped at iteration 2: train.max_wall_s=1 s reached" in proc.stdout
+    assert sorted(p.name for p in (tmp_path / "resumed").glob("model_*.pt")) == ["model_2.pt"]
+    assert torch.load(tmp_path / "resumed" / "model_2.pt", weights_only=True)["iter"] == 2
+    assert len([line for line in proc.stdout.splitlines() if line.startswith("it ")]) == 1
     proc = _run("train.py", "device=cpu", f"train.resume={tmp_path / 'nope.pt'}")
     assert proc.returncode != 0 and "does not exist" in proc.stderr
     corrupt = tmp_path / "corrupt.pt"

@@ -3,6 +3,7 @@ defaults:
   - train_schema
 max_iterations: 1500
 resume: null
+max_wall_s: null          # seconds since start (build included); stop and save after the iteration that passes it
 log_dir: null
 runner:
   num_steps_per_env: 24

@@ -67,9 +67,15 @@ def policy_metadata(env) -> dict:
     }
 
 
-def _one_line_progress(runner, env) -> None:
+class _WallBudgetReached(Exception):
+    """Raised after an iteration's update and log once ``train.max_wall_s`` has passed."""
+
+
+def _one_line_progress(runner, env, deadline: float | None = None) -> None:
     """Replace rsl-rl's per-iteration block with one line (iteration, env-steps/s, mean reward, rates);
-    the TensorBoard scalars are written as before."""
+    the TensorBoard scalars are written as before. Past ``deadline`` (``time.perf_counter`` seconds) the
+    iteration ends the run through ``_WallBudgetReached``: rsl-rl's loop has no stop hook, and the
+    exception leaves it between iterations, with the update applied and logged."""
     logger = runner.logger
     original = logger.log
 
@@ -88,6 +94,8 @@ def _one_line_progress(runner, env) -> None:
               f"success {mean('Episode/success'):.3f} | GazeSR {mean('Episode/gaze_sr'):.3f} | "
               f"GraspSR {mean('Episode/grasp_sr'):.3f} | fused {mean('Perception/valid_fused_grasps'):6.1f}",
               flush=True)
+        if deadline is not None and time.perf_counter() > deadline:
+            raise _WallBudgetReached
 
     logger.log = log
 
@@ -105,6 +113,10 @@ def train(cfg, log_dir: str | Path) -> Path:
     if int(cfg.train.max_iterations) < 1:
         raise ValueError(f"train.max_iterations must be >= 1, got {cfg.train.max_iterations}")
     t0 = time.perf_counter()
+    max_wall_s = cfg.train.get("max_wall_s")
+    if max_wall_s is not None and float(max_wall_s) <= 0:
+        raise ValueError(f"train.max_wall_s must be > 0 seconds or null, got {max_wall_s}")
+    deadline = None if max_wall_s is None else t0 + float(max_wall_s)
     env = GammaEnv(cfg)
     print(f"built {env.num_envs} worlds on {env.device} in {time.perf_counter() - t0:.1f} s; "
           f"reward={cfg.reward.name}, fusion={'on' if cfg.fusion.enabled else 'off'}, grasp={cfg.grasp.name}",
@@ -118,8 +130,14 @@ def train(cfg, log_dir: str | Path) -> Path:
         # rsl-rl stores the last finished iteration; continue with the next one.
         runner.current_learning_iteration = int(checkpoint["iter"]) + 1
         print(f"resumed from {resume} (iteration {checkpoint['iter']})", flush=True)
-    _one_line_progress(runner, env)
-    runner.learn(int(cfg.train.max_iterations))
+    _one_line_progress(runner, env, deadline)
+    try:
+        runner.learn(int(cfg.train.max_iterations))
+    except _WallBudgetReached:
+        runner.save(str(log_dir / f"model_{runner.current_learning_iteration}.pt"))
+        runner.logger.stop_logging_writer()
+        print(f"stopped at iteration {runner.current_learning_iteration}: train.max_wall_s={float(max_wall_s):g} s "
+              f"reached ({time.perf_counter() - t0:.0f} s since start)", flush=True)
     last = log_dir / f"model_{runner.current_learning_iteration}.pt"
     print(f"saved {last}; TensorBoard: tensorboard --logdir {log_dir}", flush=True)
     return last

@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# Evaluate the latest checkpoint of each named run (outputs/gpu_runs/NAME, see train_runs.sh), and
+# optionally the scripted oracle, on both b1z1 episode sets, side by side on one GPU.
+#   bash tools/gpu/eval_runs.sh TIMEOUT_S NUM_EPISODES NAME [NAME ...] [oracle]
+# $OUT/eval gets every eval_*.json / eval_*.md and one log per job.
+set -uo pipefail
+export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
+out=${OUT:-/tmp/out}
+limit=$1; episodes=$2; shift 2
+mkdir -p "$out/eval"
+latest() { ls "$1"/model_*.pt 2>/dev/null | sed 's/.*model_\([0-9]*\)\.pt/\1 &/' | sort -n | tail -1 | cut -d' ' -f2; }
+pids=()
+for name in "$@"; do
+  if [ "$name" = oracle ]; then source=(policy=oracle); else source=("checkpoint=$(latest outputs/gpu_runs/$name)"); fi
+  for set in non_cluttered cluttered; do
+    timeout "$limit" python tools/eval.py "${source[@]}" episodes=$set eval.num_episodes="$episodes" \
+      eval.out="$out/eval" hydra.run.dir="outputs/gpu_runs/eval_hydra/${name}_$set" \
+      > "$out/eval/${name}_$set.log" 2>&1 &
+    pids+=($!)
+    sleep 3
+  done
+done
+for pid in "${pids[@]}"; do wait "$pid"; done
+for f in "$out"/eval/*.log; do sed -i '/^Module \|linesearch\|To disable the print/d' "$f"; done
+cat "$out"/eval/*.md 2>/dev/null
+grep -a -l "Error" "$out"/eval/*.log 2>/dev/null | while read -r f; do echo "== $f"; grep -a "Error" "$f" | tail -3; done
