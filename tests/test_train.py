@@ -117,3 +117,36 @@ def test_sweep_runs_each_job_in_its_own_folder(tmp_path):
     for job, reward in (("0", "o2g"), ("1", "reach")):
         assert (tmp_path / job / "model_0.pt").is_file()
         assert f"name: {reward}" in (tmp_path / job / "train_config.yaml").read_text()
+
+
+def test_rank_settings_for_torchrun():
+    from omegaconf import OmegaConf
+
+    from gamma_newton.rl.distributed import apply_rank, rank_info
+
+    assert rank_info({}) == rank_info({"WORLD_SIZE": "1", "RANK": "0", "LOCAL_RANK": "0"})
+    assert not rank_info({}).distributed and rank_info({}).is_main
+    info = rank_info({"WORLD_SIZE": "4", "RANK": "3", "LOCAL_RANK": "1"})  # second GPU of the second host
+    assert info.distributed and not info.is_main
+    cfg = OmegaConf.create({"device": "auto", "seed": 7})
+    apply_rank(cfg, info, cuda_devices=2)
+    assert cfg.device == "cuda:1" and cfg.seed == 10
+    single = OmegaConf.create({"device": "cpu", "seed": 7})
+    apply_rank(single, rank_info({}), cuda_devices=0)
+    assert single.device == "cpu" and single.seed == 7  # WORLD_SIZE=1: unchanged
+    with pytest.raises(ValueError, match="device=cpu; leave device=auto"):
+        apply_rank(OmegaConf.create({"device": "cpu", "seed": 0}), info, cuda_devices=2)
+    with pytest.raises(ValueError, match="has 1 CUDA device"):
+        apply_rank(OmegaConf.create({"device": "auto", "seed": 0}), info, cuda_devices=1)
+    with pytest.raises(ValueError, match="inconsistent torchrun ranks"):
+        rank_info({"WORLD_SIZE": "2", "RANK": "2", "LOCAL_RANK": "0"})
+
+
+def test_train_under_torchrun_with_one_process(tmp_path):
+    """The torchrun launch path (rendezvous, rank variables) end to end; WORLD_SIZE=1 runs on the CPU."""
+    proc = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=1",
+                           str(REPO / "train.py"), "device=cpu", "env.num_envs=4", "train.max_iterations=1", "seed=3",
+                           f"train.log_dir={tmp_path}"], cwd=REPO, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    assert "built 4 worlds on cpu" in proc.stdout and "seed=3" in proc.stdout
+    assert (tmp_path / "model_0.pt").is_file() and (tmp_path / "policy_meta.json").is_file()

@@ -71,7 +71,20 @@ class _WallBudgetReached(Exception):
     """Raised after an iteration's update and log once ``train.max_wall_s`` has passed."""
 
 
-def _one_line_progress(runner, env, deadline: float | None = None) -> None:
+def _past_deadline(deadline: float | None, distributed: bool, device: str) -> bool:
+    """Whether the wall budget is spent; under torchrun rank 0's clock decides for all ranks, so that
+    every rank leaves the loop on the same iteration (a rank that stopped alone would hang NCCL)."""
+    if deadline is None:
+        return False
+    past = time.perf_counter() > deadline
+    if distributed:
+        flag = torch.tensor([float(past)], device=device)
+        torch.distributed.broadcast(flag, src=0)
+        past = bool(flag.item())
+    return past
+
+
+def _one_line_progress(runner, env, deadline: float | None = None, main: bool = True) -> None:
     """Replace rsl-rl's per-iteration block with one line (iteration, env-steps/s, mean reward, rates);
     the TensorBoard scalars are written as before. Past ``deadline`` (``time.perf_counter`` seconds) the
     iteration ends the run through ``_WallBudgetReached``: rsl-rl's loop has no stop hook, and the
@@ -85,29 +98,44 @@ def _one_line_progress(runner, env, deadline: float | None = None) -> None:
             for key, value in step.items():
                 extras.setdefault(key, []).append(float(value))
         mean = lambda key: sum(extras[key]) / len(extras[key]) if extras.get(key) else float("nan")  # noqa: E731
-        steps = runner.cfg["num_steps_per_env"] * env.num_envs
+        # under torchrun every rank steps as many worlds: the line reports the job's total
+        steps = runner.cfg["num_steps_per_env"] * env.num_envs * runner.gpu_world_size
         rate = steps / max(kw["collect_time"] + kw["learn_time"], 1e-9)
         reward = sum(logger.rewbuffer) / len(logger.rewbuffer) if len(logger.rewbuffer) else float("nan")
         with contextlib.redirect_stdout(io.StringIO()):
             original(**kw)
-        print(f"it {kw['it'] + 1:5d}/{kw['total_it']} | {rate:9.0f} env-steps/s | reward {reward:8.3f} | "
-              f"success {mean('Episode/success'):.3f} | GazeSR {mean('Episode/gaze_sr'):.3f} | "
-              f"GraspSR {mean('Episode/grasp_sr'):.3f} | fused {mean('Perception/valid_fused_grasps'):6.1f}",
-              flush=True)
-        if deadline is not None and time.perf_counter() > deadline:
+        if main:
+            print(f"it {kw['it'] + 1:5d}/{kw['total_it']} | {rate:9.0f} env-steps/s | reward {reward:8.3f} | "
+                  f"success {mean('Episode/success'):.3f} | GazeSR {mean('Episode/gaze_sr'):.3f} | "
+                  f"GraspSR {mean('Episode/grasp_sr'):.3f} | fused {mean('Perception/valid_fused_grasps'):6.1f}",
+                  flush=True)
+        if _past_deadline(deadline, runner.is_distributed, env.device):
             raise _WallBudgetReached
 
     logger.log = log
 
 
 def train(cfg, log_dir: str | Path) -> Path:
-    """Train ``cfg.train.max_iterations`` iterations into ``log_dir``; returns the last checkpoint."""
+    """Train ``cfg.train.max_iterations`` iterations into ``log_dir``; returns the last checkpoint.
+
+    Under ``torchrun`` each rank trains ``env.num_envs`` worlds of its own on ``cuda:LOCAL_RANK`` with
+    seed ``seed + RANK`` (``gamma_newton.rl.distributed``); rank 0 alone prints and writes ``log_dir``.
+    """
+    import warp as wp
     from rsl_rl.runners import OnPolicyRunner
 
     from gamma_newton.envs.gamma_env import GammaEnv
+    from gamma_newton.rl.distributed import apply_rank, rank_info
 
+    ranks = rank_info()
+    apply_rank(cfg, ranks, wp.get_cuda_device_count() if ranks.distributed else 0)
+    if ranks.distributed:
+        # before the Newton model exists: Warp's default device and torch's current device
+        wp.set_device(cfg.device)
+        torch.cuda.set_device(ranks.local_rank)
     log_dir = Path(log_dir)
-    log_dir.mkdir(parents=True, exist_ok=True)
+    if ranks.is_main:
+        log_dir.mkdir(parents=True, exist_ok=True)
     resume = cfg.train.resume
     checkpoint = load_checkpoint(resume) if resume else None  # fail before the (slow) env build
     if int(cfg.train.max_iterations) < 1:
@@ -117,27 +145,33 @@ def train(cfg, log_dir: str | Path) -> Path:
     if max_wall_s is not None and float(max_wall_s) <= 0:
         raise ValueError(f"train.max_wall_s must be > 0 seconds or null, got {max_wall_s}")
     deadline = None if max_wall_s is None else t0 + float(max_wall_s)
+    torch.manual_seed(int(cfg.seed))  # the policy's initial weights and its exploration noise
     env = GammaEnv(cfg)
-    print(f"built {env.num_envs} worlds on {env.device} in {time.perf_counter() - t0:.1f} s; "
-          f"reward={cfg.reward.name}, fusion={'on' if cfg.fusion.enabled else 'off'}, grasp={cfg.grasp.name}",
-          flush=True)
-    (log_dir / "train_config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
-    (log_dir / "policy_meta.json").write_text(json.dumps(policy_metadata(env), indent=2))
+    rank = f"rank {ranks.rank}/{ranks.world_size}: " if ranks.distributed else ""
+    print(f"{rank}built {env.num_envs} worlds on {env.device} in {time.perf_counter() - t0:.1f} s; "
+          f"reward={cfg.reward.name}, fusion={'on' if cfg.fusion.enabled else 'off'}, grasp={cfg.grasp.name}, "
+          f"seed={int(cfg.seed)}", flush=True)
+    if ranks.is_main:
+        (log_dir / "train_config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+        (log_dir / "policy_meta.json").write_text(json.dumps(policy_metadata(env), indent=2))
     runner_cfg = OmegaConf.to_container(cfg.train.runner, resolve=True)
     runner = OnPolicyRunner(env, runner_cfg, log_dir=str(log_dir), device=env.device)
     if checkpoint is not None:
         runner.alg.load(checkpoint, None, True)
         # rsl-rl stores the last finished iteration; continue with the next one.
         runner.current_learning_iteration = int(checkpoint["iter"]) + 1
-        print(f"resumed from {resume} (iteration {checkpoint['iter']})", flush=True)
-    _one_line_progress(runner, env, deadline)
+        if ranks.is_main:
+            print(f"resumed from {resume} (iteration {checkpoint['iter']})", flush=True)
+    _one_line_progress(runner, env, deadline, main=ranks.is_main)
     try:
         runner.learn(int(cfg.train.max_iterations))
     except _WallBudgetReached:
-        runner.save(str(log_dir / f"model_{runner.current_learning_iteration}.pt"))
-        runner.logger.stop_logging_writer()
-        print(f"stopped at iteration {runner.current_learning_iteration}: train.max_wall_s={float(max_wall_s):g} s "
-              f"reached ({time.perf_counter() - t0:.0f} s since start)", flush=True)
+        if ranks.is_main:
+            runner.save(str(log_dir / f"model_{runner.current_learning_iteration}.pt"))
+            runner.logger.stop_logging_writer()
+            print(f"stopped at iteration {runner.current_learning_iteration}: train.max_wall_s={float(max_wall_s):g} s "
+                  f"reached ({time.perf_counter() - t0:.0f} s since start)", flush=True)
     last = log_dir / f"model_{runner.current_learning_iteration}.pt"
-    print(f"saved {last}; TensorBoard: tensorboard --logdir {log_dir}", flush=True)
+    if ranks.is_main:
+        print(f"saved {last}; TensorBoard: tensorboard --logdir {log_dir}", flush=True)
     return last
