@@ -57,6 +57,20 @@ def test_weighted_terms_hand_values():
     np.testing.assert_allclose(total.numpy(), sum(p.numpy() for p in parts.values()), rtol=1e-6)
 
 
+def test_failed_call_charges_the_skipped_slack():
+    reward = make_reward({"failed_call": {"weight": -0.01, "params": {"radius": 0.15}}, "slack": {"weight": -0.01}})
+    _, parts = reward(_ctx())
+    # world 0 calls within 0.149 m (a success: no charge); world 1 calls at 0.151 m, step 50 of 100
+    # (50 steps left); world 2 does not call
+    np.testing.assert_allclose(parts["failed_call"].numpy(), [0.0, -0.5, 0.0], rtol=1e-6)
+    late = reward(_ctx(episode_step=torch.tensor([0, 120, 100])))[1]["failed_call"]
+    assert late[1].item() == 0.0  # past t_max nothing is left to charge
+    # A missed call at step t plus the slack paid before it equals the slack of a full episode.
+    t_max, t = 100, 37
+    paid = t * 0.01 + 0.01 * (t_max - t)
+    assert paid == pytest.approx(t_max * 0.01)
+
+
 def test_gripper_distance_hand_value():
     """One valid fused grasp (tau_count 1) with score 0.5 at p; the gripper 0.1 m away, turned 90 deg
     about z: D_gg = exp(-0.5) (0.3 * 0.1 + 0.2 * pi / 2)."""
@@ -74,7 +88,7 @@ def test_gripper_distance_hand_value():
 
 
 def test_bad_reward_config_names_the_problem():
-    with pytest.raises(ValueError, match=r"unknown reward term 'sucess'.*known terms: force, o2g, reach, slack, success"):
+    with pytest.raises(ValueError, match=r"unknown reward term 'sucess'.*known terms: failed_call, force, o2g, reach, slack, success"):
         make_reward({"sucess": {"weight": 10.0}})
     with pytest.raises(ValueError, match=r"'success' has no parameter 'radus'; its parameters: radius"):
         make_reward({"success": {"weight": 10.0, "params": {"radus": 0.1}}})

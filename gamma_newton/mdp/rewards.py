@@ -13,6 +13,15 @@ Paper terms:
 - ``slack``: 1 per step (weight -1e-2);
 - ``force``: the robot's contact-force magnitude [N] (weight -1e-4);
 - ``reach``: ReachMM's progress, the decrease of the end-effector-to-target distance [m].
+
+Not in the paper:
+- ``failed_call``: the policy steps left in the episode, t_max - t, when the grasp is called with the
+  end-effector farther than ``radius`` from the target (0 otherwise). With the slack's weight (-1e-2)
+  a missed call pays the slack of the steps it skips, so ending an episode early never saves slack.
+  Without it, PPO learns to call at once: the call ends the episode, and one step of slack is the
+  cheapest return there is. A 1024-world H100 run without this term went from a mean episode length
+  of 2.2 to 1.02 steps in 33 iterations (docs/RESULTS.md). The paper trains in Habitat 2.0, whose
+  pick task does not end the episode on a missed grasp.
 """
 
 from __future__ import annotations
@@ -81,6 +90,12 @@ def success(ctx: RewardContext, radius: float = 0.15) -> torch.Tensor:
     return (ctx.grasp_called & (ctx.ee_target_distance < radius)).float()
 
 
+def failed_call(ctx: RewardContext, radius: float = 0.15) -> torch.Tensor:
+    missed = ctx.grasp_called & (ctx.ee_target_distance >= radius)
+    left = (ctx.max_episode_steps - ctx.episode_step).clamp(min=0).float()
+    return torch.where(missed, left, torch.zeros_like(left))
+
+
 def slack(ctx: RewardContext) -> torch.Tensor:
     return torch.ones_like(ctx.score_sum)
 
@@ -97,6 +112,7 @@ REWARD_TERMS: dict[str, Callable[..., torch.Tensor]] = {
     "o2g": o2g,
     "success": success,
     "slack": slack,
+    "failed_call": failed_call,
     "force": force,
     "reach": reach,
 }
