@@ -2,7 +2,8 @@
 # Evaluate the latest checkpoint of each named run (outputs/gpu_runs/NAME, see train_runs.sh), and
 # optionally the scripted oracle, on both b1z1 episode sets, side by side on one GPU.
 #   bash tools/gpu/eval_runs.sh TIMEOUT_S NUM_EPISODES NAME [NAME ...] [oracle]
-# $OUT/eval gets every eval_*.json / eval_*.md and one log per job.
+# $OUT/eval.tgz holds every eval_*.json / eval_*.md and one log per job (one archive: the device tool
+# brings back only a few files per call).
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
 out=${OUT:-/tmp/out}
@@ -21,6 +22,7 @@ for name in "$@"; do
   done
 done
 for pid in "${pids[@]}"; do wait "$pid"; done
-for f in "$out"/eval/*.log; do sed -i '/^Module \|linesearch\|To disable the print/d' "$f"; done
+for f in "$out"/eval/*.log; do sed -i '/^Module .*(cached)\|linesearch\|To disable the print/d' "$f"; done
 cat "$out"/eval/*.md 2>/dev/null
 grep -a -l "Error" "$out"/eval/*.log 2>/dev/null | while read -r f; do echo "== $f"; grep -a "Error" "$f" | tail -3; done
+tar -C "$out" -czf "$out/eval.tgz" eval && rm -rf "${out:?}/eval"

@@ -3,8 +3,9 @@
 # exists, so that the same call continues them in the next 10-minute slot. Run after .gpu/install.sh.
 #   bash tools/gpu/train_runs.sh WALL_S NUM_ENVS "NAME:OVERRIDES" ["NAME:OVERRIDES" ...]
 #   bash tools/gpu/train_runs.sh 540 1024 "gamma:reward=o2g" "reachmm:reward=reach" "nofusion:fusion=no_fusion"
-# Run folders: outputs/gpu_runs/NAME (kept on the machine between calls); $OUT/NAME gets the log, the
-# TensorBoard events, the latest checkpoint and the policy metadata.
+# Run folders: outputs/gpu_runs/NAME (kept on the machine between calls). $OUT/NAME.tgz holds the log,
+# the TensorBoard events, the latest checkpoint and the policy metadata: one archive per run, because
+# the device tool brings back only a few files per call.
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
 out=${OUT:-/tmp/out}
@@ -33,6 +34,7 @@ for spec in "$@"; do
   grep -a "^built\|^resumed\|^stopped\|^saved\|Error" "$out/$name/train.log" | sed "s/^/$name: /"
   grep -a "^it " "$out/$name/train.log" | tail -2 | sed "s/^/$name: /"
   cp "$(latest "$dir")" "$dir"/events.out.tfevents.* "$dir"/policy_meta.json "$dir"/train_config.yaml "$out/$name/" 2>/dev/null
-  sed -i '/^Module \|linesearch\|To disable the print/d' "$out/$name/train.log"
+  sed -i '/^Module .*(cached)\|linesearch\|To disable the print/d' "$out/$name/train.log"
+  tar -C "$out" -czf "$out/$name.tgz" "$name" && rm -rf "${out:?}/$name"
 done
 exit $status
