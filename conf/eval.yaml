@@ -31,10 +31,10 @@ oracle:                   # the scripted IK oracle (policy=oracle); gamma_newton
   table_clearance: 0.005  # [m] fingers' lowest point above the receptacle top
   max_upward: 0.3         # largest upward component of the approach axis
   ik_tolerance: [0.01, 3.0]        # [m, deg] plan converged
-  transit_height: 0.08    # [m] transit waypoint above the pre-grasp pose
+  transit_height: 0.0     # [m] transit waypoint above the pre-grasp pose (0: the arm goes straight to the pre-grasp)
   detour_margin: 0.05     # [m] detour corners clear the footprint's farthest point by this
   arm_lead: 0.15          # [rad] an arm target leads its joint by at most this
-  pregrasp_offset: 0.12   # [m] backed off along the approach axis
+  pregrasp_offset: 0.2    # [m] backed off along the approach axis
   approach_steps: 40      # policy steps of the final approach
   base_tolerance: [0.03, 3.0]      # [m, deg]
   transit_tolerance: [0.04, 10.0]  # [m, deg]

@@ -6,8 +6,8 @@ target's pose and its ground-truth grasps) that a learned policy never sees.
 At the start of an episode (``reset``) it samples ``num_candidates`` ground-truth grasps of the
 target and keeps those whose fingers stay above the receptacle top and that do not approach from
 below; for each it places the base behind the grasp along its approach direction and solves
-whole-body IK (base x, y, yaw + arm). A candidate is feasible when the IK converges and the robot's
-footprint (a rectangle, ``footprint`` half sizes) stays clear of the receptacle and the floor
+whole-body IK (base x, y, yaw + arm). A candidate is feasible when the IK converges, the arm alone
+reaches the pre-grasp pose from that base, and the robot's footprint (a rectangle, ``footprint`` half sizes) stays clear of the receptacle and the floor
 obstacles; the feasible one of lowest cost wins (base travel, plus penalties for driving through a floor
 obstacle and for grasps high above the target's middle, which tip tall objects over). Then, every step:
 
@@ -250,7 +250,14 @@ class OracleArmPolicy:
         obs = self._obstacles[worlds]  # (W, K, 5)
         hits_obstacle = _rectangles_overlap(centre[:, :, None], half[:, :, None], base[:, :, None, 2],
                                             obs[:, None, :, :2], obs[:, None, :, 2:4], obs[:, None, :, 4]).any(-1)
-        feasible = ok & converged & ~hits_top & ~hits_obstacle
+        # The pre-grasp pose must be reachable by the arm alone from the planned base: the approach
+        # starts there. A grasp whose IK converges with the arm stretched out may have its pre-grasp,
+        # pregrasp_offset farther back, out of reach, and the arm then stalls short of it.
+        pre = torch.cat([world[..., :3] - cfg.pregrasp_offset * approach, world[..., 3:]], -1)
+        _, _, pre_pos, pre_ang = self.kin.solve(pre.reshape(flat_n, 7), base.reshape(flat_n, 3), arm.reshape(flat_n, -1),
+                                                move_base=False, iterations=30)
+        pre_reached = ((pre_pos < cfg.ik_tolerance[0]) & (pre_ang < math.radians(cfg.ik_tolerance[1]))).view(w_count, c)
+        feasible = ok & converged & pre_reached & ~hits_top & ~hits_obstacle
         travel = (base[..., :2] - base_now[:, None, :2]).norm(dim=-1) + 0.3 * _wrap(base[..., 2] - base_now[:, None, 2]).abs()
         # A straight drive through a floor obstacle (inflated by the footprint) is penalised: the
         # drive only detours around the receptacle.
