@@ -15,9 +15,9 @@ obstacle and for grasps high above the target's middle, which tip tall objects o
    of its (inflated) footprint when the straight line would cross it; the arm folds to
    ``robot.arm_stow`` so the gripper cannot sweep the receptacle; gripper open;
 2. ``transit``: arm to ``transit_height`` above the pre-grasp pose, to reach over the receptacle and
-   the target instead of sweeping through them. The default is 0: with the pre-grasp
-   ``pregrasp_offset`` = 20 cm back, the arm clears them anyway, and a lifted waypoint only made
-   the arm stall short of low side grasps on tall objects;
+   the target instead of sweeping through them. The default is 0, with the pre-grasp
+   ``pregrasp_offset`` = 20 cm back. On the first 12 non-cluttered episodes that pair grasped 10,
+   against 9 for 8 cm up and 12 cm back; the stalls were at tall cans, bottles and milk cartons;
 3. ``pregrasp``: arm to the grasp pose backed off by ``pregrasp_offset`` along the approach axis
    (arm-only IK for the measured base, seeded with the plan's arm solution so it stays on the
    plan's branch; the joint targets integrate the error, which corrects base errors and PD sag);
