@@ -175,6 +175,11 @@ class OracleArmPolicy:
         """(N, n_arm) the plan's arm solution at the grasp: the IK seed of every later step, which
         keeps the arm on the plan's branch (a seed at the current joints can end on a joint limit)."""
         self._detouring = torch.zeros(n, dtype=torch.bool, device=d)
+        self._corner = torch.full((n,), -1, dtype=torch.long, device=d)
+        """(N,) the detour corner each world heads for (0-3), -1 for none: kept until reached, so the
+        base does not swing between two corners of similar cost."""
+        self._corner_done = torch.zeros((n, 4), dtype=torch.bool, device=d)
+        """(N, 4) detour corners reached this episode; never chosen again."""
         self.feasible = torch.zeros(n, dtype=torch.bool, device=d)
         """Whether the last plan of each world found a feasible candidate (diagnostics)."""
 
@@ -291,6 +296,8 @@ class OracleArmPolicy:
         self._plan(worlds)
         self.phase[worlds] = DRIVE
         self.phase_steps[worlds] = 0
+        self._corner[worlds] = -1
+        self._corner_done[worlds] = False
 
     # ---------------------------------------------------------------------------------- #
     def _waypoint(self, base: torch.Tensor) -> torch.Tensor:
@@ -314,11 +321,20 @@ class OracleArmPolicy:
                                for sign in ((1, 1), (1, -1), (-1, 1), (-1, -1))], 1)
         clear = ~_segment_hits_box(start[:, None].expand_as(corners), corners, blocking[:, None])
         to_corner = (corners - start[:, None]).norm(dim=-1)
-        # A corner the base stands at (within 10 cm) is done: the next visible one leads on.
-        usable = clear & (to_corner > 0.1)
+        rows = torch.arange(self.num_envs, device=self.device)
+        # A corner the base stands at (within 10 cm) is done for the episode: the next visible one
+        # leads on. A chosen corner is kept until then; re-choosing every step let the base swing
+        # between two corners of similar cost and stall (5 of 25 episodes at 450 steps).
+        current = self._corner.clamp(min=0)
+        reached = (self._corner >= 0) & (to_corner[rows, current] < 0.1)
+        self._corner_done[rows, current] |= reached
+        usable = clear & ~self._corner_done
         cost = to_corner + (goal[:, None] - corners).norm(dim=-1) + (~usable).float() * 100
-        corner = corners[torch.arange(self.num_envs, device=self.device), cost.argmin(1)]
-        local = torch.where(crosses[:, None], corner, goal)
+        keep = (self._corner >= 0) & ~self._corner_done[rows, current] & crosses
+        choice = torch.where(keep, current, cost.argmin(1))
+        # With every corner done and the line still crossing, head for the best corner again.
+        self._corner = torch.where(crosses, choice, torch.full_like(choice, -1))
+        local = torch.where(crosses[:, None], corners[rows, choice], goal)
         self._detouring = crosses
         return torch.stack([c * local[:, 0] - s * local[:, 1], s * local[:, 0] + c * local[:, 1]], -1) + self._top_center
 
