@@ -7,8 +7,8 @@ At the start of an episode (``reset``) it samples ``num_candidates`` ground-trut
 target and keeps those whose fingers stay above the receptacle top and that do not approach from
 below; for each it places the base behind the grasp along its approach direction and solves
 whole-body IK (base x, y, yaw + arm). A candidate is feasible when the IK converges, the arm alone
-reaches the pre-grasp pose from that base, and the robot's footprint (a rectangle, ``footprint`` half sizes) stays clear of the receptacle and the floor
-obstacles; the feasible one of lowest cost wins (base travel, plus penalties for driving through a floor
+reaches the pre-grasp pose from that base, and the robot's footprint (a rectangle, ``footprint``
+half sizes) stays clear of the receptacle and the floor obstacles; the feasible one of lowest cost wins (base travel, plus penalties for driving through a floor
 obstacle and for grasps high above the target's middle, which tip tall objects over). Then, every step:
 
 1. ``drive``: base velocity towards the planned base pose, around the receptacle through a corner
@@ -324,7 +324,7 @@ class OracleArmPolicy:
         rows = torch.arange(self.num_envs, device=self.device)
         # A corner the base stands at (within 10 cm) is done for the episode: the next visible one
         # leads on. A chosen corner is kept until then; re-choosing every step let the base swing
-        # between two corners of similar cost and stall (5 of 25 episodes at 450 steps).
+        # between two corners of similar cost; 4 of the first 25 episodes were still detouring at step 440.
         current = self._corner.clamp(min=0)
         reached = (self._corner >= 0) & (to_corner[rows, current] < 0.1)
         self._corner_done[rows, current] |= reached
