@@ -8,8 +8,9 @@ target and keeps those whose fingers stay above the receptacle top and that do n
 below; for each it places the base behind the grasp along its approach direction and solves
 whole-body IK (base x, y, yaw + arm). A candidate is feasible when the IK converges, the arm alone
 reaches the pre-grasp pose from that base, and the robot's footprint (a rectangle, ``footprint``
-half sizes) stays clear of the receptacle and the floor obstacles; the feasible one of lowest cost wins (base travel, plus penalties for driving through a floor
-obstacle and for grasps high above the target's middle, which tip tall objects over). Then, every step:
+half sizes) stays clear of the receptacle and the floor obstacles; the feasible one of lowest cost
+wins (base travel, plus penalties for driving through a floor obstacle and for grasps high above the
+target's middle, which tip tall objects over). Then, every step:
 
 1. ``drive``: base velocity towards the planned base pose, around the receptacle through a corner
    of its (inflated) footprint when the straight line would cross it; the arm folds to
