@@ -3,6 +3,11 @@
 # exists, so that the same call continues them in the next 10-minute slot. Run after .gpu/install.sh.
 #   bash tools/gpu/train_runs.sh WALL_S NUM_ENVS "NAME:OVERRIDES" ["NAME:OVERRIDES" ...]
 #   bash tools/gpu/train_runs.sh 540 1024 "gamma:reward=o2g" "reachmm:reward=reach" "nofusion:fusion=no_fusion"
+# rsl-rl imports GitPython, which the GPU machine lacks and ../shared/hooks/gpu-prep does not pack:
+# copy git, gitdb and smmap from this machine's site-packages into .gpu/extra (after gpu-prep, which
+# clears .gpu), carry it with the last piece and run `cp -r .gpu/extra/* /tmp/site/` after install.sh.
+# The first call's build takes about 6 min (cold Warp kernel cache); a second call on the still-warm
+# machine resumes every run from its latest checkpoint.
 # Run folders: outputs/gpu_runs/NAME (kept on the machine between calls). $OUT/NAME.tgz holds the log,
 # the TensorBoard events, the latest checkpoint and the policy metadata: one archive per run, because
 # the device tool brings back only a few files per call.
