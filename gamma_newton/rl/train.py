@@ -84,13 +84,14 @@ def _past_deadline(deadline: float | None, distributed: bool, device: str) -> bo
     return past
 
 
-def _one_line_progress(runner, env, deadline: float | None = None, main: bool = True) -> None:
+def _one_line_progress(runner, env, deadline: float | None = None) -> None:
     """Replace rsl-rl's per-iteration block with one line (iteration, env-steps/s, mean reward, rates);
     the TensorBoard scalars are written as before. Past ``deadline`` (``time.perf_counter`` seconds) the
     iteration ends the run through ``_WallBudgetReached``: rsl-rl's loop has no stop hook, and the
     exception leaves it between iterations, with the update applied and logged."""
     logger = runner.logger
     original = logger.log
+    main = runner.gpu_global_rank == 0  # under torchrun only rank 0 prints
 
     def log(**kw):
         extras = {}
@@ -162,7 +163,7 @@ def train(cfg, log_dir: str | Path) -> Path:
         runner.current_learning_iteration = int(checkpoint["iter"]) + 1
         if ranks.is_main:
             print(f"resumed from {resume} (iteration {checkpoint['iter']})", flush=True)
-    _one_line_progress(runner, env, deadline, main=ranks.is_main)
+    _one_line_progress(runner, env, deadline)
     try:
         runner.learn(int(cfg.train.max_iterations))
     except _WallBudgetReached:

@@ -6,7 +6,7 @@
 #   bash tools/gpu/measure.sh predictor N      tools/eval_predictor.py antipodal with N worlds (N views)
 #   bash tools/gpu/measure.sh fusion-eval N    tools/eval_fusion.py with N worlds
 #   bash tools/gpu/measure.sh bench N          tools/bench_env.py with N worlds
-#   bash tools/gpu/measure.sh train S ARGS     train.py for at most S seconds with Hydra overrides ARGS (rest of the line)
+# Training runs: tools/gpu/train_runs.sh (side by side, wall budget, resumed on the next call).
 # Several modes may follow each other: bash tools/gpu/measure.sh tests fusion-bench predictor 4096
 # Logs and JSON go to $OUT (the device tool brings them back).
 set -uo pipefail
@@ -46,16 +46,6 @@ while [ $# -gt 0 ]; do
       n=$1; shift
       timeout 300 python tools/bench_env.py env.num_envs="$n" bench.steps=100 bench.out="$out" hydra.run.dir="$out/hydra_$n" 2>&1 \
         | filter | tail -6 | tee "$out/bench_$n.log" ;;
-    train)
-      seconds=$1; shift
-      timeout "$seconds" python train.py train.log_dir="$out/run" train.runner.save_interval=10 "$@" 2>&1 \
-        | filter | grep --line-buffered -v "^Storing git\|^\s*(\|^\s*)\|ModuleDict\|Model(\|Encoder(\|CNN(" \
-        | tee "$out/train.log" | grep --line-buffered "^it \|^built\|^resumed\|^saved\|Error\|error"
-      last=$(ls -t "$out"/run/model_*.pt 2>/dev/null | head -1)
-      [ -n "$last" ] && cp "$last" "$out/"
-      cp "$out"/run/events.out.tfevents.* "$out"/run/policy_meta.json "$out"/run/train_config.yaml "$out/" 2>/dev/null
-      rm -rf "$out/run"
-      set -- ;;
     *) echo "unknown mode $mode"; exit 2 ;;
   esac
   rm -rf "$out"/hydra_*
