@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import zlib
 
 import numpy as np
 import pytest
@@ -104,7 +105,10 @@ CASES = {
 def test_fusion_matches_numpy_reference_on_random_streams(case, kind):
     """25 worlds = 25 independent streams per case; 100 streams over the four cases."""
     n, m, steps = 25, 24, 6
-    rng = np.random.default_rng(hash((case, kind)) % 2**32)
+    # A fixed seed per case. Python's hash() of strings is salted per process, so it gave new streams
+    # on every run. About 1 stream in 3000 then put a merge decision on a knife edge: the float64
+    # reference's own result flips under 3e-7 m of input noise, and float32 Warp goes the other way.
+    rng = np.random.default_rng(zlib.crc32(f"{case}/{kind}".encode()))
     centers = rng.uniform(-1, 1, (n, 3))
     streams = [_stream(rng, steps, m, centers[w], kind) for w in range(n)]
     params = CASES[case]
