@@ -4,19 +4,25 @@ without a GPU, so that a fresh GPU machine starts from a warm kernel cache.
 A fresh GPU machine spends minutes compiling Warp kernels (Newton, MuJoCo-Warp, perception, fusion)
 before the first training step: 360 s for three runs at once on an H100 (docs/BENCHMARKS.md). NVRTC
 ships inside Warp and needs no GPU, so this tool
-1. trains one tiny iteration on the CPU (``reward=o2g``, fusion on), which loads every module that a
-   training step launches and fixes the overloads of the generic kernels, then
-2. compiles each of those modules for the GPU, in Warp's kernel-cache layout, into ``out``:
-   CUBIN for ``arch`` (90 = H100 and H200) and PTX for ``ptx_arch`` (75, what Warp picks by default
-   when the driver is newer than its CUDA toolkit).
+1. trains one tiny iteration on the CPU (``reward=o2g``, fusion on), which launches every kernel of a
+   training step and fixes the overloads of the generic kernels, recording the ``block_dim`` that
+   each launch asks for, then
+2. compiles each launched module as CUDA CUBIN for ``arch`` (90 = H100 and H200), in Warp's
+   kernel-cache layout, into ``out``.
 
-On the GPU machine, point ``WARP_CACHE_PATH`` at the unpacked folder; Warp then loads these binaries
-where the module hashes match and compiles the rest as usual (its log says "(cached)" or
-"(compiled)" per module). A module whose code takes another path on CUDA than on the CPU is simply
-compiled there.
+A module's hash covers its ``block_dim``. The CPU runs every launch with block_dim 1, CUDA with the
+requested one (256 when none is given), so the modules are compiled for the requested block_dim,
+not for the one the CPU used.
 
-    python tools/gpu/precompile_kernels.py out=.gpu/warpcache          # about 10 min on 2 cores
-    tar -C .gpu -czf .gpu/warpcache.tgz warpcache
+On the GPU machine, unpack the archive into Warp's cache (``tools/gpu/kernel_cache.sh unpack``) and
+set ``warp.config.cuda_output = "cubin"`` (``tools/gpu/kernel_cache.sh`` writes a sitecustomize.py
+that does it): by default Warp would look for PTX there, since the driver is newer than its CUDA
+toolkit. Warp then loads these binaries where the module hashes match and compiles the rest as
+usual; its log says "(cached)" or "(compiled)" per module. Modules that take another code path on
+CUDA (tile kernels that need libmathdx, for one) are compiled there.
+
+    python tools/gpu/precompile_kernels.py out=.gpu/warpcache          # about 6 min on 2 cores
+    bash tools/gpu/kernel_cache.sh pack-dir .gpu/warpcache .gpu/warpcache.tgz
 """
 
 from __future__ import annotations
@@ -31,7 +37,7 @@ sys.path.insert(0, str(REPO))
 
 
 def _options(argv: list[str]) -> dict[str, str]:
-    known = {"out": ".gpu/warpcache", "arch": "90", "ptx_arch": "75"}
+    known = {"out": ".gpu/warpcache", "arch": "90"}
     for arg in argv:
         key, sep, value = arg.partition("=")
         if not sep or key not in known:
@@ -49,6 +55,18 @@ def main(argv: list[str]) -> None:
     from gamma_newton.config import register_configs
     from gamma_newton.rl.train import train
 
+    from warp._src import context as wpc
+
+    requested: dict[object, set] = {}
+    launch = wpc.launch
+
+    def recording_launch(kernel, *args, block_dim=None, **kwargs):
+        module = kernel.module
+        requested.setdefault(module, set()).add(block_dim if block_dim and block_dim > 0 else None)
+        return launch(kernel, *args, block_dim=block_dim, **kwargs)
+
+    # wp.launch for callers, context.launch for Warp's own helpers (launch_tiled, capture_while).
+    wp.launch = wpc.launch = recording_launch
     register_configs()
     with initialize_config_dir(version_base=None, config_dir=str(REPO / "conf")):
         cfg = compose(config_name="train", overrides=["device=cpu", "env.num_envs=2", "train.max_iterations=1",
@@ -58,27 +76,26 @@ def main(argv: list[str]) -> None:
         train(cfg, run_dir)
     print(f"CPU iteration done in {time.perf_counter() - t0:.0f} s", flush=True)
 
-    from warp._src import context as wpc
-
-    loaded = [m for m in list(wpc.user_modules.values()) if m.execs]
+    wp.launch = wpc.launch = launch
+    loaded = [m for m in requested if m.execs]
     out = Path(opts["out"]).resolve()
     out.mkdir(parents=True, exist_ok=True)
     # Warp writes "<cache>/<version>/<module id>/<module id>.<arch>.{cubin,ptx}", the layout its JIT reads.
     wp.config.kernel_cache_dir = str(out / wp.config.version)
-    targets = [(int(opts["arch"]), False), (int(opts["ptx_arch"]), True)]
+    arch = int(opts["arch"])
     t0 = time.perf_counter()
     failed = []
     for i, module in enumerate(loaded):
-        block_dims = sorted({block_dim for (_, block_dim) in module.execs})
-        for block_dim in block_dims:
+        # None = CUDA's default for the module (its "block_dim" option, 256 unless set)
+        for block_dim in sorted(requested[module], key=lambda b: -1 if b is None else b):
             options = module.resolve_options(wp.config, block_dim=block_dim)
-            for arch, use_ptx in targets:
-                try:
-                    module._compile(None, None, output_arch=arch, use_ptx=use_ptx, options=options)
-                except Exception as error:  # one failed module must not cost the others
-                    failed.append(f"{module.name} (block_dim {block_dim}, arch {arch}): {error}")
+            try:
+                module._compile(None, None, output_arch=arch, use_ptx=False, options=options)
+            except Exception as error:  # one failed module must not cost the others
+                first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+                failed.append(f"{module.name} (block_dim {options['block_dim']}): {first}")
         print(f"[{i + 1}/{len(loaded)}] {module.name} ({time.perf_counter() - t0:.0f} s)", flush=True)
-    files = [p for p in out.rglob("*") if p.suffix in (".cubin", ".ptx")]
+    files = list(out.rglob("*.cubin"))
     size = sum(p.stat().st_size for p in files) / 2**20
     print(f"{len(loaded)} modules, {len(files)} binaries, {size:.1f} MiB in {out} "
           f"({time.perf_counter() - t0:.0f} s)")

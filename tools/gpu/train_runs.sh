@@ -39,6 +39,7 @@ for spec in "$@"; do
   grep -a "^built\|^resumed\|^stopped\|^saved\|Error" "$out/$name/train.log" | sed "s/^/$name: /"
   grep -a "^it " "$out/$name/train.log" | tail -2 | sed "s/^/$name: /"
   cp "$(latest "$dir")" "$dir"/events.out.tfevents.* "$dir"/policy_meta.json "$dir"/train_config.yaml "$out/$name/" 2>/dev/null
+  echo "$name: Warp modules $(grep -ac '^Module .*(cached)' "$out/$name/train.log") cached, $(grep -ac '^Module .*(compiled)' "$out/$name/train.log") compiled"
   sed -i '/^Module .*(cached)\|linesearch\|To disable the print/d' "$out/$name/train.log"
   tar -C "$out" -czf "$out/$name.tgz" "$name" && rm -rf "${out:?}/$name"
 done
