@@ -409,6 +409,9 @@ class RewardCfg:
     name: str = MISSING
     grasp_observation: str = MISSING
     """``fused``: S_grasp from the fused grasps (S_reach where none is valid); ``reach``: always S_reach."""
+    fused_score: str = MISSING
+    """What r_go and D_gg read of a fused grasp: ``sum``, its fused score (the paper: it grows with
+    every view that merges into the grasp), or ``mean``, that score per merged prediction."""
     terms: dict[str, Any] = MISSING
     """{term: {weight: float, params: {...}}}; terms from ``gamma_newton.mdp.rewards.REWARD_TERMS``."""
 

@@ -205,8 +205,15 @@ class FusionReference:
         idx = [i for i in self.slots() if self.valid[i]]
         return self.position[idx], self.quat[idx], self.score[idx]
 
-    def gripper_distance(self, p_grip, q_grip, beta_position=0.3, beta_angle=0.2):
-        pos, quat, score = self.valid_set()
+    def reward_scores(self, mean=False):
+        """The valid grasps' scores as r_go and D_gg read them: fused, or per merged prediction."""
+        idx = [i for i in self.slots() if self.valid[i]]
+        score = self.score[idx].astype(np.float64)
+        return score / np.maximum(self.observations[idx], 1) if mean else score
+
+    def gripper_distance(self, p_grip, q_grip, beta_position=0.3, beta_angle=0.2, mean=False):
+        pos, quat, _ = self.valid_set()
+        score = self.reward_scores(mean)
         if len(score) == 0:
             return math.inf
         return min(math.exp(-s) * (beta_position * np.linalg.norm(p_grip - p) + beta_angle * rotation_angle(q_grip, q, self.symmetric))

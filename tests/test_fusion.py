@@ -276,6 +276,37 @@ def test_samples_are_uniform_over_valid_grasps_and_gripper_distance_matches_refe
     assert float(fusion.sample()["score"].abs().sum()) == 0.0
 
 
+def test_mean_reward_score_divides_by_merged_predictions_in_score_sum_and_dgg():
+    """reward_score="mean": score_sum and D_gg read each valid grasp's fused score per merged
+    prediction; merging and the stored scores are those of the paper's mode."""
+    n, m = 3, 48
+    rng = np.random.default_rng(21)
+    centers = rng.uniform(-1, 1, (n, 3)).astype(np.float32)
+    paper, mean = _fusion(n, centers), _fusion(n, centers, reward_score="mean")
+    refs = [FusionReference(centers[w]) for w in range(n)]
+    for _ in range(5):  # repeated views of the same grasps: merges, so observations > 1
+        arrays = tuple(np.stack([_stream(rng, 1, m, centers[w], "clean")[0][i] for w in range(n)]) for i in range(3))
+        for fusion in (paper, mean):
+            fusion.insert(_batch(arrays, n, m))
+        for w in range(n):
+            refs[w].insert(*(a[w] for a in arrays))
+    _assert_same(paper, refs)
+    np.testing.assert_array_equal(mean.score.cpu().numpy(), paper.score.cpu().numpy())
+    np.testing.assert_array_equal(mean.valid.cpu().numpy(), paper.valid.cpu().numpy())
+    assert int(mean.observations.max()) > 1
+    grip_p = centers + rng.uniform(-0.1, 0.1, (n, 3)).astype(np.float32)
+    grip_q = _random_quat(rng, n).astype(np.float32)
+    tf = wp.array(np.concatenate([grip_p, grip_q], 1), dtype=wp.transform, device=DEVICE)
+    got = mean.gripper_distance(tf).cpu().numpy()
+    for w in range(n):
+        expected = refs[w].reward_scores(mean=True).sum()
+        assert float(mean.score_sum[w]) == pytest.approx(expected, rel=1e-5)
+        assert float(mean.score_sum[w]) < float(paper.score_sum[w])
+        assert got[w] == pytest.approx(refs[w].gripper_distance(grip_p[w], grip_q[w], mean=True), rel=1e-5)
+    with pytest.raises(ValueError, match="reward_score='max'"):
+        GraspFusion(1, DEVICE, reward_score="max")
+
+
 def test_bad_config_is_rejected_with_the_field_names():
     with pytest.raises(ValueError, match="max_cells=0"):
         GraspFusion(1, DEVICE, max_cells=0)

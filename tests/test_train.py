@@ -57,6 +57,20 @@ def test_export_onnx_matches_torch(trained):
     assert json.loads(props["arm_joints"]) and props["robot"] == "b1z1" and "action_layout" in props
 
 
+def test_run_configs_from_before_fused_score_read_as_the_papers_sum(trained, tmp_path):
+    from omegaconf import OmegaConf
+
+    from gamma_newton.rl.policy import load_run_config
+
+    out, _ = trained
+    assert load_run_config(out)[0].reward.fused_score == "mean"  # conf/reward/o2g.yaml
+    old = OmegaConf.load(out / "train_config.yaml")
+    del old.reward["fused_score"]
+    OmegaConf.save(old, tmp_path / "train_config.yaml")
+    (tmp_path / "policy_meta.json").write_text((out / "policy_meta.json").read_text())
+    assert load_run_config(tmp_path)[0].reward.fused_score == "sum"
+
+
 def test_resume_continues_and_bad_checkpoints_fail_clearly(trained, tmp_path):
     out, _ = trained
     # 50 iterations asked, but a 1 s wall budget (the env build alone takes longer) stops after the first.
@@ -80,6 +94,13 @@ def test_unknown_robot_or_reward_lists_the_options(override, listed):
     proc = _run("train.py", "device=cpu", override)
     assert proc.returncode != 0
     assert "foo" in proc.stderr and listed in proc.stderr
+
+
+def test_unknown_fused_score_fails_before_the_build_with_the_options():
+    from gamma_newton.envs.gamma_env import GammaEnv
+
+    with pytest.raises(ValueError, match=r"reward.fused_score='max'; available: sum .* or mean"):
+        GammaEnv(compose(["device=cpu", "reward.fused_score=max"], config_name="train"))
 
 
 def test_reach_state_is_used_exactly_where_no_fused_grasp_is_valid():

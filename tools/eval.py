@@ -37,6 +37,7 @@ def main(cfg: DictConfig) -> None:
     from gamma_newton.utils.runs import run_dir
 
     check_section(cfg, "eval", EvalCfg)
+    commit = commit_id()  # the code that runs, not what the tree holds when a long run ends
     cfg = task_config(cfg, cfg.checkpoint, cfg.policy)
     checkpoint = load_policy_checkpoint(cfg.checkpoint)
     episode_set = load_episode_set(cfg.robot.name, cfg.episodes)
@@ -51,7 +52,6 @@ def main(cfg: DictConfig) -> None:
           flush=True)
     results, timing = run_episodes(env, policy, episode_set, rounds, max_steps=cfg.eval.max_steps)
     summary = results.summary()
-    commit = commit_id()
     slug = method.lower().replace(" ", "_").replace("/", "").replace("(", "").replace(")", "")
     stem = f"eval_{cfg.robot.name}_{episode_set.name}_{slug}"
     record = {**summary, "robot": cfg.robot.name, "episode_set": episode_set.name, "method": method,

@@ -3,6 +3,8 @@ defaults:
   - reward_schema
 name: o2g
 grasp_observation: fused
+fused_score: mean          # not the paper's 'sum': r_go and D_gg read each fused grasp's score per merged
+                           # prediction; the accumulated sum made D_gg underflow and r_go grow without bound
 terms:
   o2g: {weight: 1.0}                              # (1 - sigma) r_go + sigma r_gg
   success: {weight: 10.0, params: {radius: 0.15}} # +10 at a grasp call within 0.15 m

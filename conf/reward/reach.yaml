@@ -3,6 +3,7 @@ defaults:
   - reward_schema
 name: reach
 grasp_observation: reach
+fused_score: mean          # D_gg and r_go are logged only (the reach reward does not read them)
 terms:
   reach: {weight: 1.0}                            # decrease of the end-effector-to-target distance [m]
   success: {weight: 10.0, params: {radius: 0.15}}

@@ -35,6 +35,7 @@ from gamma_newton.perception.fusion import GraspFusion
 __all__ = ["GammaEnv"]
 
 GRASP_OBSERVATIONS = ("fused", "reach")
+FUSED_SCORES = ("sum", "mean")
 
 
 class GammaEnv:
@@ -55,6 +56,9 @@ class GammaEnv:
         if cfg.reward.grasp_observation not in GRASP_OBSERVATIONS:
             raise ValueError(f"reward.grasp_observation={cfg.reward.grasp_observation!r}; "
                              f"available: {', '.join(GRASP_OBSERVATIONS)}")
+        if cfg.reward.fused_score not in FUSED_SCORES:
+            raise ValueError(f"reward.fused_score={cfg.reward.fused_score!r}; available: sum (the paper's fused "
+                             f"score) or mean (the fused score per merged prediction)")
         self.reward = make_reward(cfg.reward.terms)
         self.sim = MobileManipEnv(cfg, device=device, episodes=episodes)
         if self.sim.cameras is None:
@@ -75,7 +79,7 @@ class GammaEnv:
 
         self.roi = make_roi(self.sim, cfg.perception)
         self.predictor, self.grasp_batch = make_predictor(self.sim, cfg.grasp)
-        self.fusion = GraspFusion.from_config(n, d, cfg.fusion, seed=int(cfg.seed))
+        self.fusion = GraspFusion.from_config(n, d, cfg.fusion, seed=int(cfg.seed), reward_score=cfg.reward.fused_score)
         self.fusion.reset(self.sim._p_goal)
         self.camera = cfg.perception.camera
 

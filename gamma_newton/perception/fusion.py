@@ -51,6 +51,11 @@ class GraspFusion:
         num_samples: Grasps drawn per world by :meth:`sample` (paper: 128).
         dgg_beta_position, dgg_beta_angle: beta1 [1/m] and beta2 [1/rad] of D_gg (paper: 0.3, 0.2).
         seed: Seed of the sampling RNG (advanced on the device after every draw).
+        reward_score: Which score :attr:`score_sum` (r_go) and :meth:`gripper_distance` (D_gg)
+            read: ``"sum"``, the fused score itself (the paper), which grows by about one
+            predictor score every time a grasp is seen again; or ``"mean"``, the fused score per
+            merged prediction, on the predictor's scale (``reward.fused_score``, docs/RESULTS.md).
+            Merging, the samples and :attr:`score` keep the fused score either way.
     """
 
     def __init__(
@@ -72,6 +77,7 @@ class GraspFusion:
         dgg_beta_position: float = 0.3,
         dgg_beta_angle: float = 0.2,
         seed: int = 0,
+        reward_score: str = "sum",
     ):
         problems = [f"{name}={value} (must be >= 1)" for name, value in
                     (("grid_size", grid_size), ("max_cells", max_cells), ("grasps_per_cell", grasps_per_cell),
@@ -80,6 +86,8 @@ class GraspFusion:
         if voxel_size <= 0 or not 0 < angle_threshold_deg <= 180 or cluster_angle_factor <= 0:
             problems.append(f"voxel_size={voxel_size}, angle_threshold_deg={angle_threshold_deg}, "
                             f"cluster_angle_factor={cluster_angle_factor} (need > 0, angle in (0, 180])")
+        if reward_score not in ("sum", "mean"):
+            problems.append(f"reward_score={reward_score!r} (sum: the fused score, mean: per merged prediction)")
         if grid_size ** 3 >= 2 ** 31:
             problems.append(f"grid_size={grid_size} (keys must fit in int32: grid_size < 1290)")
         if problems:
@@ -96,6 +104,8 @@ class GraspFusion:
         self.symmetric = int(bool(symmetric_gripper))
         self.num_samples = int(num_samples)
         self.beta_position, self.beta_angle = float(dgg_beta_position), float(dgg_beta_angle)
+        self.reward_score = reward_score
+        self._mean_score = int(reward_score == "mean")
 
         n, c, s = self.num_worlds, self.max_cells, self.capacity
         z = lambda shape, dtype: wp.zeros(shape, dtype=dtype, device=device)  # noqa: E731
@@ -141,7 +151,7 @@ class GraspFusion:
         self.num_stored: torch.Tensor = t(self._num_stored)
         """(N,) int32 fused grasps stored (valid or not)."""
         self.score_sum: torch.Tensor = t(self._score_sum)
-        """(N,) sum of the valid fused scores (r_go is its change)."""
+        """(N,) sum of the valid fused scores, as ``reward_score`` reads them (r_go is its change)."""
         self.center: torch.Tensor = t(self._center)
         """(N, 3) grid centres [m] (p_goal at the last reset)."""
         self.dropped_nonfinite: torch.Tensor = t(self._dropped_nonfinite)
@@ -160,12 +170,13 @@ class GraspFusion:
         """(N,) the latest :meth:`gripper_distance` D_gg; +inf where a world has no valid grasp."""
 
     @classmethod
-    def from_config(cls, num_worlds: int, device: str, cfg, seed: int = 0) -> GraspFusion:
-        """From a ``fusion`` config group (see ``conf/fusion/gamma.yaml``)."""
+    def from_config(cls, num_worlds: int, device: str, cfg, seed: int = 0, reward_score: str = "sum") -> GraspFusion:
+        """From a ``fusion`` config group (see ``conf/fusion/gamma.yaml``); ``reward_score`` comes
+        from the reward group (``reward.fused_score``)."""
         keys = ("enabled", "grid_size", "voxel_size", "max_cells", "grasps_per_cell", "angle_threshold_deg",
                 "cluster_angle_factor", "cluster_min_count", "min_observations", "symmetric_gripper", "num_samples",
                 "dgg_beta_position", "dgg_beta_angle")
-        return cls(num_worlds, device, seed=seed, **{k: cfg[k] for k in keys})
+        return cls(num_worlds, device, seed=seed, reward_score=reward_score, **{k: cfg[k] for k in keys})
 
     @property
     def bytes_per_world(self) -> int:
@@ -220,7 +231,7 @@ class GraspFusion:
                   outputs=[self._cluster_size], device=self.device)
         wp.launch(fk.cluster_mark, dim=(n, c),
                   inputs=[self._cell_keys, self._cell_count, self._parent, self._cluster_size, self._score,
-                          self._observations, self.cluster_min_count, self.min_observations],
+                          self._observations, self.cluster_min_count, self.min_observations, self._mean_score],
                   outputs=[self._valid, self._cell_valid, self._cell_score], device=self.device)
         self._totals()
 
@@ -248,7 +259,7 @@ class GraspFusion:
         exp(-s) (beta1 |p_grip - p| + beta2 angle(q_grip, q)) over valid fused grasps; +inf where none."""
         wp.launch(fk.init_distance, dim=self.num_worlds, inputs=[self._distance], device=self.device)
         wp.launch(fk.gripper_distance, dim=(self.num_worlds, self.max_cells),
-                  inputs=[gripper_transforms, self._position, self._quat, self._score, self._valid, self.beta_position,
-                          self.beta_angle, self.symmetric, self.grasps_per_cell],
+                  inputs=[gripper_transforms, self._position, self._quat, self._score, self._observations, self._valid,
+                          self.beta_position, self.beta_angle, self.symmetric, self.grasps_per_cell, self._mean_score],
                   outputs=[self._distance], device=self.device)
         return self.distance

@@ -122,6 +122,15 @@ def find_or_add_cell(cell_keys: wp.array2d[wp.int32], cell_count: wp.array2d[wp.
 
 
 @wp.func
+def reward_score(score: float, observations: int, mean_score: int) -> float:
+    """The score r_go and D_gg read: the fused score (the paper), or with ``mean_score`` that score
+    per merged prediction, which stays on the predictor's scale however often a grasp is seen."""
+    if mean_score != 0:
+        return score / float(wp.max(observations, 1))
+    return score
+
+
+@wp.func
 def finite_grasp(p: wp.vec3, q: wp.quat, s: float) -> bool:
     return (wp.isfinite(p[0]) and wp.isfinite(p[1]) and wp.isfinite(p[2]) and wp.isfinite(q[0])
             and wp.isfinite(q[1]) and wp.isfinite(q[2]) and wp.isfinite(q[3]) and wp.isfinite(s))
@@ -379,12 +388,14 @@ def cluster_mark(
     observations: wp.array2d[wp.int32],
     min_count: int,
     min_observations: int,
+    mean_score: int,
     valid: wp.array2d[wp.int32],
     cell_valid: wp.array2d[wp.int32],
     cell_score: wp.array2d[wp.float32],
 ):
     """A grasp is valid when its set holds at least ``min_count`` grasps and it merged at least
-    ``min_observations`` predictions; per-entry valid count and valid score sum. Launch dim (N, C)."""
+    ``min_observations`` predictions; per-entry valid count and valid score sum (with ``mean_score``
+    of each grasp's score per merged prediction). Launch dim (N, C)."""
     w, e = wp.tid()
     grasps_per_cell = parent.shape[1] // cell_keys.shape[1]
     n = int(0)
@@ -399,7 +410,7 @@ def cluster_mark(
             if cluster_size[w, uf_find(parent, w, slot)] >= min_count and observations[w, slot] >= min_observations:
                 ok = 1
                 count += 1
-                total += score[w, slot]
+                total += reward_score(score[w, slot], observations[w, slot], mean_score)
         valid[w, slot] = ok
     cell_valid[w, e] = count
     cell_score[w, e] = total
@@ -563,16 +574,18 @@ def gripper_distance(
     position: wp.array2d[wp.vec3],
     quat: wp.array2d[wp.quat],
     score: wp.array2d[wp.float32],
+    observations: wp.array2d[wp.int32],
     valid: wp.array2d[wp.int32],
     beta_position: float,
     beta_angle: float,
     symmetric: int,
     grasps_per_cell: int,
+    mean_score: int,
     distance: wp.array[wp.float32],
 ):
     """D_gg = min over valid fused grasps of exp(-s) (beta1 |p_grip - p| + beta2 angle(q_grip, q))
-    (p in m, angle in rad; +inf without valid grasps). Launch dim (N, C), slots in chunks of K;
-    ``distance`` must hold +inf before (:func:`init_distance`)."""
+    (p in m, angle in rad; +inf without valid grasps; s per merged prediction with ``mean_score``).
+    Launch dim (N, C), slots in chunks of K; ``distance`` must hold +inf before (:func:`init_distance`)."""
     w, e = wp.tid()
     tf = gripper[w]
     pg = wp.transform_get_translation(tf)
@@ -581,7 +594,7 @@ def gripper_distance(
     for a in range(grasps_per_cell):
         slot = e * grasps_per_cell + a
         if valid[w, slot] != 0:
-            d = wp.exp(-score[w, slot]) * (beta_position * wp.length(pg - position[w, slot])
+            d = wp.exp(-reward_score(score[w, slot], observations[w, slot], mean_score)) * (beta_position * wp.length(pg - position[w, slot])
                                            + beta_angle * rotation_angle(qg, quat[w, slot], symmetric))
             best = wp.min(best, d)
     if best < wp.inf:

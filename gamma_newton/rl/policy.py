@@ -19,7 +19,11 @@ def load_run_config(run: Path) -> tuple[DictConfig, dict]:
         if not path.is_file():
             raise FileNotFoundError(f"{path} is missing: a policy needs the run folder that train.py wrote "
                                     f"(train_config.yaml and policy_meta.json beside the checkpoint)")
-    return OmegaConf.load(cfg_path), json.loads(meta_path.read_text())
+    cfg = OmegaConf.load(cfg_path)
+    if "reward" in cfg and "fused_score" not in cfg.reward:
+        # Runs from before reward.fused_score existed trained on the paper's fused scores.
+        cfg.reward.fused_score = "sum"
+    return cfg, json.loads(meta_path.read_text())
 
 
 def build_actor(run: Path, checkpoint: dict, device: str = "cpu"):
