@@ -6,8 +6,10 @@
 # rsl-rl imports GitPython, which the GPU machine lacks and ../shared/hooks/gpu-prep does not pack:
 # copy git, gitdb and smmap from this machine's site-packages into .gpu/extra (after gpu-prep, which
 # clears .gpu), carry it with the last piece and run `cp -r .gpu/extra/* /tmp/site/` after install.sh.
-# The first call's build takes about 6 min (cold Warp kernel cache); a second call on the still-warm
-# machine resumes every run from its latest checkpoint.
+# A fresh machine compiles Warp's kernels first: about 6 min cold, 1 min with the cache that
+# tools/gpu/precompile_kernels.py builds on the CPU machine (unpack it with tools/gpu/kernel_cache.sh
+# in the install call). A second call on the still-warm machine resumes every run from its latest
+# checkpoint.
 # Run folders: outputs/gpu_runs/NAME (kept on the machine between calls). $OUT/NAME.tgz holds the log,
 # the TensorBoard events, the latest checkpoint and the policy metadata: one archive per run, because
 # the device tool brings back only a few files per call.
