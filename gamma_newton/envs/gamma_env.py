@@ -30,12 +30,11 @@ from gamma_newton.mdp.rewards import RewardContext, make_reward
 from gamma_newton.mdp.stats import EpisodeStats
 from gamma_newton.mdp.success_kernels import grasp_matches_ground_truth
 from gamma_newton.perception.build import make_predictor, make_roi
-from gamma_newton.perception.fusion import GraspFusion
+from gamma_newton.perception.fusion import REWARD_SCORES, GraspFusion
 
 __all__ = ["GammaEnv"]
 
 GRASP_OBSERVATIONS = ("fused", "reach")
-FUSED_SCORES = ("sum", "mean")
 
 
 class GammaEnv:
@@ -56,7 +55,7 @@ class GammaEnv:
         if cfg.reward.grasp_observation not in GRASP_OBSERVATIONS:
             raise ValueError(f"reward.grasp_observation={cfg.reward.grasp_observation!r}; "
                              f"available: {', '.join(GRASP_OBSERVATIONS)}")
-        if cfg.reward.fused_score not in FUSED_SCORES:
+        if cfg.reward.fused_score not in REWARD_SCORES:
             raise ValueError(f"reward.fused_score={cfg.reward.fused_score!r}; available: sum (the paper's fused "
                              f"score) or mean (the fused score per merged prediction)")
         self.reward = make_reward(cfg.reward.terms)

@@ -26,7 +26,10 @@ import warp as wp
 from gamma_newton.perception import fusion_kernels as fk
 from gamma_newton.perception.grasps import GraspBatch
 
-__all__ = ["GraspFusion"]
+__all__ = ["REWARD_SCORES", "GraspFusion"]
+
+REWARD_SCORES = ("sum", "mean")
+"""What r_go and D_gg read of a fused grasp: its fused score (the paper) or that per merged prediction."""
 
 
 class GraspFusion:
@@ -86,7 +89,7 @@ class GraspFusion:
         if voxel_size <= 0 or not 0 < angle_threshold_deg <= 180 or cluster_angle_factor <= 0:
             problems.append(f"voxel_size={voxel_size}, angle_threshold_deg={angle_threshold_deg}, "
                             f"cluster_angle_factor={cluster_angle_factor} (need > 0, angle in (0, 180])")
-        if reward_score not in ("sum", "mean"):
+        if reward_score not in REWARD_SCORES:
             problems.append(f"reward_score={reward_score!r} (sum: the fused score, mean: per merged prediction)")
         if grid_size ** 3 >= 2 ** 31:
             problems.append(f"grid_size={grid_size} (keys must fit in int32: grid_size < 1290)")
