@@ -32,6 +32,7 @@ __all__ = [
     "RolloutCfg",
     "SceneCfg",
     "SimCfg",
+    "TraceCfg",
     "check_section",
     "register_configs",
 ]
@@ -486,6 +487,18 @@ class RenderCfg:
 
 
 @dataclass
+class TraceCfg:
+    """``tools/trace_fused_scores.py``: fused-score scale and D_gg along the oracle's approaches."""
+
+    steps: int = MISSING
+    """Policy steps to play (the trace stops earlier when the first episode ends)."""
+    every: int = MISSING
+    """Record every this many steps."""
+    out: str = MISSING
+    """JSON file of the trace."""
+
+
+@dataclass
 class Config:
     device: str = MISSING
     """``auto`` (CUDA when present), ``cpu``, ``cuda`` or ``cuda:N``."""
@@ -511,6 +524,8 @@ class Config:
     """The scripted oracle policy's section (``OraclePolicyCfg``), validated where it is built."""
     render: Any = None
     """``tools/render.py``'s section (RenderCfg), validated by the tool."""
+    trace: Any = None
+    """``tools/trace_fused_scores.py``'s section (TraceCfg), validated by the tool."""
     eval_fusion: EvalFusionCfg | None = None
     task: TaskCfg | None = None
     reward: RewardCfg | None = None

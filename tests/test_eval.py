@@ -117,3 +117,22 @@ def test_render_tool_writes_figure_and_gif(tmp_path):
         assert gif.n_frames >= 2  # 3 recorded; the GIF writer may merge identical frames
     bad = _run("render.py", "policy=oracle", "render.episode=1000", f"render.out={tmp_path}")
     assert bad.returncode != 0 and "episodes 0..999" in bad.stderr
+
+
+@pytest.mark.slow
+def test_trace_tool_records_per_prediction_scores_and_dgg(tmp_path):
+    out = tmp_path / "trace.json"
+    run = _run("trace_fused_scores.py", "eval.num_episodes=2", "trace.steps=100", "trace.every=50",
+               f"trace.out={out}")
+    assert run.returncode == 0, run.stderr[-3000:]
+    trace = json.loads(out.read_text())
+    assert trace["reward.fused_score"] == "mean" and trace["step"] == [50, 100] and trace["worlds"] == 2
+    # World 1 sees its target by step 80 (measured): a valid fused grasp, a finite D_gg, and a score
+    # per merged prediction on the antipodal predictor's scale (0.025-1), below the summed score.
+    last = {k: np.asarray(trace[k][-1]) for k in ("max_fused_score", "mean_score_per_prediction", "dgg")}
+    seen = np.isfinite(last["dgg"])
+    assert seen.any()
+    assert np.all((last["mean_score_per_prediction"][seen] > 0.025) & (last["mean_score_per_prediction"][seen] <= 1.0))
+    assert np.all(last["max_fused_score"][seen] >= last["mean_score_per_prediction"][seen])
+    bad = _run("trace_fused_scores.py", "trace.steps=0")
+    assert bad.returncode != 0 and "trace.steps=0" in bad.stderr
