@@ -21,8 +21,14 @@ toolkit. Warp then loads these binaries where the module hashes match and compil
 usual; its log says "(cached)" or "(compiled)" per module. Modules that take another code path on
 CUDA (tile kernels that need libmathdx, for one) are compiled there.
 
-    python tools/gpu/precompile_kernels.py out=.gpu/warpcache          # about 6 min on 2 cores
-    bash tools/gpu/kernel_cache.sh pack-dir .gpu/warpcache .gpu/warpcache.tgz
+    ../shared/hooks/gpu-prep                                           # first: it clears .gpu/
+    python tools/gpu/precompile_kernels.py out=/tmp/warpcache          # 316 s on 2 cores
+    bash tools/gpu/kernel_cache.sh pack-dir /tmp/warpcache .gpu/warpcache.tgz
+    # carry .gpu/warpcache.tgz with the last piece, then on the GPU, after .gpu/install.sh:
+    bash tools/gpu/kernel_cache.sh unpack .gpu/warpcache.tgz /tmp/site
+
+Measured on an H100 (docs/BENCHMARKS.md, "Fifth session"): 60 of 70 modules loaded from this
+cache, and the 1024-world env built in 58.7 s instead of 239 s cold.
 """
 
 from __future__ import annotations
