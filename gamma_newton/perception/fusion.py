@@ -107,8 +107,7 @@ class GraspFusion:
         self.symmetric = int(bool(symmetric_gripper))
         self.num_samples = int(num_samples)
         self.beta_position, self.beta_angle = float(dgg_beta_position), float(dgg_beta_angle)
-        self.reward_score = reward_score
-        self._mean_score = int(reward_score == "mean")
+        self._mean_score = int(reward_score == "mean")  # the kernels' flag
 
         n, c, s = self.num_worlds, self.max_cells, self.capacity
         z = lambda shape, dtype: wp.zeros(shape, dtype=dtype, device=device)  # noqa: E731
