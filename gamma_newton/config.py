@@ -24,6 +24,7 @@ __all__ = [
     "EvalPredictorCfg",
     "GripperGeometryCfg",
     "LiftCfg",
+    "CurriculumCfg",
     "MakeEpisodesCfg",
     "OracleGraspCfg",
     "PerceptionCfg",
@@ -376,6 +377,24 @@ class LiftCfg:
 
 
 @dataclass
+class CurriculumCfg:
+    """Spawn curriculum of training (not in the paper; ``gamma_newton.sim.scene.curriculum_spawns``).
+
+    Every world has a level; its next episode starts from that level's spawn. A success moves the
+    world one level up, any other episode end one level down (clamped to [0, levels - 1]), so each
+    world trains where it succeeds about half of the time. The top level is the task's own spawn.
+    Evaluation on a stored episode set always plays the episodes' own spawns."""
+
+    enabled: bool = MISSING
+    levels: int = MISSING
+    """Number of levels, the task's own spawn included (>= 2 when enabled)."""
+    start_distance: list[float] = MISSING
+    """[min, max] base-to-target distance of level 0 [m]."""
+    start_heading_deg: float = MISSING
+    """Level 0 faces the target within +- this angle [deg]; the top level has any heading."""
+
+
+@dataclass
 class TaskCfg:
     """The GAMMA task around the simulation (``gamma_newton/envs/gamma_env.py``)."""
 
@@ -401,6 +420,8 @@ class TaskCfg:
     """Success rates are means over this many most recent episodes."""
     lift: LiftCfg = MISSING
     """The LiftSR test (evaluation)."""
+    curriculum: CurriculumCfg = MISSING
+    """Spawn curriculum of training (not in the paper)."""
 
 
 @dataclass

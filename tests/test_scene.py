@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from gamma_newton.assets import load_object_index, resolve_object_pool
-from gamma_newton.sim.scene import RECEPTACLE_BOX_COUNT, disc_hits_box, make_episode, make_scene
+from gamma_newton.sim.scene import (RECEPTACLE_BOX_COUNT, curriculum_spawns, disc_hits_box, make_episode, make_scene,
+                                    spawn_is_free)
 
 
 @pytest.fixture(scope="module")
@@ -84,3 +85,40 @@ def test_episode_placement_robot_distance_and_clearance(cfg, objects):
 def test_unknown_object_name_lists_the_shipped_ones():
     with pytest.raises(ValueError, match="shipped objects: .*can"):
         resolve_object_pool(["can", "no_such_object"])
+
+
+def test_curriculum_spawns_grow_from_near_and_facing_to_the_episodes_own(cfg, objects):
+    """Level 0 is within start_distance and faces the target within +-start_heading; the top level
+    is the episode's own spawn; every level is free of the receptacle and obstacles; the levels'
+    distance bounds move linearly toward scene.robot_distance."""
+    pool = resolve_object_pool(list(cfg.scene.objects))
+    levels, start, heading = 5, (0.7, 1.1), 30.0
+    near_faced = 0
+    for w in range(20):
+        s = make_scene(cfg.scene, objects, pool, 3, w)
+        for k in range(2):
+            ep = make_episode(cfg.scene, s, objects, 3, k)
+            spawns = curriculum_spawns(cfg.scene, s, ep, 3, levels, start, heading)
+            assert spawns.shape == (levels, 3)
+            np.testing.assert_array_equal(spawns[-1], ep.robot_pose)
+            np.testing.assert_array_equal(spawns, curriculum_spawns(cfg.scene, s, ep, 3, levels, start, heading))
+            for level in range(levels):
+                x, y, yaw = spawns[level]
+                assert spawn_is_free(cfg.scene, s, x, y)
+                if level < levels - 1 and not np.array_equal(spawns[level], spawns[level + 1]):
+                    frac = level / (levels - 1)
+                    lo = start[0] + frac * (cfg.scene.robot_distance[0] - start[0])
+                    hi = start[1] + frac * (cfg.scene.robot_distance[1] - start[1])
+                    d = np.hypot(x - ep.p_goal[0], y - ep.p_goal[1])
+                    assert lo - 1e-9 <= d <= hi + 1e-9
+                    facing = np.arctan2(ep.p_goal[1] - y, ep.p_goal[0] - x)
+                    off = np.degrees(abs(np.angle(np.exp(1j * (yaw - facing)))))
+                    assert off <= heading + frac * (180.0 - heading) + 1e-6
+                    near_faced += level == 0
+    assert near_faced >= 30, "level 0 should find a free near spot in most episodes"
+    # The episode itself does not depend on the curriculum (a stored set replays unchanged).
+    s = make_scene(cfg.scene, objects, pool, 3, 0)
+    np.testing.assert_array_equal(make_episode(cfg.scene, s, objects, 3, 0).robot_pose,
+                                  make_episode(cfg.scene, s, objects, 3, 0).robot_pose)
+    with pytest.raises(ValueError, match="start_distance"):
+        curriculum_spawns(cfg.scene, s, make_episode(cfg.scene, s, objects, 3, 0), 3, 3, (1.2, 0.8), 30.0)

@@ -35,7 +35,7 @@ def trained(tmp_path_factory):
 def test_train_runs_logs_one_line_per_iteration_and_checkpoints(trained):
     out, stdout = trained
     lines = [line for line in stdout.splitlines() if line.startswith("it ")]
-    assert len(lines) == 2 and "env-steps/s" in lines[0] and "GraspSR" in lines[0]
+    assert len(lines) == 2 and "env-steps/s" in lines[0] and "GraspSR" in lines[0] and "| level " in lines[0]
     assert (out / "model_1.pt").is_file()
     ckpt = torch.load(out / "model_1.pt", weights_only=True)
     assert ckpt["iter"] == 1 and "actor_state_dict" in ckpt
@@ -78,8 +78,13 @@ def test_resume_continues_and_bad_checkpoints_fail_clearly(trained, tmp_path):
                 f"train.resume={out / 'model_1.pt'}", f"train.log_dir={tmp_path / 'resumed'}")
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "resumed from" in proc.stdout and "stopped at iteration 2: train.max_wall_s=1 s reached" in proc.stdout
+    # The curriculum levels travel in the checkpoint's infos and come back on resume.
+    assert "curriculum: restored the levels of 8 worlds" in proc.stdout
     assert sorted(p.name for p in (tmp_path / "resumed").glob("model_*.pt")) == ["model_2.pt"]
-    assert torch.load(tmp_path / "resumed" / "model_2.pt", weights_only=True)["iter"] == 2
+    resumed = torch.load(tmp_path / "resumed" / "model_2.pt", weights_only=True)
+    assert resumed["iter"] == 2
+    level = resumed["infos"]["curriculum_level"]
+    assert level.shape == (8,) and level.dtype == torch.int32 and 0 <= int(level.min()) <= int(level.max()) <= 4
     assert len([line for line in proc.stdout.splitlines() if line.startswith("it ")]) == 1
     proc = _run("train.py", "device=cpu", f"train.resume={tmp_path / 'nope.pt'}")
     assert proc.returncode != 0 and "does not exist" in proc.stderr
@@ -129,6 +134,44 @@ def test_reach_state_is_used_exactly_where_no_fused_grasp_is_valid():
     np.testing.assert_allclose(obs[1].numpy(), reach[1].numpy(), atol=1e-6)
     # World 0 sees its fused grasps: orientation identity in the world -> base-frame rotation of the trunk.
     assert not torch.allclose(obs[0], reach[0])
+
+
+def test_curriculum_starts_near_moves_up_on_success_and_down_on_failure():
+    """Worlds start at level 0's spawn; a call that succeeds raises the world's level, which its next
+    episode spawns at; a failed call lowers it, never below 0; stored episode sets have one level."""
+    from gamma_newton.envs.gamma_env import GammaEnv
+
+    base = ["device=cpu", "env.num_envs=2", "scene=non_cluttered", "env.settle_steps=0", "task.curriculum.levels=3"]
+    env = GammaEnv(compose(base, config_name="train"))
+    sim = env.sim
+    assert sim.curriculum_levels == 3 and sim.curriculum_level.tolist() == [0, 0]
+    bank = sim._bank_robot.numpy()  # (N, E, L, 3)
+    np.testing.assert_allclose(sim.base_pose().numpy(), bank[:, 0, 0], atol=1e-4)
+    actions = torch.zeros((2, env.num_actions))
+    actions[:, -1] = 1.0  # both call the grasp
+    env.cfg.task.success_radius = 100.0  # every call succeeds
+    env.step(actions)
+    assert sim.curriculum_level.tolist() == [1, 1]
+    np.testing.assert_allclose(sim.base_pose().numpy(), bank[:, 1, 1], atol=1e-4)  # episode 1 at level 1
+    env.step(actions)
+    env.step(actions)
+    assert sim.curriculum_level.tolist() == [2, 2]  # clamped at the top level
+    assert float(env.extras["log"]["Curriculum/mean_level"]) == 2.0
+    env.cfg.task.success_radius = 0.0  # every call fails
+    for expected in (1, 0, 0):
+        env.step(actions)
+        assert sim.curriculum_level.tolist() == [expected, expected]
+    # A world that does not end its episode keeps its level.
+    actions[1, -1] = -1.0
+    env.cfg.task.success_radius = 100.0
+    env.step(actions)
+    assert sim.curriculum_level.tolist() == [1, 0]
+    # Off: one level, the episodes' own spawns.
+    off = GammaEnv(compose(base + ["task.curriculum.enabled=false"], config_name="train"))
+    assert off.sim.curriculum_levels == 1 and "Curriculum/mean_level" not in off.extras.get("log", {})
+    np.testing.assert_allclose(off.sim.base_pose().numpy(), [ep[0].robot_pose for ep in off.sim.world.episodes], atol=1e-4)
+    with pytest.raises(ValueError, match="task.curriculum.levels must be >= 2"):
+        GammaEnv(compose(base[:-1] + ["task.curriculum.levels=1"], config_name="train"))
 
 
 def test_sweep_runs_each_job_in_its_own_folder(tmp_path):

@@ -18,3 +18,8 @@ lift:                      # LiftSR (not in the paper): tools/eval.py turns it o
   lift_steps: 50           # 1 s lifting
   hold_steps: 25           # 0.5 s holding
   min_rise: 0.05           # ... held = the target rose at least 5 cm
+curriculum:                # not in the paper: spawn curriculum of training; evaluation plays the stored spawns
+  enabled: true            # false: every episode spawns as the task does (scene.robot_distance, any heading)
+  levels: 5                # level 4 is the task's own spawn; a success moves a world up a level, a failure down
+  start_distance: [0.7, 1.1]   # level 0: base 0.7-1.1 m from the target ...
+  start_heading_deg: 30.0      # ... facing it within +-30 deg

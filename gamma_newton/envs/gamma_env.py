@@ -59,7 +59,7 @@ class GammaEnv:
             raise ValueError(f"reward.fused_score={cfg.reward.fused_score!r}; available: sum (the paper's fused "
                              f"score) or mean (the fused score per merged prediction)")
         self.reward = make_reward(cfg.reward.terms)
-        self.sim = MobileManipEnv(cfg, device=device, episodes=episodes)
+        self.sim = MobileManipEnv(cfg, device=device, episodes=episodes, curriculum=cfg.task.get("curriculum"))
         if self.sim.cameras is None:
             raise ValueError("the GAMMA task needs the depth cameras (env.cameras=true)")
         self.cfg = cfg
@@ -120,7 +120,11 @@ class GammaEnv:
         self._lift_object_z = torch.zeros(n, device=d)
         self._at_call = {k: torch.zeros(n, device=d) for k in ("success", "gaze_sr", "grasp_sr", "episode_steps")}
         self._lift_sr = torch.zeros(n, device=d)
-        keys = ("success", "gaze_sr", "grasp_sr", "episode_steps") + (("lift_sr",) if self.lift_test else ())
+        self.curriculum_levels = self.sim.curriculum_levels
+        self._at_call["top_level"] = torch.zeros(n, device=d)
+        self._at_call["success_top_level"] = torch.zeros(n, device=d)
+        keys = (("success", "gaze_sr", "grasp_sr", "episode_steps", "top_level", "success_top_level")
+                + (("lift_sr",) if self.lift_test else ()))
         self.stats = EpisodeStats(keys, int(task.stats_window), d)
         self.extras: dict = {}
         self._blowup_count = wp.to_torch(self.sim._blowup_count)
@@ -137,6 +141,22 @@ class GammaEnv:
     def episode_length_buf(self, value: torch.Tensor) -> None:
         # rsl-rl may randomise the episode starts by assigning this buffer.
         self.sim.episode_length_buf = value
+
+    def state_dict(self) -> dict:
+        """Training state beyond the policy, for checkpoints: ``curriculum_level`` (N,) int32 on the CPU."""
+        return {"curriculum_level": self.sim.curriculum_level.cpu().clone()} if self.curriculum_levels > 1 else {}
+
+    def load_state_dict(self, state: dict) -> str | None:
+        """Restore :meth:`state_dict`; returns a note when the curriculum levels start again at 0
+        (the checkpoint has none, or another number of worlds or levels)."""
+        if self.curriculum_levels < 2:
+            return None
+        level = state.get("curriculum_level")
+        if not isinstance(level, torch.Tensor) or level.shape != (self.num_envs,) or int(level.max()) >= self.curriculum_levels:
+            return "curriculum: the checkpoint holds no levels for these worlds; every world starts at level 0"
+        self.sim.curriculum_level.copy_(level.to(self.device, torch.int32))
+        # The running episodes spawned at level 0; the restored levels apply from their next reset.
+        return f"curriculum: restored the levels of {self.num_envs} worlds (mean {level.float().mean():.2f})"
 
     def get_observations(self) -> TensorDict:
         return self._obs
@@ -275,8 +295,11 @@ class GammaEnv:
                           sim.state_0.body_q, self._gripper_wp, self._done_wp, float(tol_d), math.radians(float(tol_a)),
                           int(self.fusion.symmetric)],
                   outputs=[self._grasp_sr_wp], device=self.device)
+        level = sim.curriculum_level
+        top = (level == self.curriculum_levels - 1).float()
         for key, value in (("success", success), ("gaze_sr", self._gaze_success()), ("grasp_sr", self._grasp_sr),
-                           ("episode_steps", sim.episode_length_buf.float())):
+                           ("episode_steps", sim.episode_length_buf.float()), ("top_level", top),
+                           ("success_top_level", success * top)):
             self._at_call[key] = torch.where(at_call, value, self._at_call[key])
         done = self._advance_lift(calls, time_out, blown, lifting) if self.lift_test else at_call
         metrics = dict(self._at_call)
@@ -285,6 +308,11 @@ class GammaEnv:
         self.stats.record(done, metrics)
 
         ended = done | blown
+        if self.curriculum_levels > 1:
+            # A success moves the world one spawn level up, any other episode end one down; the new
+            # level applies to the reset below. A blow-up has no outcome and keeps the level.
+            moved = (level + torch.where(self._at_call["success"] > 0, 1, -1).to(level.dtype)).clamp(0, self.curriculum_levels - 1)
+            level.copy_(torch.where(done, moved, level))
         # One render per step: a world that starts a new episode here sees the depth of the frame
         # before its reset in its first observation (one step stale); its fused set starts empty.
         sim.reset_where(done.int(), render=False)
@@ -298,7 +326,13 @@ class GammaEnv:
         self.prev_ee_distance = self._ee_distance()
         self.prev_actions = torch.where(ended[:, None], torch.zeros_like(actions), actions)
         self._obs = self._observe()
-        log = {f"Episode/{k}": v for k, v in self.stats.means().items()}
+        means = self.stats.means()
+        log = {f"Episode/{k}": v for k, v in means.items() if k not in ("top_level", "success_top_level")}
+        if self.curriculum_levels > 1:
+            log["Curriculum/mean_level"] = level.float().mean()
+            log["Curriculum/top_level_episodes"] = means["top_level"]
+            # Success over the recent episodes that spawned as the task does.
+            log["Curriculum/success_top_level"] = means["success_top_level"] / means["top_level"].clamp(min=1e-6)
         log.update({f"Reward/{k}": v.mean() for k, v in parts.items()})
         log["Perception/valid_fused_grasps"] = self.fusion.num_valid.float().mean()
         # Worlds reset after a numeric blow-up since the start (a device counter; never a crash).

@@ -54,10 +54,13 @@ class MobileManipEnv:
         device: Overrides ``cfg.device`` when given.
         episodes: ``(scenes, episodes[w][k])`` to play instead of generated ones (an evaluation set);
             the number of worlds is then ``len(scenes)``.
+        curriculum: A spawn curriculum (``task.curriculum``) for generated episodes; ignored (one
+            level, the episodes' own spawns) when ``episodes`` is given or it is not enabled.
     """
 
-    def __init__(self, cfg: Config, *, device: str | None = None, episodes=None):
+    def __init__(self, cfg: Config, *, device: str | None = None, episodes=None, curriculum=None):
         self.cfg = cfg
+        stored_episodes = episodes is not None
         self.device = resolve_device(device or cfg.device)
         self.num_envs = len(episodes[0]) if episodes is not None else resolve_num_envs(cfg, self.device)
         wp.set_device(self.device)
@@ -96,7 +99,11 @@ class MobileManipEnv:
         e = len(episodes[0])
         k = len(self.world.scenes[0].object_names)
         self._bank_size = e
-        self._bank_robot = wp.array(np.array([[ep.robot_pose for ep in row] for row in episodes], dtype=np.float32), dtype=wp.float32, device=d)
+        spawns = self._spawn_levels(cfg, None if stored_episodes else curriculum)
+        self.curriculum_levels = spawns.shape[2]
+        """Spawn levels per episode (1: no curriculum; the top level is the episode's own spawn)."""
+        self._bank_robot = wp.array(spawns.astype(np.float32), dtype=wp.float32, device=d)
+        self._curriculum_level = wp.zeros(n, dtype=wp.int32, device=d)
         self._bank_objects = wp.array(
             np.array([[ep.object_poses for ep in row] for row in episodes], dtype=np.float32).reshape(n, e, k, 7), dtype=wp.float32, device=d
         )
@@ -144,9 +151,34 @@ class MobileManipEnv:
             "grip_q": torch.as_tensor(lay.grip_q_idx, dtype=torch.long, device=self.device),
             "obj_body": torch.as_tensor(lay.obj_body_idx, dtype=torch.long, device=self.device),
         }
+        self.curriculum_level = t(self._curriculum_level)
+        """(N,) int32 spawn level of each world's next reset (always 0 without a curriculum)."""
+        if self.curriculum_levels > 1:
+            # The worlds were built at their episode 0's own spawn; start them at level 0.
+            q = self.state_0.joint_q.numpy()
+            q[lay.base_q_idx] = spawns[:, 0, 0]
+            self.state_0.joint_q.assign(q)
         self._graph_physics = None
         self._graph_cameras = None
         self._settle()
+
+    def _spawn_levels(self, cfg: Config, curriculum) -> np.ndarray:
+        """(N, E, L, 3) robot spawn x, y, yaw of every bank episode at every curriculum level."""
+        episodes = self.world.episodes
+        if curriculum is None or not curriculum.enabled:
+            return np.array([[ep.robot_pose for ep in row] for row in episodes], dtype=np.float64)[:, :, None]
+        levels = int(curriculum.levels)
+        if levels < 2:
+            raise ValueError(f"task.curriculum.levels must be >= 2 with the curriculum on, got {levels}; "
+                             f"or turn it off with task.curriculum.enabled=false")
+        from omegaconf import OmegaConf
+
+        from gamma_newton.sim.scene import curriculum_spawns
+
+        scene_cfg = OmegaConf.to_object(cfg.scene) if OmegaConf.is_config(cfg.scene) else cfg.scene
+        return np.array([[curriculum_spawns(scene_cfg, scene, ep, int(cfg.seed), levels, curriculum.start_distance,
+                                            float(curriculum.start_heading_deg)) for ep in row]
+                         for scene, row in zip(self.world.scenes, episodes)])
 
     # ----------------------------------------------------------------------------------------- #
     def _make_solver(self) -> None:
@@ -292,7 +324,8 @@ class MobileManipEnv:
             kernels.reset_worlds, dim=self.num_envs,
             inputs=[self._reset_mask, self._bank_size, self._base_q_idx, self._arm_q_idx, self._grip_q_idx,
                     self._obj_q_idx, self._qd_world_start, self._bank_robot, self._bank_objects, self._bank_goal,
-                    self._bank_target, self._arm_init, float(self.cfg.robot.gripper_open), self._episode_slot],
+                    self._bank_target, self._arm_init, float(self.cfg.robot.gripper_open), self._curriculum_level,
+                    self._episode_slot],
             outputs=[self.state_0.joint_q, self.state_0.joint_qd, self.control.joint_target_q,
                      self.control.joint_target_qd, self._p_goal, self._target_slot],
         )

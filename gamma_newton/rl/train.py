@@ -106,9 +106,11 @@ def _one_line_progress(runner, env, deadline: float | None = None) -> None:
         with contextlib.redirect_stdout(io.StringIO()):
             original(**kw)
         if main:
+            level = (f" | level {mean('Curriculum/mean_level'):.2f} (top {mean('Curriculum/top_level_episodes'):.2f}, "
+                     f"success {mean('Curriculum/success_top_level'):.3f})" if "Curriculum/mean_level" in extras else "")
             print(f"it {kw['it'] + 1:5d}/{kw['total_it']} | {rate:9.0f} env-steps/s | reward {reward:8.3f} | "
                   f"success {mean('Episode/success'):.3f} | GazeSR {mean('Episode/gaze_sr'):.3f} | "
-                  f"GraspSR {mean('Episode/grasp_sr'):.3f} | fused {mean('Perception/valid_fused_grasps'):6.1f}",
+                  f"GraspSR {mean('Episode/grasp_sr'):.3f} | fused {mean('Perception/valid_fused_grasps'):6.1f}{level}",
                   flush=True)
         if _past_deadline(deadline, runner.is_distributed, env.device):
             raise _WallBudgetReached
@@ -157,8 +159,14 @@ def train(cfg, log_dir: str | Path) -> Path:
         (log_dir / "policy_meta.json").write_text(json.dumps(policy_metadata(env), indent=2))
     runner_cfg = OmegaConf.to_container(cfg.train.runner, resolve=True)
     runner = OnPolicyRunner(env, runner_cfg, log_dir=str(log_dir), device=env.device)
+    # Checkpoints carry the env's training state (the curriculum levels) in rsl-rl's ``infos``.
+    save = runner.save
+    runner.save = lambda path, infos=None: save(path, {**(infos or {}), **env.state_dict()})
     if checkpoint is not None:
         runner.alg.load(checkpoint, None, True)
+        note = env.load_state_dict(checkpoint.get("infos") or {})
+        if note and ranks.is_main:
+            print(note, flush=True)
         # rsl-rl stores the last finished iteration; continue with the next one.
         runner.current_learning_iteration = int(checkpoint["iter"]) + 1
         if ranks.is_main:

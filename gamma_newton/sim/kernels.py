@@ -129,12 +129,13 @@ def reset_worlds(
     grip_q_idx: wp.array[wp.int32],
     obj_q_idx: wp.array2d[wp.int32],
     qd_world_start: wp.array[wp.int32],
-    bank_robot: wp.array3d[wp.float32],
+    bank_robot: wp.array4d[wp.float32],
     bank_objects: wp.array4d[wp.float32],
     bank_goal: wp.array3d[wp.float32],
     bank_target: wp.array2d[wp.int32],
     arm_init: wp.array[wp.float32],
     grip_open: wp.float32,
+    curriculum_level: wp.array[wp.int32],
     episode_slot: wp.array[wp.int32],
     joint_q: wp.array[wp.float32],
     joint_qd: wp.array[wp.float32],
@@ -147,8 +148,9 @@ def reset_worlds(
 
     Launch dim: worlds. ``episode_slot[w]`` advances to ``(slot + 1) % episode_bank_size`` and the
     world's joint state, drive targets, ``p_goal`` and ``target_slot`` are written from the bank
-    (``bank_robot`` [N, E, 3] x/y/yaw, ``bank_objects`` [N, E, K, 7] pose xyz + quat xyzw,
-    ``bank_goal`` [N, E, 3], ``bank_target`` [N, E]). All velocities in the world are zeroed.
+    (``bank_robot`` [N, E, L, 3] x/y/yaw per spawn level, read at ``curriculum_level[w]``;
+    ``bank_objects`` [N, E, K, 7] pose xyz + quat xyzw, ``bank_goal`` [N, E, 3], ``bank_target``
+    [N, E]). All velocities in the world are zeroed.
     Worlds with a zero mask are not touched at all.
     """
     w = wp.tid()
@@ -157,7 +159,7 @@ def reset_worlds(
     k = (episode_slot[w] + 1) % episode_bank_size
     episode_slot[w] = k
     for j in range(3):
-        joint_q[base_q_idx[w, j]] = bank_robot[w, k, j]
+        joint_q[base_q_idx[w, j]] = bank_robot[w, k, curriculum_level[w], j]
     for j in range(arm_q_idx.shape[1]):
         joint_q[arm_q_idx[w, j]] = arm_init[j]
         joint_target_q[arm_q_idx[w, j]] = arm_init[j]

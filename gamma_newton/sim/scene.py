@@ -17,6 +17,7 @@ origin. Quaternions are (x, y, z, w), as in Warp and Newton.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -198,6 +199,52 @@ def _quat_yaw(yaw: float) -> tuple[float, float, float, float]:
     return (0.0, 0.0, float(np.sin(yaw / 2)), float(np.cos(yaw / 2)))
 
 
+def spawn_is_free(cfg: SceneCfg, scene: Scene, x: float, y: float) -> bool:
+    """The robot's footprint disc (``cfg.robot_clearance``) at (x, y) [m] misses the receptacle and the obstacles."""
+    hx, hy = scene.top_half_extents
+    footprint = Box((0.0, 0.0, 0.0), (hx, hy, 0.0), scene.receptacle_yaw)
+    if disc_hits_box(x, y, cfg.robot_clearance, footprint):
+        return False
+    return not any(disc_hits_box(x, y, cfg.robot_clearance, o) for o in scene.obstacles)
+
+
+def curriculum_spawns(cfg: SceneCfg, scene: Scene, episode: Episode, seed: int, levels: int,
+                      start_distance, start_heading_deg: float) -> np.ndarray:
+    """(levels, 3) robot spawn x, y [m], yaw [rad] of ``episode`` at each level of the spawn curriculum.
+
+    The last level is the episode's own spawn (``cfg.robot_distance``, any heading). Level l < levels - 1
+    draws the base-to-target distance from ``start_distance`` moved linearly toward ``cfg.robot_distance``
+    by l / (levels - 1), and the heading from facing the target +- a half-width that grows from
+    ``start_heading_deg`` to 180 deg the same way. A level with no free spot in 200 draws takes the
+    next harder level's spawn. Draws come from their own random stream, so the episode itself (and a
+    stored episode set) does not change."""
+    if levels < 1:
+        raise ValueError(f"task.curriculum.levels must be >= 1, got {levels}")
+    lo0, hi0 = float(start_distance[0]), float(start_distance[1])
+    if not 0.0 < lo0 <= hi0:
+        raise ValueError(f"task.curriculum.start_distance must be [min, max] with 0 < min <= max, got {list(start_distance)}")
+    spawns = np.tile(np.asarray(episode.robot_pose, dtype=np.float64), (levels, 1))
+    rng = _rng(seed, scene.scene_index, episode.episode_index + 1, 0xC0C0)
+    goal = episode.p_goal
+    for level in range(levels - 2, -1, -1):
+        frac = level / (levels - 1)
+        lo = lo0 + frac * (float(cfg.robot_distance[0]) - lo0)
+        hi = hi0 + frac * (float(cfg.robot_distance[1]) - hi0)
+        half_width = math.radians(float(start_heading_deg) + frac * (180.0 - float(start_heading_deg)))
+        for _ in range(200):
+            d = float(rng.uniform(lo, max(lo, hi)))
+            a = float(rng.uniform(-np.pi, np.pi))
+            x, y = goal[0] + d * np.cos(a), goal[1] + d * np.sin(a)
+            if spawn_is_free(cfg, scene, x, y):
+                facing = math.atan2(goal[1] - y, goal[0] - x)
+                yaw = facing + float(rng.uniform(-half_width, half_width))
+                spawns[level] = (x, y, math.atan2(math.sin(yaw), math.cos(yaw)))
+                break
+        else:
+            spawns[level] = spawns[level + 1]
+    return spawns
+
+
 def make_episode(
     cfg: SceneCfg, scene: Scene, objects: dict[str, ObjectInfo], seed: int, episode_index: int
 ) -> Episode:
@@ -242,15 +289,12 @@ def make_episode(
     half_z = objects[scene.object_names[target]].half_extents[2]
     p_goal = poses[target, :3] + np.array([0.0, 0.0, half_z])
 
-    footprint = Box((0.0, 0.0, 0.0), (hx, hy, 0.0), scene.receptacle_yaw)
     robot = None
     for _ in range(500):
         d = float(rng.uniform(cfg.robot_distance[0], cfg.robot_distance[1]))
         a = float(rng.uniform(-np.pi, np.pi))
         x, y = p_goal[0] + d * np.cos(a), p_goal[1] + d * np.sin(a)
-        if disc_hits_box(x, y, cfg.robot_clearance, footprint):
-            continue
-        if any(disc_hits_box(x, y, cfg.robot_clearance, o) for o in scene.obstacles):
+        if not spawn_is_free(cfg, scene, x, y):
             continue
         robot = np.array([x, y, float(rng.uniform(-np.pi, np.pi))])
         break
