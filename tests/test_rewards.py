@@ -71,6 +71,18 @@ def test_failed_call_charges_the_skipped_slack():
     assert paid == pytest.approx(t_max * 0.01)
 
 
+def test_discounted_failed_call_equals_the_discounted_slack_it_skips():
+    """With discount g, a missed call at step t pays 0.01 * sum_{k < t_max - t} g^k: the discounted
+    return of the slack the episode would still have paid, summed here step by step."""
+    reward = make_reward({"failed_call": {"weight": -0.01, "params": {"radius": 0.15, "discount": 0.99}}})
+    charge = reward(_ctx())[1]["failed_call"][1].item()  # world 1: missed call at step 50 of 100
+    skipped = -0.01 * sum(0.99**k for k in range(100 - 50))
+    assert charge == pytest.approx(skipped, rel=1e-5)
+    assert -0.5 < charge < -0.39  # less than the 50 undiscounted steps (-0.5)
+    with pytest.raises(ValueError, match=r"failed_call': discount must be in \(0, 1\]"):
+        make_reward({"failed_call": {"weight": -0.01, "params": {"discount": 1.5}}})
+
+
 def test_gripper_distance_hand_value():
     """One valid fused grasp (tau_count 1) with score 0.5 at p; the gripper 0.1 m away, turned 90 deg
     about z: D_gg = exp(-0.5) (0.3 * 0.1 + 0.2 * pi / 2)."""

@@ -9,5 +9,6 @@ terms:
   o2g: {weight: 1.0}                              # (1 - sigma) r_go + sigma r_gg
   success: {weight: 10.0, params: {radius: 0.15}} # +10 at a grasp call within 0.15 m
   slack: {weight: -0.01}                          # -1e-2 per step
-  failed_call: {weight: -0.01, params: {radius: 0.15}}  # not in the paper: a missed call pays the slack it skips
+  failed_call: {weight: -0.01, params: {radius: 0.15, discount: "${train.runner.algorithm.gamma}"}}  # not in the paper:
+                                                  # a missed call pays the discounted slack of the steps it skips
   force: {weight: -1.0e-4}                        # -1e-4 x contact force [N]

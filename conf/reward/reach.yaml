@@ -8,5 +8,6 @@ terms:
   reach: {weight: 1.0}                            # decrease of the end-effector-to-target distance [m]
   success: {weight: 10.0, params: {radius: 0.15}}
   slack: {weight: -0.01}
-  failed_call: {weight: -0.01, params: {radius: 0.15}}  # not in the paper: a missed call pays the slack it skips
+  failed_call: {weight: -0.01, params: {radius: 0.15, discount: "${train.runner.algorithm.gamma}"}}  # not in the paper:
+                                                  # a missed call pays the discounted slack of the steps it skips
   force: {weight: -1.0e-4}

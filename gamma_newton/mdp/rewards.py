@@ -15,13 +15,18 @@ Paper terms:
 - ``reach``: ReachMM's progress, the decrease of the end-effector-to-target distance [m].
 
 Not in the paper:
-- ``failed_call``: the policy steps left in the episode, t_max - t, when the grasp is called with the
-  end-effector farther than ``radius`` from the target (0 otherwise). With the slack's weight (-1e-2)
-  a missed call pays the slack of the steps it skips, so ending an episode early never saves slack.
-  Without it, PPO learns to call at once: the call ends the episode, and one step of slack is the
-  cheapest return there is. A 1024-world H100 run without this term went from a mean episode length
-  of 2.2 to 1.02 steps in 33 iterations (docs/RESULTS.md). The paper trains in Habitat 2.0, whose
-  pick task does not end the episode on a missed grasp.
+- ``failed_call``: the discounted count of the policy steps left in the episode,
+  sum_{k=0}^{t_max - t - 1} discount^k, when the grasp is called with the end-effector farther than
+  ``radius`` from the target (0 otherwise). With the slack's weight (-1e-2) a missed call pays the
+  slack of the steps it skips, valued as PPO values returns (``discount`` = the PPO gamma), so ending
+  an episode early neither saves nor costs return: only the dense o2g (or reach) term and the +10
+  of a success tell the policies apart. Without the term PPO learns to call at once (the call ends the
+  episode, and one step of slack is the cheapest return there is): a 1024-world H100 run went from a
+  mean episode length of 2.2 to 1.02 steps in 33 iterations. With the undiscounted count
+  (``discount: 1``) a missed call at the start costs -10 now against about -1 of discounted slack for
+  going on, so PPO learns never to call: success fell from 0.016 to 0 in a 264-iteration H100 run
+  (docs/RESULTS.md). The paper trains in Habitat 2.0, whose pick task does not end the episode on a
+  missed grasp.
 """
 
 from __future__ import annotations
@@ -90,9 +95,11 @@ def success(ctx: RewardContext, radius: float = 0.15) -> torch.Tensor:
     return (ctx.grasp_called & (ctx.ee_target_distance < radius)).float()
 
 
-def failed_call(ctx: RewardContext, radius: float = 0.15) -> torch.Tensor:
+def failed_call(ctx: RewardContext, radius: float = 0.15, discount: float = 1.0) -> torch.Tensor:
     missed = ctx.grasp_called & (ctx.ee_target_distance >= radius)
     left = (ctx.max_episode_steps - ctx.episode_step).clamp(min=0).float()
+    if discount < 1.0:
+        left = (1.0 - torch.pow(torch.full_like(left, discount), left)) / (1.0 - discount)
     return torch.where(missed, left, torch.zeros_like(left))
 
 
@@ -167,5 +174,8 @@ def make_reward(terms_cfg) -> Reward:
             inspect.signature(fn).bind(None, **params)
         except TypeError as err:
             raise ValueError(f"reward term {name!r}: {err}; its parameters: {', '.join(accepted) or '(none)'}") from err
+        if name == "failed_call" and not 0.0 < float(params.get("discount", 1.0)) <= 1.0:
+            raise ValueError(f"reward term 'failed_call': discount must be in (0, 1] (the PPO gamma), "
+                             f"got {params['discount']}")
         terms.append((name, weight, fn, params))
     return Reward(terms)
