@@ -14,6 +14,8 @@ from pathlib import Path
 TAGS = [("Train/mean_reward", "mean episode reward"), ("Episode/success", "success rate"),
         ("Episode/gaze_sr", "GazeSR"), ("Episode/grasp_sr", "GraspSR"),
         ("Perception/valid_fused_grasps", "valid fused grasps / world")]
+CURRICULUM_TAGS = [("Curriculum/mean_level", "mean spawn level"),
+                   ("Curriculum/success_top_level", "success at the task's own spawn")]
 
 
 def load_scalars(run: Path) -> dict[str, list[tuple[int, float]]]:
@@ -46,10 +48,17 @@ def main(argv=None) -> int:
     import matplotlib.pyplot as plt
 
     labels = args.labels.split(",") if args.labels else [r.name for r in args.runs]
-    fig, axes = plt.subplots(1, len(TAGS), figsize=(4.2 * len(TAGS), 3.4))
-    for run, label in zip(args.runs, labels):
-        scalars = load_scalars(run)
-        for ax, (tag, title) in zip(axes, TAGS):
+    runs = [load_scalars(run) for run in args.runs]
+    # Runs with the spawn curriculum also get its level and the success at the top level.
+    tags = TAGS + [t for t in CURRICULUM_TAGS if any(t[0] in scalars for scalars in runs)]
+    cols = min(len(tags), 4)
+    rows = -(-len(tags) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False)
+    axes = axes.ravel()
+    for ax in axes[len(tags):]:
+        ax.axis("off")
+    for scalars, label in zip(runs, labels):
+        for ax, (tag, title) in zip(axes, tags):
             points = scalars.get(tag, [])
             if not points:
                 continue
