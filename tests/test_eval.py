@@ -136,3 +136,38 @@ def test_trace_tool_records_per_prediction_scores_and_dgg(tmp_path):
     assert np.all(last["max_fused_score"][seen] >= last["mean_score_per_prediction"][seen])
     bad = _run("trace_fused_scores.py", "trace.steps=0")
     assert bad.returncode != 0 and "trace.steps=0" in bad.stderr
+
+
+@pytest.mark.slow
+def test_oracle_draws_its_candidates_among_the_grasps_clear_of_the_top():
+    """Every candidate is one of the target's ground-truth grasps, and all of them keep the fingers
+    above the receptacle top where the target has such grasps at all."""
+    from conftest import compose
+    from omegaconf import OmegaConf, open_dict
+
+    from gamma_newton.envs.gamma_env import GammaEnv
+    from gamma_newton.eval.policies import make_policy
+
+    cfg = compose(["device=cpu", "policy=oracle", "episodes=non_cluttered", "oracle.num_candidates=64"],
+                  config_name="eval")
+    episode_set = load_episode_set("b1z1", "non_cluttered")
+    scenes, episodes, _ = episode_set.subset(3)
+    with open_dict(cfg):
+        cfg.scene = OmegaConf.merge(cfg.scene, episode_set.meta["scene"])
+    env = GammaEnv(cfg, episodes=(scenes, episodes))
+    policy, _ = make_policy(cfg, env, None)
+    worlds = torch.arange(env.num_envs)
+    local, world = policy._candidates(worlds)
+    assert local.shape == (3, 64, 7)
+    t = policy._slot_type[worlds, env.sim.target_slot.long()]
+    checked = 0
+    for w in range(3):
+        start, end = int(policy._gt_start[t[w]]), int(policy._gt_start[t[w] + 1])
+        gt = policy._gt_position[start:end]
+        # each candidate's position is one of this target's ground-truth positions
+        assert (local[w, :, None, :3] - gt[None]).norm(dim=-1).min(dim=1).values.max() < 1e-7
+        every = torch.cat([gt, policy._gt_quat[start:end]], -1)[None]
+        if policy._clear_of_top(worlds[w:w + 1], policy._to_world(worlds[w:w + 1], every)).any():
+            assert policy._clear_of_top(worlds[w:w + 1], world[w:w + 1]).all()
+            checked += 1
+    assert checked >= 1

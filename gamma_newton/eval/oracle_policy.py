@@ -4,8 +4,8 @@ An upper bound that shows the task and the metrics are sound: it reads privilege
 target's pose and its ground-truth grasps) that a learned policy never sees.
 
 At the start of an episode (``reset``) it samples ``num_candidates`` ground-truth grasps of the
-target and keeps those whose fingers stay above the receptacle top and that do not approach from
-below; for each it places the base behind the grasp along its approach direction and solves
+target among those whose fingers stay above the receptacle top and that do not approach from
+below (in the target's pose of that moment); for each it places the base behind the grasp along its approach direction and solves
 whole-body IK (base x, y, yaw + arm). A candidate is feasible when the IK converges, the arm alone
 reaches the pre-grasp pose from that base, and the robot's footprint (a rectangle, ``footprint``
 half sizes) stays clear of the receptacle and the floor obstacles; the feasible one of lowest cost
@@ -189,19 +189,43 @@ class OracleArmPolicy:
         sim = self.env.sim
         return sim.object_poses()[worlds, sim.target_slot.long()[worlds]]
 
+    def _to_world(self, worlds: torch.Tensor, local: torch.Tensor) -> torch.Tensor:
+        """(W, C, 7) object-frame grasps ``local`` of the targets of ``worlds`` in the world frame."""
+        pose = self._target_pose(worlds)[:, None].expand(-1, local.shape[1], 7)
+        return torch.cat([pose[..., :3] + quat_rotate(pose[..., 3:], local[..., :3]),
+                          quat_multiply(pose[..., 3:], local[..., 3:])], -1)
+
+    def _clear_of_top(self, worlds: torch.Tensor, world: torch.Tensor) -> torch.Tensor:
+        """(W, C) bool: the grasp's fingers stay ``table_clearance`` above the receptacle top and it
+        does not approach from below (``max_upward``)."""
+        axes = matrix_from_quat(world[..., 3:])  # columns: approach x, closing y, z
+        approach, closing, normal = axes[..., :, 0], axes[..., :, 1], axes[..., :, 2]
+        tip, half_width, half_span = self._finger_reach
+        lowest = (world[..., 2] + tip * approach[..., 2] - half_width * normal[..., 2].abs()
+                  - half_span * closing[..., 2].abs())
+        return (lowest >= self._top_height[worlds, None] + self.cfg.table_clearance) & (approach[..., 2] <= self.cfg.max_upward)
+
     def _candidates(self, worlds: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(W, C, 7) random ground-truth grasps of the targets of ``worlds`` in the object frame and
-        the same in the world frame."""
+        the same in the world frame.
+
+        They are drawn (with repetition) among the target's grasps that are clear of the receptacle
+        top in its current pose (all of them where none is): a low object has few such grasps, and
+        a uniform draw of ``num_candidates`` often missed them all (11 of the first 100
+        non-cluttered worlds)."""
         c = self.cfg.num_candidates
         t = self._slot_type[worlds, self.env.sim.target_slot.long()[worlds]]
         start, end = self._gt_start[t], self._gt_start[t + 1]
-        u = torch.rand((len(worlds), c), generator=self._generator, device=self.device)
-        idx = start[:, None] + (u * (end - start)[:, None].float()).long().clamp(max=(end - start - 1)[:, None])
-        local = torch.cat([self._gt_position[idx], self._gt_quat[idx]], -1)
-        pose = self._target_pose(worlds)[:, None].expand(-1, c, 7)
-        world = torch.cat([pose[..., :3] + quat_rotate(pose[..., 3:], local[..., :3]),
-                           quat_multiply(pose[..., 3:], local[..., 3:])], -1)
-        return local, world
+        count = end - start
+        slots = torch.arange(int(count.max()), device=self.device)
+        every = (start[:, None] + slots[None]).clamp(max=(end - 1)[:, None])  # (W, M): each target's grasps
+        exists = slots[None] < count[:, None]
+        every_local = torch.cat([self._gt_position[every], self._gt_quat[every]], -1)
+        clear = self._clear_of_top(worlds, self._to_world(worlds, every_local)) & exists
+        weight = torch.where(clear.any(1, keepdim=True), clear, exists).float()
+        pick = torch.multinomial(weight, c, replacement=True, generator=self._generator)
+        local = torch.gather(every_local, 1, pick[..., None].expand(-1, -1, 7))
+        return local, self._to_world(worlds, local)
 
     def _top_exit_distance(self, worlds: torch.Tensor, point: torch.Tensor, direction: torch.Tensor) -> torch.Tensor:
         """(W, C) distance [m] from ``point`` (W, C, 2) along unit ``direction`` (W, C, 2) to where the
@@ -222,12 +246,8 @@ class OracleArmPolicy:
         sim = self.env.sim
         local, world = self._candidates(worlds)
         w_count, c = local.shape[:2]
-        axes = matrix_from_quat(world[..., 3:])  # columns: approach x, closing y, z
-        approach, closing, normal = axes[..., :, 0], axes[..., :, 1], axes[..., :, 2]
-        tip, half_width, half_span = self._finger_reach
-        lowest = (world[..., 2] + tip * approach[..., 2] - half_width * normal[..., 2].abs()
-                  - half_span * closing[..., 2].abs())
-        ok = (lowest >= self._top_height[worlds, None] + cfg.table_clearance) & (approach[..., 2] <= cfg.max_upward)
+        approach = matrix_from_quat(world[..., 3:])[..., :, 0]
+        ok = self._clear_of_top(worlds, world)
 
         # Base guess: behind the grasp along its horizontal approach (towards the spawn for top-down
         # grasps), just far enough that the footprint's front clears the receptacle top.
