@@ -124,6 +124,7 @@ def test_check_worlds_matches_numpy():
 
 
 def test_reset_worlds_matches_numpy_and_leaves_others_untouched():
+    """Masked worlds get their next bank episode, the robot at the world's curriculum level."""
     rng = np.random.default_rng(6)
     n, e, k, n_arm = 4, 3, 2, 6
     q_per, qd_per = 3 + n_arm + 1 + 7 * k, 3 + n_arm + 1 + 6 * k
@@ -133,7 +134,9 @@ def test_reset_worlds_matches_numpy_and_leaves_others_untouched():
     arm_q = np.stack([q_ws[:-1] + 3 + i for i in range(n_arm)], 1).astype(np.int32)
     grip_q = (q_ws[:-1] + 3 + n_arm).astype(np.int32)
     obj_q = np.stack([q_ws[:-1] + 4 + n_arm + 7 * i for i in range(k)], 1).astype(np.int32)
-    bank_robot = rng.normal(size=(n, e, 3)).astype(np.float32)
+    levels = 3
+    bank_robot = rng.normal(size=(n, e, levels, 3)).astype(np.float32)  # a spawn per curriculum level
+    level = np.array([2, 1, 0, 1], dtype=np.int32)
     bank_obj = rng.normal(size=(n, e, k, 7)).astype(np.float32)
     bank_goal = rng.normal(size=(n, e, 3)).astype(np.float32)
     bank_target = rng.integers(0, k, (n, e)).astype(np.int32)
@@ -152,7 +155,7 @@ def test_reset_worlds_matches_numpy_and_leaves_others_untouched():
     for w in np.flatnonzero(mask):
         kk = (slot[w] + 1) % e
         rslot[w] = kk
-        rq[base_q[w]] = bank_robot[w, kk]
+        rq[base_q[w]] = bank_robot[w, kk, level[w]]
         rq[arm_q[w]] = arm_init
         rtq[arm_q[w]] = arm_init
         rq[grip_q[w]] = -1.2
@@ -170,7 +173,8 @@ def test_reset_worlds_matches_numpy_and_leaves_others_untouched():
         kernels.reset_worlds, dim=n,
         inputs=[_arr(mask, wp.int32), e, _arr(base_q, wp.int32), _arr(arm_q, wp.int32), _arr(grip_q, wp.int32),
                 _arr(obj_q, wp.int32), _arr(qd_ws, wp.int32), _arr(bank_robot, wp.float32), _arr(bank_obj, wp.float32),
-                _arr(bank_goal, wp.float32), _arr(bank_target, wp.int32), _arr(arm_init, wp.float32), -1.2, arrs["slot"]],
+                _arr(bank_goal, wp.float32), _arr(bank_target, wp.int32), _arr(arm_init, wp.float32), -1.2,
+                _arr(level, wp.int32), arrs["slot"]],
         outputs=[arrs["q"], arrs["qd"], arrs["tq"], arrs["tqd"], arrs["goal"], arrs["ts"]], device=DEVICE,
     )
     for name, expect in zip(("q", "qd", "tq", "tqd", "goal", "ts", "slot"), ref):
