@@ -46,6 +46,7 @@ def main(cfg: DictConfig) -> None:
         cfg.scene = OmegaConf.merge(cfg.scene, episode_set.meta["scene"])
     env = GammaEnv(cfg, episodes=(scenes, episodes))
     policy, _ = make_policy(cfg, env, None)
+    policy.reset(torch.ones(env.num_envs, dtype=torch.bool, device=env.device))  # the oracle plans here
     obs = env.get_observations()
     trace = {"step": [], "max_fused_score": [], "mean_score_per_prediction": [], "dgg": []}
     for t in range(1, steps + 1):
