@@ -118,14 +118,11 @@ class GammaEnv:
         """0: not lifting; k: the k-th step of the lift test of this world."""
         self._lift_start = torch.zeros((n, 7), device=d)
         self._lift_object_z = torch.zeros(n, device=d)
-        self._at_call = {k: torch.zeros(n, device=d) for k in ("success", "gaze_sr", "grasp_sr", "episode_steps")}
+        at_call = ("success", "gaze_sr", "grasp_sr", "episode_steps", "top_level", "success_top_level")
+        self._at_call = {k: torch.zeros(n, device=d) for k in at_call}
         self._lift_sr = torch.zeros(n, device=d)
         self.curriculum_levels = self.sim.curriculum_levels
-        self._at_call["top_level"] = torch.zeros(n, device=d)
-        self._at_call["success_top_level"] = torch.zeros(n, device=d)
-        keys = (("success", "gaze_sr", "grasp_sr", "episode_steps", "top_level", "success_top_level")
-                + (("lift_sr",) if self.lift_test else ()))
-        self.stats = EpisodeStats(keys, int(task.stats_window), d)
+        self.stats = EpisodeStats(at_call + (("lift_sr",) if self.lift_test else ()), int(task.stats_window), d)
         self.extras: dict = {}
         self._blowup_count = wp.to_torch(self.sim._blowup_count)
         self._update_gripper()

@@ -5,8 +5,8 @@ target's pose and its ground-truth grasps) that a learned policy never sees.
 
 At the start of an episode (``reset``) it samples ``num_candidates`` ground-truth grasps of the
 target among those whose fingers stay above the receptacle top and that do not approach from
-below (in the target's pose of that moment); for each it places the base behind the grasp along its approach direction and solves
-whole-body IK (base x, y, yaw + arm). A candidate is feasible when the IK converges, the arm alone
+below (in the target's pose of that moment); for each it places the base behind the grasp along
+its approach direction and solves whole-body IK (base x, y, yaw + arm). A candidate is feasible when the IK converges, the arm alone
 reaches the pre-grasp pose from that base, and the robot's footprint (a rectangle, ``footprint``
 half sizes) stays clear of the receptacle and the floor obstacles; the feasible one of lowest cost
 wins (base travel, plus penalties for driving through a floor obstacle and for grasps high above the
@@ -221,11 +221,11 @@ class OracleArmPolicy:
         every = (start[:, None] + slots[None]).clamp(max=(end - 1)[:, None])  # (W, M): each target's grasps
         exists = slots[None] < count[:, None]
         every_local = torch.cat([self._gt_position[every], self._gt_quat[every]], -1)
-        clear = self._clear_of_top(worlds, self._to_world(worlds, every_local)) & exists
+        every_world = self._to_world(worlds, every_local)
+        clear = self._clear_of_top(worlds, every_world) & exists
         weight = torch.where(clear.any(1, keepdim=True), clear, exists).float()
-        pick = torch.multinomial(weight, c, replacement=True, generator=self._generator)
-        local = torch.gather(every_local, 1, pick[..., None].expand(-1, -1, 7))
-        return local, self._to_world(worlds, local)
+        pick = torch.multinomial(weight, c, replacement=True, generator=self._generator)[..., None].expand(-1, -1, 7)
+        return torch.gather(every_local, 1, pick), torch.gather(every_world, 1, pick)
 
     def _top_exit_distance(self, worlds: torch.Tensor, point: torch.Tensor, direction: torch.Tensor) -> torch.Tensor:
         """(W, C) distance [m] from ``point`` (W, C, 2) along unit ``direction`` (W, C, 2) to where the

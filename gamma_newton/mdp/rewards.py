@@ -99,7 +99,7 @@ def failed_call(ctx: RewardContext, radius: float = 0.15, discount: float = 1.0)
     missed = ctx.grasp_called & (ctx.ee_target_distance >= radius)
     left = (ctx.max_episode_steps - ctx.episode_step).clamp(min=0).float()
     if discount < 1.0:
-        left = (1.0 - torch.pow(torch.full_like(left, discount), left)) / (1.0 - discount)
+        left = (1.0 - torch.pow(discount, left)) / (1.0 - discount)
     return torch.where(missed, left, torch.zeros_like(left))
 
 
@@ -124,6 +124,13 @@ REWARD_TERMS: dict[str, Callable[..., torch.Tensor]] = {
     "reach": reach,
 }
 """Reward terms by name; each is ``term(ctx, **params) -> (N,)``."""
+
+PARAM_CHECKS: dict[str, Callable[..., str | None]] = {
+    "failed_call": lambda radius=0.15, discount=1.0: (
+        None if 0.0 < float(discount) <= 1.0 else f"discount must be in (0, 1] (the PPO gamma), got {discount}"),
+}
+"""Range checks of a term's parameters, run by :func:`make_reward`: ``check(**params)`` returns the
+problem, or None."""
 
 
 class Reward:
@@ -174,8 +181,8 @@ def make_reward(terms_cfg) -> Reward:
             inspect.signature(fn).bind(None, **params)
         except TypeError as err:
             raise ValueError(f"reward term {name!r}: {err}; its parameters: {', '.join(accepted) or '(none)'}") from err
-        if name == "failed_call" and not 0.0 < float(params.get("discount", 1.0)) <= 1.0:
-            raise ValueError(f"reward term 'failed_call': discount must be in (0, 1] (the PPO gamma), "
-                             f"got {params['discount']}")
+        problem = PARAM_CHECKS[name](**params) if name in PARAM_CHECKS else None
+        if problem:
+            raise ValueError(f"reward term {name!r}: {problem}")
         terms.append((name, weight, fn, params))
     return Reward(terms)
