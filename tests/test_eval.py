@@ -101,6 +101,11 @@ def test_eval_tool_with_the_oracle_writes_json_and_row(tmp_path):
     # seed 0, measured): the task, the ground truth, the GraspSR check and the lift test agree. The
     # bounds leave one episode of slack for contact-order differences between machines.
     assert record["grasp_sr"] >= 0.5 and record["lift_sr"] >= 0.25
+    # The oracle's diagnostics are recorded per episode and account for every miss.
+    timeouts = record["per_episode"]["oracle_timeouts"]
+    assert len(timeouts) == 4 and all(0 <= t <= 15 and t == int(t) for t in timeouts)
+    misses = record["oracle_misses"]
+    assert misses["misses"] == round(4 * (1 - record["grasp_sr"])) == sum(misses["first_timed_out_phase"].values())
     row = (out / "eval_b1z1_non_cluttered_scripted_oracle_ik.md").read_text()
     assert "| b1z1 | non_cluttered | Scripted oracle (IK) |" in row and "GraspSR" in row
 

@@ -26,6 +26,20 @@ register_configs()
 ROW_HEADER = "| robot | episodes | method | GazeSR | GraspSR | LiftSR | success | n | seed | commit |\n|---|---|---|---:|---:|---:|---:|---:|---:|---|"
 
 
+def oracle_misses(results) -> dict:
+    """Where the oracle's GraspSR misses come from: counts by the first phase that timed out (or
+    none), and whether their plan was feasible."""
+    done = results["finished"]
+    miss = done & (results["grasp_sr"] < 0.5)
+    timeouts = results["oracle_timeouts"].astype(int)
+    first = {"none": int((miss & (timeouts == 0)).sum())}
+    for bit, phase in enumerate(("drive", "transit", "pregrasp", "approach")):
+        lower = (1 << bit) - 1
+        first[phase] = int((miss & ((timeouts & (1 << bit)) != 0) & ((timeouts & lower) == 0)).sum())
+    return {"misses": int(miss.sum()), "first_timed_out_phase": first,
+            "infeasible_plan": int((miss & (results["oracle_feasible"] < 0.5)).sum())}
+
+
 @hydra.main(version_base=None, config_path="../conf", config_name="eval")
 def main(cfg: DictConfig) -> None:
 
@@ -60,6 +74,7 @@ def main(cfg: DictConfig) -> None:
               "per_episode": {k: v.tolist() for k, v in results.items()}}
     if cfg.policy == "oracle":
         record["oracle_feasible_plans"] = float(policy.feasible.float().mean())
+        record["oracle_misses"] = oracle_misses(results)
     (out / f"{stem}.json").write_text(json.dumps(record, indent=1))
     row = (f"| {cfg.robot.name} | {episode_set.name} | {method} | {summary['gaze_sr']:.3f} | {summary['grasp_sr']:.3f} | "
            f"{summary['lift_sr']:.3f} | {summary['success']:.3f} | {summary['episodes']} | {int(cfg.seed)} | {commit} |")

@@ -183,6 +183,8 @@ class OracleArmPolicy:
         """(N, 4) detour corners reached this episode; never chosen again."""
         self.feasible = torch.zeros(n, dtype=torch.bool, device=d)
         """Whether the last plan of each world found a feasible candidate (diagnostics)."""
+        self.timed_out = torch.zeros(n, dtype=torch.long, device=d)
+        """(N,) bit p set when phase p (DRIVE .. APPROACH) timed out this episode (diagnostics)."""
 
     # ---------------------------------------------------------------------------------- #
     def _target_pose(self, worlds: torch.Tensor) -> torch.Tensor:
@@ -317,8 +319,15 @@ class OracleArmPolicy:
         self._plan(worlds)
         self.phase[worlds] = DRIVE
         self.phase_steps[worlds] = 0
+        self.timed_out[worlds] = 0
         self._corner[worlds] = -1
         self._corner_done[worlds] = False
+
+    def episode_info(self) -> dict[str, torch.Tensor]:
+        """Per-world diagnostics of the episode in progress, recorded by the eval runner as it ends:
+        ``oracle_feasible`` (its plan found a feasible candidate) and ``oracle_timeouts`` (bit p: phase
+        p timed out; 1 drive, 2 transit, 4 pregrasp, 8 approach)."""
+        return {"oracle_feasible": self.feasible, "oracle_timeouts": self.timed_out}
 
     # ---------------------------------------------------------------------------------- #
     def _waypoint(self, base: torch.Tensor) -> torch.Tensor:
@@ -409,7 +418,10 @@ class OracleArmPolicy:
         reached = torch.stack([at_base & stowed, near(cfg.transit_tolerance), near(cfg.pregrasp_tolerance),
                                at_grasp | ((progress >= 1.0) & near(cfg.call_tolerance)), torch.zeros_like(at_base)], 1)
         limit = self._phase_timeout[self.phase.clamp(max=APPROACH)]
-        advance = reached[all_worlds, self.phase] | ((self.phase_steps >= limit) & (self.phase < CALL))
+        done = reached[all_worlds, self.phase]
+        timeout = (self.phase_steps >= limit) & (self.phase < CALL) & ~done
+        self.timed_out |= torch.where(timeout, torch.bitwise_left_shift(torch.ones_like(self.phase), self.phase), 0)
+        advance = done | timeout
         self.phase = torch.where(advance, self.phase + 1, self.phase)
         self.phase_steps = torch.where(advance, torch.zeros_like(self.phase_steps), self.phase_steps + 1)
 

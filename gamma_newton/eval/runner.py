@@ -39,13 +39,17 @@ def run_episodes(env, policy: Callable, episode_set: EpisodeSet, rounds: np.ndar
     has played its ``rounds`` (worlds,) episodes, or ``max_steps`` policy steps.
 
     ``policy(obs, env) -> actions (N, A)``; a policy with a ``reset(mask)`` method hears which worlds
-    start a new episode (before its first action there). Returns the per-episode results and
+    start a new episode (before its first action there), and one with an ``episode_info()`` method
+    (returning a dict of (N,) tensors) has those values recorded per episode as it ends, next to the
+    metrics (diagnostics such as the oracle's timed-out phases). Returns the per-episode results and
     timing (``steps``, ``wall_s``, ``env_steps_per_s``)."""
     n, dev = env.num_envs, env.device
     rounds_t = torch.as_tensor(rounds, dtype=torch.long, device=dev)
     max_rounds = int(rounds.max())
     played = torch.zeros(n, dtype=torch.long, device=dev)
-    values = {k: torch.zeros((n, max_rounds + 1), device=dev) for k in (*METRICS, "blown_up")}  # last: discard
+    episode_info = getattr(policy, "episode_info", None)
+    info_keys = tuple(episode_info()) if episode_info is not None else ()
+    values = {k: torch.zeros((n, max_rounds + 1), device=dev) for k in (*METRICS, "blown_up", *info_keys)}  # last: discard
     finished = torch.zeros((n, max_rounds + 1), dtype=torch.bool, device=dev)
     total = int(rounds.sum())
     rows = torch.arange(n, device=dev)
@@ -68,6 +72,9 @@ def run_episodes(env, policy: Callable, episode_set: EpisodeSet, rounds: np.ndar
                 if value is not None:
                     values[key][rows, column] = value.float()
             values["blown_up"][rows, column] = end["blown_up"].float()
+            if episode_info is not None:  # before reset(), which starts the next episode's state
+                for key, value in episode_info().items():
+                    values[key][rows, column] = value.float()
             finished[rows, column] = True
             played += end["done"].long()
             if reset is not None:
