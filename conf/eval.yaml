@@ -16,6 +16,7 @@ eval:
   out: null               # null = the Hydra run folder
   method: null            # name in the results row; null = from the run (GAMMA, ReachMM, GAMMA w/o fusion)
   max_steps: null
+  max_wall_s: null        # [s] stop playing after this long and write the finished episodes (complete: false)
 task:
   lift:
     enabled: true         # LiftSR: close, lift 10 cm, hold, check

@@ -489,6 +489,9 @@ class EvalCfg:
     """Name in the results row (null = from the run: gamma, reachmm, gamma_no_fusion, or oracle)."""
     max_steps: int | None = None
     """Stop after this many policy steps even if episodes remain (null = until all are done)."""
+    max_wall_s: float | None = None
+    """Stop after this many seconds of play even if episodes remain, and write what finished
+    (``complete: false`` in the JSON; null = until all are done)."""
 
 
 @dataclass

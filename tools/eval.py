@@ -64,7 +64,8 @@ def main(cfg: DictConfig) -> None:
     method = cfg.eval.method or method
     print(f"{episode_set.name}: {int(rounds.sum())} episodes on {env.num_envs} worlds ({env.device}); method {method}",
           flush=True)
-    results, timing = run_episodes(env, policy, episode_set, rounds, max_steps=cfg.eval.max_steps)
+    results, timing = run_episodes(env, policy, episode_set, rounds, max_steps=cfg.eval.max_steps,
+                                    max_wall_s=cfg.eval.max_wall_s)
     summary = results.summary()
     slug = method.lower().replace(" ", "_").replace("/", "").replace("(", "").replace(")", "")
     stem = f"eval_{cfg.robot.name}_{episode_set.name}_{slug}"
@@ -80,6 +81,9 @@ def main(cfg: DictConfig) -> None:
            f"{summary['lift_sr']:.3f} | {summary['success']:.3f} | {summary['episodes']} | {int(cfg.seed)} | {commit} |")
     (out / f"{stem}.md").write_text(ROW_HEADER + "\n" + row + "\n")
     print(ROW_HEADER + "\n" + row)
+    if not timing["complete"]:
+        print(f"stopped early (eval.max_steps / eval.max_wall_s): {summary['episodes']} of {int(rounds.sum())} "
+              "episodes finished; the quicker ones finish first, so the rates are biased", flush=True)
     print(f"{timing['steps']} steps in {timing['wall_s']:.1f} s ({timing['env_steps_per_s']:.0f} env-steps/s); "
           f"blow-ups {summary['blow_ups']}; wrote {out / (stem + '.json')}")
 

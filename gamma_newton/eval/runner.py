@@ -34,9 +34,10 @@ class EpisodeResults(dict):
 
 
 def run_episodes(env, policy: Callable, episode_set: EpisodeSet, rounds: np.ndarray, *, max_steps: int | None = None,
-                 sync_every: int = 25, progress: bool = True) -> tuple[EpisodeResults, dict]:
+                 max_wall_s: float | None = None, sync_every: int = 25, progress: bool = True) -> tuple[EpisodeResults, dict]:
     """Step ``env`` (a GammaEnv built on ``episode_set.subset(...)``) with ``policy`` until every world
-    has played its ``rounds`` (worlds,) episodes, or ``max_steps`` policy steps.
+    has played its ``rounds`` (worlds,) episodes, or ``max_steps`` policy steps, or ``max_wall_s``
+    seconds have passed (checked every ``sync_every`` steps).
 
     ``policy(obs, env) -> actions (N, A)``; a policy with a ``reset(mask)`` method hears which worlds
     start a new episode (before its first action there), and one with an ``episode_info()`` method
@@ -83,7 +84,8 @@ def run_episodes(env, policy: Callable, episode_set: EpisodeSet, rounds: np.ndar
                 now = int(torch.minimum(played, rounds_t).sum())
                 bar.update(now - seen)
                 seen = now
-                if now >= total or (max_steps is not None and steps >= max_steps):
+                out_of_time = max_wall_s is not None and time.perf_counter() - t0 >= max_wall_s
+                if now >= total or (max_steps is not None and steps >= max_steps) or out_of_time:
                     break
     wall = time.perf_counter() - t0
     bar.close()
@@ -96,5 +98,6 @@ def run_episodes(env, policy: Callable, episode_set: EpisodeSet, rounds: np.ndar
         results[key] = tensor[:, :max_rounds].cpu().numpy()[valid][order]
     results["finished"] = finished[:, :max_rounds].cpu().numpy()[valid][order]
     results["episode_id"] = ids[valid][order]
-    timing = {"steps": steps, "wall_s": wall, "env_steps_per_s": steps * n / max(wall, 1e-9)}
+    timing = {"steps": steps, "wall_s": wall, "env_steps_per_s": steps * n / max(wall, 1e-9),
+              "complete": bool(results["finished"].all())}
     return results, timing

@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
 # Evaluate the latest checkpoint of each named run (outputs/gpu_runs/NAME, see train_runs.sh), and
 # optionally the scripted oracle, on both b1z1 episode sets, side by side on one GPU.
-#   bash tools/gpu/eval_runs.sh TIMEOUT_S NUM_EPISODES NAME [NAME ...] [oracle]
+#   bash tools/gpu/eval_runs.sh TIMEOUT_S NUM_EPISODES NAME[@SET] [NAME[@SET] ...] [oracle[@SET]]
+# NAME@SET plays one set only (non_cluttered or cluttered). Play stops TIMEOUT_S - 75 s after the
+# build (eval.max_wall_s) and writes the episodes that finished (complete: false); the timeout only
+# backs that up.
 # $OUT/eval.tgz holds every eval_*.json / eval_*.md and one log per job (one archive: the device tool
 # brings back only a few files per call).
 set -uo pipefail
@@ -11,10 +14,12 @@ limit=$1; episodes=$2; shift 2
 mkdir -p "$out/eval"
 latest() { ls "$1"/model_*.pt 2>/dev/null | sed 's/.*model_\([0-9]*\)\.pt/\1 &/' | sort -n | tail -1 | cut -d' ' -f2; }
 pids=()
-for name in "$@"; do
+for spec in "$@"; do
+  name=${spec%@*}; sets=(non_cluttered cluttered)
+  [ "$spec" != "$name" ] && sets=("${spec#*@}")
   if [ "$name" = oracle ]; then source=(policy=oracle); else source=("checkpoint=$(latest outputs/gpu_runs/$name)"); fi
-  for set in non_cluttered cluttered; do
-    timeout "$limit" python tools/eval.py "${source[@]}" episodes=$set eval.num_episodes="$episodes" \
+  for set in "${sets[@]}"; do
+    timeout "$limit" python tools/eval.py "${source[@]}" episodes=$set eval.num_episodes="$episodes" eval.max_wall_s=$((limit - 75)) \
       eval.out="$out/eval" hydra.run.dir="outputs/gpu_runs/eval_hydra/${name}_$set" \
       > "$out/eval/${name}_$set.log" 2>&1 &
     pids+=($!)
