@@ -68,6 +68,37 @@ def test_runner_maps_worlds_and_rounds_to_episode_ids():
     assert reset_calls[0].all() and timing["steps"] == 8  # the last episode (world 0, round 1) ends at step 3 + 5
 
 
+def test_runner_records_the_policys_episode_info_and_stops_on_its_wall_budget():
+    episode_set = load_episode_set("b1z1", "non_cluttered")
+    env = _FakeEnv([[3, 5], [4, 2]])
+
+    class Policy:
+        """Reports, per world, the step count of the episode in progress as its diagnostics."""
+
+        def __init__(self):
+            self.steps = torch.zeros(2)
+
+        def __call__(self, obs, env):
+            self.steps += 1
+            return torch.zeros((env.num_envs, 1))
+
+        def reset(self, mask):
+            self.steps[mask] = 0
+
+        def episode_info(self):
+            return {"steps_seen": self.steps}
+
+    results, timing = run_episodes(env, Policy(), episode_set, np.array([2, 2]), sync_every=1, progress=False)
+    # Recorded as each episode ends, before the policy's reset for the next one.
+    assert results["steps_seen"].tolist() == results["episode_steps"].tolist() == [3, 4, 5, 2]
+    assert timing["complete"]
+    # Episodes that never end: play stops on the wall budget and says it is incomplete.
+    endless = _FakeEnv([[10**9], [10**9]])
+    results, timing = run_episodes(endless, Policy(), episode_set, np.array([1, 1]), max_wall_s=0.0, sync_every=5,
+                                   progress=False)
+    assert not timing["complete"] and timing["steps"] == 5 and results.summary()["episodes"] == 0
+
+
 def _run(tool: str, *args: str, timeout: int = 900) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, str(REPO / "tools" / tool), "device=cpu", *args], capture_output=True,
                           text=True, timeout=timeout, cwd=REPO)
