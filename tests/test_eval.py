@@ -117,6 +117,8 @@ def test_eval_tool_rejects_bad_input(tmp_path):
     assert typo.returncode != 0 and "num_episode" in typo.stderr and "known keys of eval" in typo.stderr
     too_many = _run("eval.py", "policy=oracle", "eval.num_episodes=5000")
     assert too_many.returncode != 0 and "has 1000 episodes" in too_many.stderr
+    no_time = _run("eval.py", "policy=oracle", "eval.max_wall_s=-5")
+    assert no_time.returncode != 0 and "eval.max_wall_s=-5" in no_time.stderr and "must be > 0" in no_time.stderr
 
 
 @pytest.mark.slow

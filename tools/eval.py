@@ -51,6 +51,9 @@ def main(cfg: DictConfig) -> None:
     from gamma_newton.utils.runs import run_dir
 
     check_section(cfg, "eval", EvalCfg)
+    for key in ("max_steps", "max_wall_s"):
+        if cfg.eval[key] is not None and cfg.eval[key] <= 0:
+            raise ValueError(f"eval.{key}={cfg.eval[key]} must be > 0, or null to play every episode to its end")
     commit = commit_id()  # the code that runs, not what the tree holds when a long run ends
     cfg = task_config(cfg, cfg.checkpoint, cfg.policy)
     checkpoint = load_policy_checkpoint(cfg.checkpoint)

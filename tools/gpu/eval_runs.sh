@@ -2,8 +2,8 @@
 # Evaluate the latest checkpoint of each named run (outputs/gpu_runs/NAME, see train_runs.sh), and
 # optionally the scripted oracle, on both b1z1 episode sets, side by side on one GPU.
 #   bash tools/gpu/eval_runs.sh TIMEOUT_S NUM_EPISODES NAME[@SET] [NAME[@SET] ...] [oracle[@SET]]
-# NAME@SET plays one set only (non_cluttered or cluttered). Play stops TIMEOUT_S - 75 s after the
-# build (eval.max_wall_s) and writes the episodes that finished (complete: false); the timeout only
+# NAME@SET plays one set only (non_cluttered or cluttered). Play stops TIMEOUT_S - 75 s (at least
+# 30 s) after the build (eval.max_wall_s) and writes the episodes that finished (complete: false); the timeout only
 # backs that up.
 # $OUT/eval.tgz holds every eval_*.json / eval_*.md and one log per job (one archive: the device tool
 # brings back only a few files per call).
@@ -19,7 +19,7 @@ for spec in "$@"; do
   [ "$spec" != "$name" ] && sets=("${spec#*@}")
   if [ "$name" = oracle ]; then source=(policy=oracle); else source=("checkpoint=$(latest outputs/gpu_runs/$name)"); fi
   for set in "${sets[@]}"; do
-    timeout "$limit" python tools/eval.py "${source[@]}" episodes=$set eval.num_episodes="$episodes" eval.max_wall_s=$((limit - 75)) \
+    timeout "$limit" python tools/eval.py "${source[@]}" episodes=$set eval.num_episodes="$episodes" eval.max_wall_s=$(( limit > 105 ? limit - 75 : 30 )) \
       eval.out="$out/eval" hydra.run.dir="outputs/gpu_runs/eval_hydra/${name}_$set" \
       > "$out/eval/${name}_$set.log" 2>&1 &
     pids+=($!)
