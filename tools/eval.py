@@ -17,6 +17,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import hydra  # noqa: E402
+import numpy as np  # noqa: E402
 from omegaconf import DictConfig, OmegaConf, open_dict  # noqa: E402
 
 from gamma_newton.config import EvalCfg, check_section, register_configs  # noqa: E402
@@ -36,8 +37,13 @@ def oracle_misses(results) -> dict:
     for bit, phase in enumerate(("drive", "transit", "pregrasp", "approach")):
         lower = (1 << bit) - 1
         first[phase] = int((miss & ((timeouts & (1 << bit)) != 0) & ((timeouts & lower) == 0)).sum())
+    infeasible = done & (results["oracle_feasible"] < 0.5)
+    # Per check, the median share of the candidates that passed it, over the infeasible plans.
+    checks = {key.removeprefix("oracle_plan_"): float(np.median(values[infeasible])) if infeasible.any() else None
+              for key, values in results.items() if key.startswith("oracle_plan_")}
     return {"misses": int(miss.sum()), "first_timed_out_phase": first,
-            "infeasible_plan": int((miss & (results["oracle_feasible"] < 0.5)).sum())}
+            "infeasible_plan": int((miss & infeasible).sum()), "infeasible_plans": int(infeasible.sum()),
+            "infeasible_plans_median_share_passing": checks}
 
 
 @hydra.main(version_base=None, config_path="../conf", config_name="eval")

@@ -46,6 +46,8 @@ from gamma_newton.mdp.observations import matrix_from_quat, quat_multiply, quat_
 __all__ = ["OracleArmPolicy", "OraclePolicyCfg"]
 
 DRIVE, TRANSIT, PREGRASP, APPROACH, CALL = 0, 1, 2, 3, 4
+PLAN_CHECKS = ("clear_of_top", "ik_converged", "pregrasp_reached", "footprint_off_top", "footprint_off_obstacles")
+"""The feasibility checks of a candidate (see the module docstring), in the order they are made."""
 
 
 @dataclass
@@ -185,6 +187,8 @@ class OracleArmPolicy:
         """Whether the last plan of each world found a feasible candidate (diagnostics)."""
         self.timed_out = torch.zeros(n, dtype=torch.long, device=d)
         """(N,) bit p set when phase p (DRIVE .. APPROACH) timed out this episode (diagnostics)."""
+        self.plan_checks = {name: torch.zeros(n, device=d) for name in PLAN_CHECKS}
+        """Per check of the last plan, (N,) the share of the candidates that passed it (diagnostics)."""
 
     # ---------------------------------------------------------------------------------- #
     def _target_pose(self, worlds: torch.Tensor) -> torch.Tensor:
@@ -288,6 +292,10 @@ class OracleArmPolicy:
                                                 move_base=False, iterations=30)
         pre_reached = ((pre_pos < cfg.ik_tolerance[0]) & (pre_ang < math.radians(cfg.ik_tolerance[1]))).view(w_count, c)
         feasible = ok & converged & pre_reached & ~hits_top & ~hits_obstacle
+        checks = {"clear_of_top": ok, "ik_converged": converged, "pregrasp_reached": pre_reached,
+                  "footprint_off_top": ~hits_top, "footprint_off_obstacles": ~hits_obstacle}
+        for name, passed in checks.items():
+            self.plan_checks[name][worlds] = passed.float().mean(1)
         travel = (base[..., :2] - base_now[:, None, :2]).norm(dim=-1) + 0.3 * _wrap(base[..., 2] - base_now[:, None, 2]).abs()
         # A straight drive through a floor obstacle (inflated by the footprint) is penalised: the
         # drive only detours around the receptacle.
@@ -326,8 +334,10 @@ class OracleArmPolicy:
     def episode_info(self) -> dict[str, torch.Tensor]:
         """Per-world diagnostics of the episode in progress, recorded by the eval runner as it ends:
         ``oracle_feasible`` (its plan found a feasible candidate) and ``oracle_timeouts`` (bit p: phase
-        p timed out; 1 drive, 2 transit, 4 pregrasp, 8 approach)."""
-        return {"oracle_feasible": self.feasible, "oracle_timeouts": self.timed_out}
+        p timed out; 1 drive, 2 transit, 4 pregrasp, 8 approach) and ``oracle_plan_<check>``, the
+        share of the plan's candidates that passed each of :data:`PLAN_CHECKS`."""
+        return {"oracle_feasible": self.feasible, "oracle_timeouts": self.timed_out,
+                **{f"oracle_plan_{name}": share for name, share in self.plan_checks.items()}}
 
     # ---------------------------------------------------------------------------------- #
     def _waypoint(self, base: torch.Tensor) -> torch.Tensor:
