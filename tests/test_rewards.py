@@ -10,7 +10,7 @@ import torch
 import warp as wp
 
 from gamma_newton.mdp.rewards import (RewardContext, gripper_grasp_reward, graspability_reward, make_reward,
-                                      o2g_sigma)
+                                      o2g_parts, o2g_sigma)
 from gamma_newton.perception.fusion import GraspFusion
 from gamma_newton.perception.grasps import GraspBatch
 
@@ -50,6 +50,9 @@ def test_weighted_terms_hand_values():
     s0, s1 = 1 / (1 + math.exp(0.5)), 0.5
     o2g = [(1 - s0) * 1.5 + s0 * 0.3, (1 - s1) * 0.0 + s1 * 0.0, 0.0]
     np.testing.assert_allclose(parts["o2g"].numpy(), o2g, rtol=1e-6)
+    halves = o2g_parts(_ctx())  # the logged halves: (1 - sigma) r_go and sigma r_gg
+    np.testing.assert_allclose(halves["r_go"].numpy(), [(1 - s0) * 1.5, 0.0, 0.0], rtol=1e-6)
+    np.testing.assert_allclose(halves["r_gg"].numpy(), [s0 * 0.3, 0.0, 0.0], rtol=1e-6)
     np.testing.assert_allclose(parts["success"].numpy(), [10.0, 0.0, 0.0])  # 0.149 < 0.15 m; 0.151 is not; no call
     np.testing.assert_allclose(parts["slack"].numpy(), [-0.01] * 3)
     np.testing.assert_allclose(parts["force"].numpy(), [0.0, -12e-4, -3e-4], rtol=1e-6)

@@ -157,6 +157,8 @@ def test_curriculum_starts_near_moves_up_on_success_and_down_on_failure():
     env.step(actions)
     assert sim.curriculum_level.tolist() == [2, 2]  # clamped at the top level
     assert float(env.extras["log"]["Curriculum/mean_level"]) == 2.0
+    log = env.extras["log"]  # o2g's two halves are logged apart, and add up to the term
+    assert float(log["Reward/o2g.r_go"] + log["Reward/o2g.r_gg"]) == pytest.approx(float(log["Reward/o2g"]), abs=1e-6)
     env.cfg.task.success_radius = 0.0  # every call fails
     for expected in (1, 0, 0):
         env.step(actions)

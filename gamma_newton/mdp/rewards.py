@@ -84,11 +84,17 @@ def gripper_grasp_reward(gripper_distance: torch.Tensor, prev_gripper_distance: 
     return torch.where(defined, prev_gripper_distance - gripper_distance, torch.zeros_like(gripper_distance))
 
 
-def o2g(ctx: RewardContext) -> torch.Tensor:
+def o2g_parts(ctx: RewardContext) -> dict[str, torch.Tensor]:
+    """The two halves of the o2g reward, (N,) each: ``r_go`` = (1 - sigma) r_go and ``r_gg`` = sigma r_gg
+    (logged apart, to see which of them a policy earns)."""
     sigma = o2g_sigma(ctx.episode_step, ctx.max_episode_steps)
-    r_go = graspability_reward(ctx.score_sum, ctx.prev_score_sum)
-    r_gg = gripper_grasp_reward(ctx.gripper_distance, ctx.prev_gripper_distance)
-    return (1.0 - sigma) * r_go + sigma * r_gg
+    return {"r_go": (1.0 - sigma) * graspability_reward(ctx.score_sum, ctx.prev_score_sum),
+            "r_gg": sigma * gripper_grasp_reward(ctx.gripper_distance, ctx.prev_gripper_distance)}
+
+
+def o2g(ctx: RewardContext) -> torch.Tensor:
+    parts = o2g_parts(ctx)
+    return parts["r_go"] + parts["r_gg"]
 
 
 def success(ctx: RewardContext, radius: float = 0.15) -> torch.Tensor:
