@@ -26,7 +26,7 @@ from tensordict import TensorDict
 from gamma_newton.envs.mm_env import MobileManipEnv
 from gamma_newton.mdp.observations import (gaze_success, grasp_features, matrix_from_quat, quat_conjugate, quat_multiply,
                                            quat_rotate, reach_features, uniform_quaternions)
-from gamma_newton.mdp.rewards import RewardContext, make_reward, o2g_parts
+from gamma_newton.mdp.rewards import RewardContext, make_reward
 from gamma_newton.mdp.stats import EpisodeStats
 from gamma_newton.mdp.success_kernels import grasp_matches_ground_truth
 from gamma_newton.perception.build import make_predictor, make_roi
@@ -59,7 +59,6 @@ class GammaEnv:
             raise ValueError(f"reward.fused_score={cfg.reward.fused_score!r}; available: sum (the paper's fused "
                              f"score) or mean (the fused score per merged prediction)")
         self.reward = make_reward(cfg.reward.terms)
-        self._o2g_weight = next((weight for name, weight, *_ in self.reward.terms if name == "o2g"), None)
         self.sim = MobileManipEnv(cfg, device=device, episodes=episodes, curriculum=cfg.task.get("curriculum"))
         if self.sim.cameras is None:
             raise ValueError("the GAMMA task needs the depth cameras (env.cameras=true)")
@@ -331,9 +330,8 @@ class GammaEnv:
             log["Curriculum/top_level_episodes"] = means["top_level"]
             # Success over the recent episodes that spawned as the task does.
             log["Curriculum/success_top_level"] = means["success_top_level"] / means["top_level"].clamp(min=1e-6)
-        log.update({f"Reward/{k}": v.mean() for k, v in parts.items()})
-        if self._o2g_weight is not None:  # which half of o2g pays: the graspability gain or the gripper's approach
-            log.update({f"Reward/o2g.{k}": self._o2g_weight * v.mean() for k, v in o2g_parts(ctx).items()})
+        # With o2g's two parts apart: which half pays, the graspability gain or the gripper's approach.
+        log.update({f"Reward/{k}": v.mean() for k, v in {**parts, **self.reward.sub_parts}.items()})
         log["Perception/valid_fused_grasps"] = self.fusion.num_valid.float().mean()
         # Worlds reset after a numeric blow-up since the start (a device counter; never a crash).
         log["Sim/blow_up_resets"] = self._blowup_count.float()

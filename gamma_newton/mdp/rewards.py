@@ -38,8 +38,8 @@ from typing import Callable
 
 import torch
 
-__all__ = ["REWARD_TERMS", "RewardContext", "Reward", "make_reward", "o2g_sigma", "gripper_grasp_reward",
-           "graspability_reward"]
+__all__ = ["REWARD_TERMS", "TERM_PARTS", "RewardContext", "Reward", "make_reward", "o2g_parts", "o2g_sigma",
+           "gripper_grasp_reward", "graspability_reward"]
 
 
 @dataclass
@@ -139,18 +139,32 @@ PARAM_CHECKS: dict[str, Callable[..., str | None]] = {
 problem, or None."""
 
 
+TERM_PARTS: dict[str, Callable[..., dict[str, torch.Tensor]]] = {"o2g": o2g_parts}
+"""Terms that are a sum of named parts: :class:`Reward` computes them from their parts, once, and
+keeps the weighted parts for the logs (``Reward/o2g.r_go``, ``Reward/o2g.r_gg``)."""
+
+
 class Reward:
-    """Weighted sum of named terms; :meth:`__call__` returns the total and each weighted term."""
+    """Weighted sum of named terms; :meth:`__call__` returns the total and each weighted term, and
+    leaves the weighted parts of the :data:`TERM_PARTS` terms in :attr:`sub_parts` ("term.part")."""
 
     def __init__(self, terms: list[tuple[str, float, Callable[..., torch.Tensor], dict]]):
         self.terms = terms
+        self.sub_parts: dict[str, torch.Tensor] = {}
 
     @property
     def names(self) -> list[str]:
         return [name for name, *_ in self.terms]
 
     def __call__(self, ctx: RewardContext) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        parts = {name: weight * fn(ctx, **params) for name, weight, fn, params in self.terms}
+        parts, self.sub_parts = {}, {}
+        for name, weight, fn, params in self.terms:
+            if name in TERM_PARTS:
+                pieces = {f"{name}.{k}": weight * v for k, v in TERM_PARTS[name](ctx, **params).items()}
+                self.sub_parts.update(pieces)
+                parts[name] = sum(pieces.values())
+            else:
+                parts[name] = weight * fn(ctx, **params)
         total = torch.zeros_like(ctx.score_sum)
         for value in parts.values():
             total = total + value
