@@ -17,6 +17,7 @@ eval:
   method: null            # name in the results row; null = from the run (GAMMA, ReachMM, GAMMA w/o fusion)
   max_steps: null
   max_wall_s: null        # [s] stop playing after this long and write the finished episodes (complete: false)
+  one_world_per_episode: null   # a world per episode (true), per scene playing its rounds in turn (false); null: true on CUDA
 task:
   lift:
     enabled: true         # LiftSR: close, lift 10 cm, hold, check

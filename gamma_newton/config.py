@@ -492,6 +492,10 @@ class EvalCfg:
     max_wall_s: float | None = None
     """Stop after this many seconds of play even if episodes remain, and write what finished
     (``complete: false`` in the JSON; null = until all are done)."""
+    one_world_per_episode: bool | None = None
+    """Give every episode a world of its own (N worlds, one round) instead of one world per scene
+    playing its rounds in turn: the same episodes and results, in a quarter of the steps for a full
+    set. null = on a CUDA device only (on a CPU the extra worlds cost as much as the steps saved)."""
 
 
 @dataclass

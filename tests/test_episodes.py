@@ -57,6 +57,18 @@ def test_round_trip_order_and_subsets(tmp_path):
     assert back.subset(None)[2].tolist() == [3] * 5
     with pytest.raises(ValueError, match="has 15 episodes"):
         back.subset(16)
+    # A world per episode: world i is a copy of scene i % S whose list starts at round i // S, and
+    # every world keeps all R rounds (the env's banks have one size).
+    scenes, episodes, rounds = back.subset(12, one_world_per_episode=True)
+    assert len(scenes) == len(episodes) == 12 and rounds.tolist() == [1] * 12
+    for i in range(12):
+        assert scenes[i] is back.scenes[i % 5] and len(episodes[i]) == 3
+        first = episodes[i][0]
+        assert back.episode_id(first.scene_index, first.episode_index) == i
+        assert {e.episode_index for e in episodes[i]} == {0, 1, 2}
+    assert back.subset(3, one_world_per_episode=True)[1] == back.subset(3)[1]  # N <= S: the same worlds
+    with pytest.raises(ValueError, match="has 15 episodes"):
+        back.subset(0, one_world_per_episode=True)
 
 
 def test_bad_names_and_files_fail_clearly(tmp_path):
@@ -69,3 +81,25 @@ def test_bad_names_and_files_fail_clearly(tmp_path):
     with pytest.raises(ValueError, match="cannot be read"):
         load_episode_set("b1z1", "cluttered", bad)
     assert episode_set_path("b1z1", "cluttered").is_file()
+
+
+@pytest.mark.slow
+def test_env_plays_a_world_per_episode_from_its_rotated_list():
+    """The layout eval uses on a GPU, through the real env: world i starts in episode i and a reset
+    moves it on to the next round of its own scene copy."""
+    import torch
+
+    from gamma_newton.envs.mm_env import MobileManipEnv
+
+    index = load_object_index()
+    infos = {n: index[n].info for n in index}
+    scene_cfg = compose(["scene=non_cluttered"]).scene
+    made = generate_episode_set("non_cluttered", "b1z1", scene_cfg, infos, resolve_object_pool(list(scene_cfg.objects)),
+                                11, 2, 3)
+    scenes, episodes, rounds = made.subset(5, one_world_per_episode=True)
+    env = MobileManipEnv(compose(["device=cpu", "scene=non_cluttered", "env.settle_steps=2"]), episodes=(scenes, episodes))
+    assert env.num_envs == 5
+    goals = lambda r: np.array([made.episodes[i % 2][(i // 2 + r) % 3].p_goal for i in range(5)])  # noqa: E731
+    np.testing.assert_allclose(env.p_goal.cpu().numpy(), goals(0), atol=1e-5)
+    env.reset(torch.arange(5))
+    np.testing.assert_allclose(env.p_goal.cpu().numpy(), goals(1), atol=1e-5)

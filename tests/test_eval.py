@@ -68,6 +68,25 @@ def test_runner_maps_worlds_and_rounds_to_episode_ids():
     assert reset_calls[0].all() and timing["steps"] == 8  # the last episode (world 0, round 1) ends at step 3 + 5
 
 
+def test_runner_maps_one_world_per_episode_back_to_the_sets_order():
+    """With a world per episode (the GPU layout), world i plays episode i from its own rotated list:
+    the ids come from the episodes the worlds hold, not from the world index."""
+    episode_set = load_episode_set("b1z1", "non_cluttered")
+    s = episode_set.num_scenes
+    n = s + 3
+    scenes, episodes, rounds = episode_set.subset(n, one_world_per_episode=True)
+    assert rounds.tolist() == [1] * n
+    env = _FakeEnv([[2 + w % 5, 1] for w in range(n)])
+    results, timing = run_episodes(env, lambda obs, env: torch.zeros((env.num_envs, 1)), episode_set, rounds,
+                                   world_episodes=episodes, sync_every=1, progress=False)
+    assert results["episode_id"].tolist() == list(range(n))
+    # grasp_sr encodes world * 10 + round played: every world counts only its first episode.
+    assert results["grasp_sr"].tolist() == [10.0 * w for w in range(n)]
+    assert timing["steps"] == 6 and timing["complete"]
+    # Without the world lists the runner would read world s as scene s: the lists are what maps.
+    assert episodes[s][0] is episode_set.episodes[0][1] and episodes[s + 2][0] is episode_set.episodes[2][1]
+
+
 def test_runner_records_the_policys_episode_info_and_stops_on_its_wall_budget():
     episode_set = load_episode_set("b1z1", "non_cluttered")
     env = _FakeEnv([[3, 5], [4, 2]])

@@ -50,6 +50,7 @@ def oracle_misses(results) -> dict:
 def main(cfg: DictConfig) -> None:
 
     from gamma_newton.envs.gamma_env import GammaEnv
+    from gamma_newton.envs.mm_env import resolve_device
     from gamma_newton.eval.episodes import load_episode_set
     from gamma_newton.eval.policies import load_policy_checkpoint, make_policy, task_config
     from gamma_newton.eval.runner import run_episodes
@@ -64,7 +65,10 @@ def main(cfg: DictConfig) -> None:
     cfg = task_config(cfg, cfg.checkpoint, cfg.policy)
     checkpoint = load_policy_checkpoint(cfg.checkpoint)
     episode_set = load_episode_set(cfg.robot.name, cfg.episodes)
-    scenes, episodes, rounds = episode_set.subset(cfg.eval.num_episodes)
+    one_world_per_episode = cfg.eval.one_world_per_episode
+    if one_world_per_episode is None:
+        one_world_per_episode = resolve_device(cfg.device).startswith("cuda")
+    scenes, episodes, rounds = episode_set.subset(cfg.eval.num_episodes, one_world_per_episode=bool(one_world_per_episode))
     with open_dict(cfg):
         cfg.scene = OmegaConf.merge(cfg.scene, episode_set.meta["scene"])
     out = run_dir(cfg.eval.out)
@@ -73,14 +77,14 @@ def main(cfg: DictConfig) -> None:
     method = cfg.eval.method or method
     print(f"{episode_set.name}: {int(rounds.sum())} episodes on {env.num_envs} worlds ({env.device}); method {method}",
           flush=True)
-    results, timing = run_episodes(env, policy, episode_set, rounds, max_steps=cfg.eval.max_steps,
+    results, timing = run_episodes(env, policy, episode_set, rounds, world_episodes=episodes, max_steps=cfg.eval.max_steps,
                                     max_wall_s=cfg.eval.max_wall_s)
     summary = results.summary()
     slug = method.lower().replace(" ", "_").replace("/", "").replace("(", "").replace(")", "")
     stem = f"eval_{cfg.robot.name}_{episode_set.name}_{slug}"
     record = {**summary, "robot": cfg.robot.name, "episode_set": episode_set.name, "method": method,
               "checkpoint": cfg.checkpoint, "seed": int(cfg.seed), "commit": commit, "device": env.device,
-              "num_envs": env.num_envs, **timing, "blow_up_resets": env.sim.nan_reset_count(),
+              "num_envs": env.num_envs, "one_world_per_episode": bool(one_world_per_episode), **timing, "blow_up_resets": env.sim.nan_reset_count(),
               "per_episode": {k: v.tolist() for k, v in results.items()}}
     if cfg.policy == "oracle":
         record["oracle_feasible_plans"] = float(policy.feasible.float().mean())

@@ -4,7 +4,7 @@ An episode set holds ``S`` scenes (receptacle, obstacles, object meshes) and ``R
 episodes on each (object placement, target, robot spawn): ``S * R`` episodes, ordered round-major,
 so episode ``i`` is round ``i // S`` of scene ``i % S``. The first ``N`` episodes therefore spread
 over ``min(N, S)`` scenes, which evaluation builds as that many worlds, each playing its rounds one
-after another. Everything a world needs is stored explicitly (not just the seeds), so a later change
+after another, or (on a GPU) as ``N`` worlds of one episode each (:meth:`EpisodeSet.subset`). Everything a world needs is stored explicitly (not just the seeds), so a later change
 to the generator cannot change a stored set; ``tools/make_episodes.py`` writes them and records the
 seed and the scene configuration it used.
 
@@ -71,19 +71,30 @@ class EpisodeSet:
     def episode_id(self, scene: int, round_: int) -> int:
         return round_ * self.num_scenes + scene
 
-    def subset(self, num_episodes: int | None) -> tuple[list[Scene], list[list[Episode]], np.ndarray]:
+    def subset(self, num_episodes: int | None, one_world_per_episode: bool = False
+               ) -> tuple[list[Scene], list[list[Episode]], np.ndarray]:
         """The worlds that play the first ``num_episodes`` episodes (all when ``None``).
 
-        Returns ``(scenes, episodes, rounds)``: ``min(N, S)`` scenes, each with the full round list
-        (a world cycles through all rounds so that every world has the same bank size), and
-        ``rounds`` (worlds,) int: how many of a world's rounds belong to the first N episodes."""
+        Returns ``(scenes, episodes, rounds)``: per world its scene and its round list (every world
+        holds all ``R`` rounds of its scene, so that every world has the same bank size, and plays
+        them from the first), and ``rounds`` (worlds,) int: how many of them belong to the first N.
+        By default the N episodes go to ``min(N, S)`` worlds, one per scene, each playing its rounds
+        one after another. With ``one_world_per_episode`` every episode gets a world of its own
+        (N worlds; world ``i`` plays episode ``i``, a copy of scene ``i % S`` whose list starts at
+        round ``i // S``): the same episodes in a quarter of the steps, for a GPU, where more worlds
+        cost little."""
         total = len(self)
         n = total if num_episodes is None else int(num_episodes)
         if not 1 <= n <= total:
             raise ValueError(f"eval.num_episodes={num_episodes}: the {self.name} set of {self.robot} has {total} episodes; "
                              f"give 1..{total} or null for all")
-        worlds = min(n, self.num_scenes)
-        rounds = np.array([len(range(s, n, self.num_scenes)) for s in range(worlds)], dtype=np.int64)
+        s = self.num_scenes
+        if one_world_per_episode:
+            scenes = [self.scenes[i % s] for i in range(n)]
+            episodes = [self.episodes[i % s][i // s:] + self.episodes[i % s][:i // s] for i in range(n)]
+            return scenes, episodes, np.ones(n, dtype=np.int64)
+        worlds = min(n, s)
+        rounds = np.array([len(range(w, n, s)) for w in range(worlds)], dtype=np.int64)
         return self.scenes[:worlds], self.episodes[:worlds], rounds
 
     def save(self, path: Path) -> None:

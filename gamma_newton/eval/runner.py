@@ -1,6 +1,6 @@
 """Play a policy on a fixed episode set and measure GazeSR, GraspSR, LiftSR and success per episode.
 
-World ``w`` plays the rounds of scene ``w`` one after another (see ``episodes.py``); an episode
+A world plays its rounds one after another (see ``episodes.py``); an episode
 counts once, at its end: the grasp call and lift test, a time-out (a failure on every metric), or a
 numeric blow-up (a failure, counted separately). Results stay on the device until the end; the host
 looks at the progress every ``sync_every`` steps only.
@@ -16,6 +16,7 @@ import torch
 from tqdm import tqdm
 
 from gamma_newton.eval.episodes import EpisodeSet
+from gamma_newton.sim.scene import Episode
 
 __all__ = ["METRICS", "EpisodeResults", "run_episodes"]
 
@@ -33,11 +34,13 @@ class EpisodeResults(dict):
         return out
 
 
-def run_episodes(env, policy: Callable, episode_set: EpisodeSet, rounds: np.ndarray, *, max_steps: int | None = None,
+def run_episodes(env, policy: Callable, episode_set: EpisodeSet, rounds: np.ndarray, *,
+                 world_episodes: list[list[Episode]] | None = None, max_steps: int | None = None,
                  max_wall_s: float | None = None, sync_every: int = 25, progress: bool = True) -> tuple[EpisodeResults, dict]:
     """Step ``env`` (a GammaEnv built on ``episode_set.subset(...)``) with ``policy`` until every world
     has played its ``rounds`` (worlds,) episodes, or ``max_steps`` policy steps, or ``max_wall_s``
-    seconds have passed (checked every ``sync_every`` steps).
+    seconds have passed (checked every ``sync_every`` steps). ``world_episodes`` is the env's per-world
+    episode list from ``episode_set.subset``; without it, world ``w`` is scene ``w`` from round 0.
 
     ``policy(obs, env) -> actions (N, A)``; a policy with a ``reset(mask)`` method hears which worlds
     start a new episode (before its first action there), and one with an ``episode_info()`` method
@@ -89,9 +92,13 @@ def run_episodes(env, policy: Callable, episode_set: EpisodeSet, rounds: np.ndar
                     break
     wall = time.perf_counter() - t0
     bar.close()
-    # Back to the set's episode order: world w, round r is episode r * S + w.
+    # Back to the set's episode order.
     results = EpisodeResults()
-    ids = np.array([[episode_set.episode_id(w, r) for r in range(max_rounds)] for w in range(n)])
+    if world_episodes is None:
+        ids = np.array([[episode_set.episode_id(w, r) for r in range(max_rounds)] for w in range(n)])
+    else:
+        ids = np.array([[episode_set.episode_id(e.scene_index, e.episode_index) for e in bank[:max_rounds]]
+                        for bank in world_episodes])
     valid = (np.arange(max_rounds)[None, :] < rounds[:, None])
     order = np.argsort(ids[valid])
     for key, tensor in values.items():

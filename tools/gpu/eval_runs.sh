@@ -5,13 +5,16 @@
 # NAME@SET plays one set only (non_cluttered or cluttered). Play stops TIMEOUT_S - 75 s (at least
 # 30 s) after the build (eval.max_wall_s) and writes the episodes that finished (complete: false); the timeout only
 # backs that up.
-# $OUT/eval.tgz holds every eval_*.json / eval_*.md and one log per job (one archive: the device tool
-# brings back only a few files per call).
+# On the GPU every episode gets a world of its own (eval.one_world_per_episode's default on CUDA).
+# $OUT/eval.tgz holds eval/NAME/eval_*.json / eval_*.md, one log per job and the card's memory use
+# every 15 s (one archive: the device tool brings back only a few files per call).
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
 out=${OUT:-/tmp/out}
 limit=$1; episodes=$2; shift 2
 mkdir -p "$out/eval"
+nvidia-smi --query-gpu=timestamp,memory.used,utilization.gpu --format=csv -l 15 > "$out/eval/gpu_mem.csv" 2>/dev/null &
+smi=$!
 latest() { ls "$1"/model_*.pt 2>/dev/null | sed 's/.*model_\([0-9]*\)\.pt/\1 &/' | sort -n | tail -1 | cut -d' ' -f2; }
 pids=()
 for spec in "$@"; do
@@ -20,14 +23,15 @@ for spec in "$@"; do
   if [ "$name" = oracle ]; then source=(policy=oracle); else source=("checkpoint=$(latest outputs/gpu_runs/$name)"); fi
   for set in "${sets[@]}"; do
     timeout "$limit" python tools/eval.py "${source[@]}" episodes=$set eval.num_episodes="$episodes" eval.max_wall_s=$(( limit > 105 ? limit - 75 : 30 )) \
-      eval.out="$out/eval" hydra.run.dir="outputs/gpu_runs/eval_hydra/${name}_$set" \
+      eval.out="$out/eval/$name" hydra.run.dir="outputs/gpu_runs/eval_hydra/${name}_$set" \
       > "$out/eval/${name}_$set.log" 2>&1 &
     pids+=($!)
     sleep 3
   done
 done
 for pid in "${pids[@]}"; do wait "$pid"; done
+kill "$smi" 2>/dev/null
 for f in "$out"/eval/*.log; do sed -i '/^Module .*(cached)\|linesearch\|To disable the print/d' "$f"; done
-cat "$out"/eval/*.md 2>/dev/null
+cat "$out"/eval/*/*.md 2>/dev/null
 grep -a -l "Error" "$out"/eval/*.log 2>/dev/null | while read -r f; do echo "== $f"; grep -a "Error" "$f" | tail -3; done
 tar -C "$out" -czf "$out/eval.tgz" eval && rm -rf "${out:?}/eval"
