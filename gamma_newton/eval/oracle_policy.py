@@ -46,7 +46,7 @@ from gamma_newton.mdp.observations import matrix_from_quat, quat_multiply, quat_
 __all__ = ["OracleArmPolicy", "OraclePolicyCfg"]
 
 DRIVE, TRANSIT, PREGRASP, APPROACH, CALL = 0, 1, 2, 3, 4
-PLAN_CHECKS = ("clear_of_top", "ik_converged", "pregrasp_reached", "footprint_off_top", "footprint_off_obstacles")
+PLAN_CHECKS = ("clear_of_top", "ik_converged", "pregrasp_reached", "off_receptacle", "footprint_off_obstacles")
 """The feasibility checks of a candidate (see the module docstring), in the order they are made."""
 
 
@@ -59,9 +59,22 @@ class OraclePolicyCfg:
     standoff: float = MISSING
     """Least horizontal distance from the base origin to the grasp in the IK's initial guess [m]."""
     edge_margin: float = MISSING
-    """The initial guess keeps the footprint's front this far from the receptacle top [m]."""
+    """The initial guess's least distance behind where the ray behind the grasp leaves the top [m]."""
+    guess_step: float = MISSING
+    """Spacing of the standoffs tried for the initial guess and of the poses checked along the drive's last leg [m]."""
+    guess_steps: int = MISSING
+    """Standoffs tried for the initial guess (the first that keeps the robot's boxes off the receptacle wins)."""
+    entry_steps: int = MISSING
+    """Poses checked behind the plan for the drive's last leg (its entry is the first off the top)."""
     footprint: list[float] = MISSING
-    """The robot's floor rectangle: reach ahead of and behind the base origin, half width [m]."""
+    """The robot's floor rectangle: reach ahead of and behind the base origin, half width [m]. Used
+    against the floor obstacles and by the drive's detours around the receptacle."""
+    robot_boxes: list[list[float]] = MISSING
+    """The robot's parts as boxes in the base frame, each [front, rear, half width, bottom, top] [m]
+    (x from ``-rear`` to ``front``, z above the floor): checked against the receptacle's real
+    collision boxes (a table's top and legs, a shelf's sides and board) at the planned base pose."""
+    box_margin: float = MISSING
+    """Horizontal and vertical margin of the ``robot_boxes`` check [m]."""
     base_weight: float = MISSING
     """IK weight of the base columns: below 1 the arm does more of the motion."""
     table_clearance: float = MISSING
@@ -155,6 +168,11 @@ class OracleArmPolicy:
         self._top_center = torch.zeros((n, 2), device=d)  # receptacles are centred at the origin
         self._top_half = torch.tensor([s.top_half_extents for s in scenes], device=d)
         self._top_yaw = torch.tensor([s.receptacle_yaw for s in scenes], device=d)
+        self._receptacle = torch.tensor([[(b.center[0], b.center[1], b.half_extents[0], b.half_extents[1], b.yaw,
+                                           b.center[2] - b.half_extents[2], b.center[2] + b.half_extents[2])
+                                          for b in s.receptacle_boxes] for s in scenes], device=d)
+        """(N, B, 7) the receptacle's collision boxes: centre x, y, half sizes x, y, yaw, bottom, top."""
+        self._robot_boxes = torch.tensor(list(map(list, cfg.robot_boxes)), device=d)
         k = max([len(s.obstacles) for s in scenes] + [1])
         obstacles = np.zeros((n, k, 5), dtype=np.float32)
         obstacles[:, :, 2:4] = -1.0  # padding: negative half sizes never overlap
@@ -174,6 +192,11 @@ class OracleArmPolicy:
         self.grasp_local = torch.zeros((n, 7), device=d)
         self.grasp_local[:, 6] = 1.0
         self.base_goal = torch.zeros((n, 3), device=d)
+        self.base_entry = torch.zeros((n, 2), device=d)
+        """(N, 2) where the drive's last leg starts: the plan moved back along its heading until the
+        floor footprint is off the top (the plan itself where it already is)."""
+        self._entered = torch.zeros(n, dtype=torch.bool, device=d)
+        """(N,) the base reached the entry at the planned heading: it drives straight to the plan."""
         self.arm_plan = self._arm_init.expand(n, -1).clone()
         """(N, n_arm) the plan's arm solution at the grasp: the IK seed of every later step, which
         keeps the arm on the plan's branch (a seed at the current joints can end on a joint limit)."""
@@ -247,6 +270,32 @@ class OracleArmPolicy:
         inside = (local_p.abs() <= half).all(-1)
         return torch.where(inside, t.min(-1).values.clamp(min=0.0), torch.zeros_like(t[..., 0]))
 
+    def _hits_receptacle(self, worlds: torch.Tensor, base: torch.Tensor) -> torch.Tensor:
+        """(W, ...) bool: at base poses ``base`` (W, ..., 3), one of the robot's boxes (``robot_boxes``)
+        overlaps one of the receptacle's collision boxes of its world, in the floor plane and in
+        height, both with ``box_margin``. So the trunk and legs may stand under a table top that is
+        higher than they are, between its legs, while the arm's column may not."""
+        m = self.cfg.box_margin
+        parts = self._robot_boxes  # (P, 5): front, rear, half width, bottom, top
+        rec = self._receptacle[worlds]  # (W, B, 7)
+        rec = rec.view(rec.shape[0], *([1] * (base.dim() - 2)), 1, rec.shape[1], 7)  # (W, ..., 1, B, 7)
+        b = base[..., None, None, :]  # (W, ..., 1, 1, 3)
+        heading = torch.stack([torch.cos(b[..., 2]), torch.sin(b[..., 2])], -1)
+        front, rear, half_width, bottom, top = parts.unbind(-1)
+        centre = b[..., :2] + (0.5 * (front - rear))[:, None, None] * heading  # (W, ..., P, 1, 2)
+        half = torch.stack([0.5 * (front + rear) + m, half_width + m], -1)[:, None, :]  # (P, 1, 2)
+        flat = _rectangles_overlap(centre, half, b[..., 2], rec[..., :2], rec[..., 2:4], rec[..., 4])
+        tall = (rec[..., 5] < top[:, None] + m) & (rec[..., 6] > bottom[:, None] - m)  # (W, ..., P, B)
+        return (flat & tall).flatten(-2).any(-1)
+
+    def _edge_directions(self, worlds: torch.Tensor) -> torch.Tensor:
+        """(W, 4, 2) unit horizontal directions that cross each of the receptacle top's four edges
+        from outside towards its middle."""
+        yaw = self._top_yaw[worlds]
+        c, s = torch.cos(yaw), torch.sin(yaw)
+        ex, ey = torch.stack([c, s], -1), torch.stack([-s, c], -1)
+        return torch.stack([ex, -ex, ey, -ey], 1)
+
     def _plan(self, worlds: torch.Tensor) -> None:
         cfg = self.cfg
         sim = self.env.sim
@@ -255,51 +304,82 @@ class OracleArmPolicy:
         approach = matrix_from_quat(world[..., 3:])[..., :, 0]
         ok = self._clear_of_top(worlds, world)
 
-        # Base guess: behind the grasp along its horizontal approach (towards the spawn for top-down
-        # grasps), just far enough that the footprint's front clears the receptacle top.
+        # Base guess: behind the grasp along its horizontal approach. A grasp from above leaves the
+        # side free: the candidates take turns at coming from the spawn and across each of the top's
+        # four edges (a target near one edge is out of reach from the others).
         base_now = sim.base_pose()[worlds]
         flat = approach[..., :2]
         to_goal = sim.p_goal[worlds, :2] - base_now[:, :2]
         to_goal = to_goal / to_goal.norm(dim=-1, keepdim=True).clamp_min(1e-6)
+        sides = torch.cat([to_goal[:, None], self._edge_directions(worlds)], 1)  # (W, 5, 2)
+        free = sides[:, torch.arange(c, device=self.device) % sides.shape[1]]
         length = flat.norm(dim=-1, keepdim=True)
-        direction = torch.where(length > 0.3, flat / length.clamp_min(1e-6), to_goal[:, None].expand(-1, c, 2))
+        direction = torch.where(length > 0.3, flat / length.clamp_min(1e-6), free)
+        # The guess stands back from where the ray behind the grasp leaves the top, by the least of
+        # guess_steps (from edge_margin on) that keeps the robot's boxes off the receptacle's.
         exit_distance = self._top_exit_distance(worlds, world[..., :2], -direction)
-        standoff = (exit_distance + cfg.footprint[0] + cfg.edge_margin).clamp(min=cfg.standoff)
-        guess = torch.cat([world[..., :2] - standoff[..., None] * direction,
-                           torch.atan2(direction[..., 1:2], direction[..., 0:1])], -1)
+        steps = cfg.edge_margin + cfg.guess_step * torch.arange(cfg.guess_steps, device=self.device)
+        standoffs = (exit_distance[..., None] + steps).clamp(min=cfg.standoff)  # (W, C, K)
+        yaw = torch.atan2(direction[..., 1], direction[..., 0])
+        trial = torch.cat([world[..., None, :2] - standoffs[..., None] * direction[..., None, :],
+                           yaw[..., None, None].expand(-1, -1, cfg.guess_steps, 1)], -1)
+        first_clear = self._hits_receptacle(worlds, trial).float().argmin(-1)  # the first False (0 when none)
+        guess = torch.gather(trial, 2, first_clear[..., None, None].expand(-1, -1, 1, 3))[:, :, 0]
+
+        # Two solutions per candidate: whole-body IK from the guess, and the arm alone at the guess
+        # (the whole-body IK often pulls the base in over the receptacle).
         flat_n = w_count * c
         arm0 = self._arm_init.expand(flat_n, -1)
-        base, arm, pos_err, ang_err = self.kin.solve(world.reshape(flat_n, 7), guess.reshape(flat_n, 3), arm0,
+        base_a, arm_a, pos_a, ang_a = self.kin.solve(world.reshape(flat_n, 7), guess.reshape(flat_n, 3), arm0,
                                                      move_base=True, iterations=60, base_weight=cfg.base_weight)
-        base, arm = base.view(w_count, c, 3), arm.view(w_count, c, -1)
-        pos_err, ang_err = pos_err.view(w_count, c), ang_err.view(w_count, c)
+        base_b, arm_b, pos_b, ang_b = self.kin.solve(world.reshape(flat_n, 7), guess.reshape(flat_n, 3), arm0,
+                                                     move_base=False, iterations=60)
+        c2 = 2 * c
+        base = torch.cat([base_a.view(w_count, c, 3), base_b.view(w_count, c, 3)], 1)
+        arm = torch.cat([arm_a.view(w_count, c, -1), arm_b.view(w_count, c, -1)], 1)
+        pos_err = torch.cat([pos_a.view(w_count, c), pos_b.view(w_count, c)], 1)
+        ang_err = torch.cat([ang_a.view(w_count, c), ang_b.view(w_count, c)], 1)
+        local, world, approach, ok = (torch.cat([x, x], 1) for x in (local, world, approach, ok))
         converged = (pos_err < cfg.ik_tolerance[0]) & (ang_err < math.radians(cfg.ik_tolerance[1]))
 
-        front, rear, half_width = cfg.footprint
+        # The last leg of the drive: straight along the planned heading, from the entry (the nearest
+        # pose behind the plan whose floor footprint is off the top and whose base origin is outside
+        # the drive's detour box) to the plan. No pose on it may touch the receptacle.
         heading = torch.stack([torch.cos(base[..., 2]), torch.sin(base[..., 2])], -1)
+        backs = cfg.guess_step * torch.arange(cfg.entry_steps, device=self.device)  # (J,)
+        leg = torch.cat([base[..., None, :2] - backs[:, None] * heading[..., None, :],
+                         base[..., None, 2:3].expand(-1, -1, cfg.entry_steps, 1)], -1)  # (W, C2, J, 3)
+        outside = ~self._footprint_hits_top(worlds, leg) & ~self._inside_detour_box(worlds, leg[..., :2])
+        entry_index = outside.float().argmax(-1)  # the first True
+        has_entry = outside.any(-1)
+        on_leg = torch.arange(cfg.entry_steps, device=self.device) <= entry_index[..., None]
+        leg_hits = (self._hits_receptacle(worlds, leg) & on_leg).any(-1)
+        hits_receptacle = leg_hits | ~has_entry
+        entry = torch.gather(leg[..., :2], 2, entry_index[..., None, None].expand(-1, -1, 1, 2))[:, :, 0]
+
+        front, rear, half_width = cfg.footprint
         centre = base[..., :2] + 0.5 * (front - rear) * heading
-        half = torch.tensor([(front + rear) / 2, half_width], device=self.device).expand(w_count, c, 2)
-        hits_top = _rectangles_overlap(centre, half, base[..., 2], self._top_center[worlds, None],
-                                       self._top_half[worlds, None], self._top_yaw[worlds, None])
+        half = torch.tensor([(front + rear) / 2, half_width], device=self.device).expand(w_count, c2, 2)
         obs = self._obstacles[worlds]  # (W, K, 5)
         hits_obstacle = _rectangles_overlap(centre[:, :, None], half[:, :, None], base[:, :, None, 2],
                                             obs[:, None, :, :2], obs[:, None, :, 2:4], obs[:, None, :, 4]).any(-1)
         # The pre-grasp pose must be reachable by the arm alone from the planned base: the approach
         # starts there. A grasp whose IK converges with the arm stretched out may have its pre-grasp,
         # pregrasp_offset farther back, out of reach, and the arm then stalls short of it.
+        flat_n = w_count * c2
         pre = torch.cat([world[..., :3] - cfg.pregrasp_offset * approach, world[..., 3:]], -1)
         _, _, pre_pos, pre_ang = self.kin.solve(pre.reshape(flat_n, 7), base.reshape(flat_n, 3), arm.reshape(flat_n, -1),
                                                 move_base=False, iterations=30)
-        pre_reached = ((pre_pos < cfg.ik_tolerance[0]) & (pre_ang < math.radians(cfg.ik_tolerance[1]))).view(w_count, c)
-        feasible = ok & converged & pre_reached & ~hits_top & ~hits_obstacle
+        pre_reached = ((pre_pos < cfg.ik_tolerance[0]) & (pre_ang < math.radians(cfg.ik_tolerance[1]))).view(w_count, c2)
+        feasible = ok & converged & pre_reached & ~hits_receptacle & ~hits_obstacle
         checks = {"clear_of_top": ok, "ik_converged": converged, "pregrasp_reached": pre_reached,
-                  "footprint_off_top": ~hits_top, "footprint_off_obstacles": ~hits_obstacle}
+                  "off_receptacle": ~hits_receptacle, "footprint_off_obstacles": ~hits_obstacle}
         for name, passed in checks.items():
             self.plan_checks[name][worlds] = passed.float().mean(1)
         travel = (base[..., :2] - base_now[:, None, :2]).norm(dim=-1) + 0.3 * _wrap(base[..., 2] - base_now[:, None, 2]).abs()
         # A straight drive through a floor obstacle (inflated by the footprint) is penalised: the
         # drive only detours around the receptacle.
-        start = base_now[:, None, None, :2].expand(-1, c, obs.shape[1], 2)
+        start = base_now[:, None, None, :2].expand(-1, c2, obs.shape[1], 2)
         end = base[:, :, None, :2].expand(-1, -1, obs.shape[1], 2)
         yaw_o = obs[:, None, :, 4]
         co, so = torch.cos(yaw_o), torch.sin(yaw_o)
@@ -316,8 +396,31 @@ class OracleArmPolicy:
         rows = torch.arange(w_count, device=self.device)
         self.grasp_local[worlds] = local[rows, best]
         self.base_goal[worlds] = base[rows, best]
+        self.base_entry[worlds] = entry[rows, best]
         self.arm_plan[worlds] = arm[rows, best]
         self.feasible[worlds] = feasible[rows, best]
+
+    def _footprint_hits_top(self, worlds: torch.Tensor, base: torch.Tensor) -> torch.Tensor:
+        """(W, ...) bool: the floor footprint (``footprint``) at base poses (W, ..., 3) overlaps the
+        receptacle top's rectangle of its world."""
+        front, rear, half_width = self.cfg.footprint
+        heading = torch.stack([torch.cos(base[..., 2]), torch.sin(base[..., 2])], -1)
+        centre = base[..., :2] + 0.5 * (front - rear) * heading
+        half = torch.tensor([(front + rear) / 2, half_width], device=self.device)
+        extra = [1] * (base.dim() - 2)
+        return _rectangles_overlap(centre, half, base[..., 2], self._top_center[worlds].view(-1, *extra, 2),
+                                   self._top_half[worlds].view(-1, *extra, 2), self._top_yaw[worlds].view(-1, *extra))
+
+    def _inside_detour_box(self, worlds: torch.Tensor, point: torch.Tensor) -> torch.Tensor:
+        """(W, ...) bool: points (W, ..., 2) inside the box the drive detours around (the top grown by
+        the footprint's half width, see :meth:`_waypoint`), with 2 cm to spare."""
+        extra = [1] * (point.dim() - 2)
+        yaw = self._top_yaw[worlds].view(-1, *extra)
+        c, s = torch.cos(yaw), torch.sin(yaw)
+        rel = point - self._top_center[worlds].view(-1, *extra, 2)
+        local = torch.stack([c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1]], -1)
+        grown = self._top_half[worlds].view(-1, *extra, 2) + self.cfg.footprint[2] + 0.02
+        return (local.abs() < grown).all(-1)
 
     def reset(self, mask: torch.Tensor) -> None:
         """Plan for the worlds where ``mask`` (N,) is set (they start a new episode)."""
@@ -330,6 +433,7 @@ class OracleArmPolicy:
         self.timed_out[worlds] = 0
         self._corner[worlds] = -1
         self._corner_done[worlds] = False
+        self._entered[worlds] = False
 
     def episode_info(self) -> dict[str, torch.Tensor]:
         """Per-world diagnostics of the episode in progress, recorded by the eval runner as it ends:
@@ -355,8 +459,13 @@ class OracleArmPolicy:
         # the detour corners clear the footprint's farthest point (the base turns at them).
         blocking = self._top_half + cfg.footprint[2]
         corner_half = self._top_half + math.hypot(max(cfg.footprint[0], cfg.footprint[1]), cfg.footprint[2]) + cfg.detour_margin
-        start, goal = to_local(base[:, :2]), to_local(self.base_goal[:, :2])
-        crosses = _segment_hits_box(start, goal, blocking)
+        # The base heads for the last leg's entry, and once there at the planned heading, straight
+        # for the plan (that leg, which may pass under a table top, was checked by the plan).
+        self._entered |= ((base[:, :2] - self.base_entry).norm(dim=-1) < 0.05) & (
+            _wrap(self.base_goal[:, 2] - base[:, 2]).abs() < math.radians(10.0))
+        start = to_local(base[:, :2])
+        goal = torch.where(self._entered[:, None], to_local(self.base_goal[:, :2]), to_local(self.base_entry))
+        crosses = _segment_hits_box(start, goal, blocking) & ~self._entered
         corners = torch.stack([corner_half * torch.tensor(sign, device=self.device)
                                for sign in ((1, 1), (1, -1), (-1, 1), (-1, -1))], 1)
         clear = ~_segment_hits_box(start[:, None].expand_as(corners), corners, blocking[:, None])
