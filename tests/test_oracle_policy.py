@@ -1,0 +1,96 @@
+"""The scripted oracle's plan geometry on hand-made cases (no env, CPU, fast): the robot's boxes
+against a receptacle's real collision boxes, the drive's detour box, the top's edge directions."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from conftest import compose
+from gamma_newton.eval.oracle_policy import OracleArmPolicy, OraclePolicyCfg
+from gamma_newton.sim.scene import _receptacle_boxes
+
+# Receptacle tops of 1.0 x 0.6 m centred at the origin, unrotated, of each kind and two heights.
+SX, SY = 1.0, 0.6
+CASES = [("table", 0.9), ("table", 0.5), ("counter", 0.9), ("shelf", 0.9)]
+
+
+def _policy(cases=CASES) -> OracleArmPolicy:
+    """An oracle with only the plan geometry set up: one world per (kind, height) case."""
+    cfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(OraclePolicyCfg),
+                                              compose(["device=cpu"], config_name="eval").oracle))
+    policy = OracleArmPolicy.__new__(OracleArmPolicy)
+    policy.cfg, policy.device = cfg, "cpu"
+    boxes = [_receptacle_boxes(kind, SX, SY, h, 0.0) for kind, h in cases]
+    policy._receptacle = torch.tensor([[(b.center[0], b.center[1], b.half_extents[0], b.half_extents[1], b.yaw,
+                                         b.center[2] - b.half_extents[2], b.center[2] + b.half_extents[2])
+                                        for b in world] for world in boxes])
+    policy._robot_boxes = torch.tensor(cfg.robot_boxes)
+    n = len(cases)
+    policy._top_center = torch.zeros((n, 2))
+    policy._top_half = torch.tensor([[SX / 2, SY / 2]] * n)
+    policy._top_yaw = torch.zeros(n)
+    return policy
+
+
+def _hits(policy, poses) -> list[list[bool]]:
+    """Per case (world), per pose (x, y, yaw): whether the robot's boxes touch the receptacle."""
+    n = policy._receptacle.shape[0]
+    base = torch.tensor(poses, dtype=torch.float32)[None].expand(n, -1, -1)
+    return policy._hits_receptacle(torch.arange(n), base).tolist()
+
+
+def test_the_robot_boxes_match_the_b1z1_collision_shapes():
+    """The configured boxes cover the b1z1's collision shapes at the standing pose with the arm
+    stowed (docs/ASSETS.md; measured with newton.eval_fk): trunk and legs x -0.669..0.416,
+    |y| <= 0.234, z 0.033..0.540; the stowed arm x 0.012..0.402, y -0.036..0.100, from z 0.552."""
+    body, arm = _policy()._robot_boxes.tolist()
+    assert body[0] >= 0.416 and body[1] >= 0.669 and body[2] >= 0.234 and body[3] <= 0.033 and body[4] >= 0.540
+    assert arm[0] >= 0.402 and arm[1] >= -0.012 and arm[2] >= 0.100 and arm[3] <= 0.552 and arm[4] >= 1.12
+    assert body[4] <= arm[3]  # the two boxes stack: nothing of the robot is left out between them
+
+
+# 0.5 m in front of the long edge (y = -0.3), facing it 29 deg off its normal: the body's front
+# corner (with the margin) reaches 2.5 cm under the top, while the arm column's stays 5 cm short of it.
+# The floor footprint rule (``footprint``, the top as a box down to the floor) rejects this pose.
+DIAGONAL = (0.0, -SY / 2 - 0.5, math.pi / 2 - 0.5)
+
+
+def test_the_body_may_stand_under_a_high_table_top_but_not_under_a_low_one_or_a_solid_receptacle():
+    policy = _policy()
+    clear = (0.0, -SY / 2 - 0.6, math.pi / 2)  # the whole robot in front of the edge
+    arm_under = (0.0, -SY / 2 - 0.40, math.pi / 2)  # head-on: the arm column (with the margin) 4 cm under the top
+    high_table, low_table, counter, shelf = _hits(policy, [DIAGONAL, clear, arm_under])
+    assert high_table == [False, False, True]  # underside 0.86 m, above the trunk (0.545 + margin)
+    assert low_table == [True, False, True]  # underside 0.46 m, lower than the trunk's top
+    assert counter == [True, False, True]  # solid below the top
+    assert shelf == [True, False, True]  # its middle board is at the body's height
+    old_rule = policy._footprint_hits_top(torch.arange(4), torch.tensor([[DIAGONAL]]).expand(4, 1, 3))
+    assert old_rule.all()
+
+
+def test_a_footprint_over_a_table_leg_fails_and_one_between_the_legs_passes():
+    policy = _policy([("table", 0.9)])
+    # The diagonal pose moved 0.478 m along the edge puts the body's front corner on the leg at
+    # (0.46, -0.26) (legs stand 4 cm in from the top's corners, 5 cm square); 0.07 m farther it is past it.
+    on_leg = (0.478, DIAGONAL[1], DIAGONAL[2])
+    past_leg = (0.55, DIAGONAL[1], DIAGONAL[2])
+    assert _hits(policy, [DIAGONAL, on_leg, past_leg]) == [[False, True, False]]
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.7])
+def test_detour_box_and_edge_directions_follow_the_top(yaw):
+    policy = _policy([("table", 0.9)])
+    policy._top_yaw = torch.tensor([yaw])
+    c, s = math.cos(yaw), math.sin(yaw)
+    world = lambda x, y: (c * x - s * y, s * x + c * y)  # noqa: E731
+    grown = policy.cfg.footprint[2] + 0.02
+    points = torch.tensor([[world(SX / 2 + grown - 0.01, 0.0), world(SX / 2 + grown + 0.01, 0.0),
+                            world(0.0, -(SY / 2 + grown - 0.01))]])
+    assert policy._inside_detour_box(torch.tensor([0]), points).tolist() == [[True, False, True]]
+    directions = policy._edge_directions(torch.tensor([0]))[0]
+    expected = torch.tensor([world(1, 0), world(-1, 0), world(0, 1), world(0, -1)])
+    assert torch.allclose(directions, expected, atol=1e-6)
