@@ -38,6 +38,7 @@ oracle:                   # the scripted IK oracle (policy=oracle); gamma_newton
   entry_steps: 30
   base_weight: 0.1        # IK weight of the base columns (the arm does most of the motion)
   table_clearance: 0.005  # [m] fingers' lowest point above the receptacle top
+  max_lift: 0.03          # [m] a grasp whose fingers reach at most this below the clearance is raised by that much
   max_upward: 0.3         # largest upward component of the approach axis
   ik_tolerance: [0.01, 3.0]        # [m, deg] plan converged
   transit_height: 0.0     # [m] transit waypoint above the pre-grasp pose (0: the arm goes straight to the pre-grasp)

@@ -184,8 +184,9 @@ def test_trace_tool_records_per_prediction_scores_and_dgg(tmp_path):
 
 @pytest.mark.slow
 def test_oracle_draws_its_candidates_among_the_grasps_clear_of_the_top():
-    """Every candidate is one of the target's ground-truth grasps, and all of them keep the fingers
-    above the receptacle top where the target has such grasps at all."""
+    """Every candidate is one of the target's ground-truth grasps, raised by at most ``max_lift``,
+    and all of them keep the fingers above the receptacle top where the target has such grasps at
+    all (raised ones included)."""
     from conftest import compose
     from omegaconf import OmegaConf, open_dict
 
@@ -208,10 +209,21 @@ def test_oracle_draws_its_candidates_among_the_grasps_clear_of_the_top():
     for w in range(3):
         start, end = int(policy._gt_start[t[w]]), int(policy._gt_start[t[w] + 1])
         gt = policy._gt_position[start:end]
-        # each candidate's position is one of this target's ground-truth positions
-        assert (local[w, :, None, :3] - gt[None]).norm(dim=-1).min(dim=1).values.max() < 1e-7
+        # each candidate is one of this target's ground-truth grasps, raised (world z) by at most max_lift
         every = torch.cat([gt, policy._gt_quat[start:end]], -1)[None]
-        if policy._clear_of_top(worlds[w:w + 1], policy._to_world(worlds[w:w + 1], every)).any():
+        stored = policy._to_world(worlds[w:w + 1], every)[0]  # (M, 7)
+        rise = world[w, :, None, 2] - stored[None, :, 2]
+        same = ((world[w, :, None, :2] - stored[None, :, :2]).norm(dim=-1) < 1e-5) & (rise > -1e-5) & (
+            rise < cfg.oracle.max_lift + 1e-3) & ((world[w, :, None, 3:] * stored[None, :, 3:]).sum(-1).abs() > 1 - 1e-6)
+        assert same.any(dim=1).all()
+        back = policy._to_world(worlds[w:w + 1], local[w:w + 1])[0]  # the object-frame copy says the same
+        assert (back - world[w]).abs().max() < 1e-5
+        from gamma_newton.mdp.observations import matrix_from_quat
+
+        upward = matrix_from_quat(stored[:, 3:])[:, 2, 0]
+        raisable = (policy._finger_deficit(worlds[w:w + 1], stored[None])[0] <= cfg.oracle.max_lift) & (
+            upward <= cfg.oracle.max_upward)
+        if raisable.any():
             assert policy._clear_of_top(worlds[w:w + 1], world[w:w + 1]).all()
             checked += 1
     assert checked >= 1

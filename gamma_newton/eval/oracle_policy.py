@@ -79,6 +79,9 @@ class OraclePolicyCfg:
     """IK weight of the base columns: below 1 the arm does more of the motion."""
     table_clearance: float = MISSING
     """The fingers' lowest point stays this far above the receptacle top [m]."""
+    max_lift: float = MISSING
+    """A ground-truth grasp whose fingers would reach below the clearance by at most this is raised
+    by that much instead of dropped [m] (well inside the GraspSR tolerance of the grasp it came from)."""
     max_upward: float = MISSING
     """Largest upward component of the approach axis (no grasps from below)."""
     ik_tolerance: list[float] = MISSING
@@ -224,15 +227,21 @@ class OracleArmPolicy:
         return torch.cat([pose[..., :3] + quat_rotate(pose[..., 3:], local[..., :3]),
                           quat_multiply(pose[..., 3:], local[..., 3:])], -1)
 
-    def _clear_of_top(self, worlds: torch.Tensor, world: torch.Tensor) -> torch.Tensor:
-        """(W, C) bool: the grasp's fingers stay ``table_clearance`` above the receptacle top and it
-        does not approach from below (``max_upward``)."""
+    def _finger_deficit(self, worlds: torch.Tensor, world: torch.Tensor) -> torch.Tensor:
+        """(W, C) how far [m] the grasp's lowest finger point is below ``table_clearance`` above the
+        receptacle top (negative: clear by that much)."""
         axes = matrix_from_quat(world[..., 3:])  # columns: approach x, closing y, z
         approach, closing, normal = axes[..., :, 0], axes[..., :, 1], axes[..., :, 2]
         tip, half_width, half_span = self._finger_reach
         lowest = (world[..., 2] + tip * approach[..., 2] - half_width * normal[..., 2].abs()
                   - half_span * closing[..., 2].abs())
-        return (lowest >= self._top_height[worlds, None] + self.cfg.table_clearance) & (approach[..., 2] <= self.cfg.max_upward)
+        return self._top_height[worlds, None] + self.cfg.table_clearance - lowest
+
+    def _clear_of_top(self, worlds: torch.Tensor, world: torch.Tensor) -> torch.Tensor:
+        """(W, C) bool: the grasp's fingers stay ``table_clearance`` above the receptacle top and it
+        does not approach from below (``max_upward``)."""
+        approach_z = matrix_from_quat(world[..., 3:])[..., 2, 0]
+        return (self._finger_deficit(worlds, world) <= 0.0) & (approach_z <= self.cfg.max_upward)
 
     def _candidates(self, worlds: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(W, C, 7) random ground-truth grasps of the targets of ``worlds`` in the object frame and
@@ -241,7 +250,9 @@ class OracleArmPolicy:
         They are drawn (with repetition) among the target's grasps that are clear of the receptacle
         top in its current pose (all of them where none is): a low object has few such grasps, and
         a uniform draw of ``num_candidates`` often missed them all (11 of the first 100
-        non-cluttered worlds)."""
+        non-cluttered worlds). A grasp whose fingers reach at most ``max_lift`` below the clearance
+        counts as clear once raised by that much (world z; the target's frame follows): a toppled
+        teddy has no stored grasp clear of the top, since its ground truth was annotated upright."""
         c = self.cfg.num_candidates
         t = self._slot_type[worlds, self.env.sim.target_slot.long()[worlds]]
         start, end = self._gt_start[t], self._gt_start[t + 1]
@@ -251,6 +262,16 @@ class OracleArmPolicy:
         exists = slots[None] < count[:, None]
         every_local = torch.cat([self._gt_position[every], self._gt_quat[every]], -1)
         every_world = self._to_world(worlds, every_local)
+        lift = self._finger_deficit(worlds, every_world).clamp(min=0.0)
+        lift = torch.where(lift > 0.0, lift + 1e-4, lift)  # rounding: a raised grasp passes _clear_of_top
+        liftable = lift <= self.cfg.max_lift
+        lift = torch.where(liftable, lift, torch.zeros_like(lift))
+        every_world = torch.cat([every_world[..., :2], every_world[..., 2:3] + lift[..., None], every_world[..., 3:]], -1)
+        up = torch.zeros_like(every_world[..., :3])
+        up[..., 2] = lift
+        pose = self._target_pose(worlds)[:, None].expand(-1, up.shape[1], 7)
+        inverse = torch.cat([-pose[..., 3:6], pose[..., 6:7]], -1)
+        every_local = torch.cat([every_local[..., :3] + quat_rotate(inverse, up), every_local[..., 3:]], -1)
         clear = self._clear_of_top(worlds, every_world) & exists
         weight = torch.where(clear.any(1, keepdim=True), clear, exists).float()
         pick = torch.multinomial(weight, c, replacement=True, generator=self._generator)[..., None].expand(-1, -1, 7)
@@ -390,6 +411,10 @@ class OracleArmPolicy:
         travel = travel + 5.0 * blocked.float()
         # Grasps far above the target's middle tip tall objects over on contact: prefer low ones.
         travel = travel + cfg.height_cost * (world[..., 2] - sim.p_goal[worlds, None, 2]).clamp(min=0.0)
+        # The arm-only solutions rank after every feasible whole-body one: they stretch the arm (the
+        # guess stands back as far as the receptacle needs), and on the first 100 non-cluttered
+        # episodes, chosen on travel alone, 11 of them missed that the plain plan had grasped.
+        travel = travel + 10.0 * (torch.arange(c2, device=self.device) >= c).float()
         # Infeasible candidates rank after every feasible one, by how far they miss.
         cost = torch.where(feasible, travel, 1e3 + pos_err * 100 + ang_err + (~ok).float() * 1e3)
         best = cost.argmin(dim=1)
