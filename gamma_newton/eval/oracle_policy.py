@@ -4,16 +4,22 @@ An upper bound that shows the task and the metrics are sound: it reads privilege
 target's pose and its ground-truth grasps) that a learned policy never sees.
 
 At the start of an episode (``reset``) it samples ``num_candidates`` ground-truth grasps of the
-target among those whose fingers stay above the receptacle top and that do not approach from
-below (in the target's pose of that moment); for each it places the base behind the grasp along
-its approach direction and solves whole-body IK (base x, y, yaw + arm). A candidate is feasible when the IK converges, the arm alone
-reaches the pre-grasp pose from that base, and the robot's footprint (a rectangle, ``footprint``
-half sizes) stays clear of the receptacle and the floor obstacles; the feasible one of lowest cost
-wins (base travel, plus penalties for driving through a floor obstacle and for grasps high above the
+target among those whose fingers stay above the receptacle top (raised by up to ``max_lift`` where
+that makes them so) and that do not approach from below (in the target's pose of that moment). For
+each it places the base behind the grasp along its approach direction (a grasp from above takes the
+spawn's side or one of the top's four edges, by turns), as close as the receptacle allows, and
+solves two IKs from there: whole-body (base x, y, yaw + arm) and arm alone. A solution is feasible
+when the IK converges, the arm alone reaches the pre-grasp pose from that base, the robot's parts
+(``robot_boxes``: trunk and legs, the arm's column) stay clear of the receptacle's real collision
+boxes at the base pose and along the drive's straight last leg to it (so the body may stand under a
+table top higher than itself, between the legs), and the floor rectangle (``footprint``) misses the
+floor obstacles. The feasible whole-body solution of lowest cost wins, else the feasible arm-only
+one (base travel, plus penalties for driving through a floor obstacle and for grasps high above the
 target's middle, which tip tall objects over). Then, every step:
 
-1. ``drive``: base velocity towards the planned base pose, around the receptacle through a corner
-   of its (inflated) footprint when the straight line would cross it; the arm folds to
+1. ``drive``: base velocity towards the last leg's entry (the plan moved back along its heading
+   until the floor rectangle is off the top), around the receptacle through a corner of its
+   (inflated) footprint when the straight line would cross it, then straight to the plan; the arm folds to
    ``robot.arm_stow`` so the gripper cannot sweep the receptacle; gripper open;
 2. ``transit``: arm to ``transit_height`` above the pre-grasp pose, to reach over the receptacle and
    the target instead of sweeping through them. The default is 0, with the pre-grasp
@@ -464,7 +470,7 @@ class OracleArmPolicy:
         """Per-world diagnostics of the episode in progress, recorded by the eval runner as it ends:
         ``oracle_feasible`` (its plan found a feasible candidate) and ``oracle_timeouts`` (bit p: phase
         p timed out; 1 drive, 2 transit, 4 pregrasp, 8 approach) and ``oracle_plan_<check>``, the
-        share of the plan's candidates that passed each of :data:`PLAN_CHECKS`."""
+        share of the plan's candidate solutions (two per candidate) that passed each of :data:`PLAN_CHECKS`."""
         return {"oracle_feasible": self.feasible, "oracle_timeouts": self.timed_out,
                 **{f"oracle_plan_{name}": share for name, share in self.plan_checks.items()}}
 
