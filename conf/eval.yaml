@@ -35,8 +35,7 @@ oracle:                   # the scripted IK oracle (policy=oracle); gamma_newton
   box_margin: 0.03        # [m] robot_boxes vs the receptacle's collision boxes
   guess_step: 0.04        # [m] standoffs tried for the IK's initial guess, poses checked along the drive's last leg
   guess_steps: 20
-  entry_steps: 40          # up to 1.56 m behind the plan
-  entry_clearance: 0.05   # [m] the last leg's entry: the turning footprint this far off the top
+  entry_steps: 30
   base_weight: 0.1        # IK weight of the base columns (the arm does most of the motion)
   table_clearance: 0.005  # [m] fingers' lowest point above the receptacle top
   max_lift: 0.03          # [m] a grasp whose fingers reach at most this below the clearance is raised by that much

@@ -18,7 +18,7 @@ one (base travel, plus penalties for driving through a floor obstacle and for gr
 target's middle, which tip tall objects over). Then, every step:
 
 1. ``drive``: base velocity towards the last leg's entry (the plan moved back along its heading
-   until the base can turn on the spot clear of the top), around the receptacle through a corner of its
+   until the floor rectangle is off the top), around the receptacle through a corner of its
    (inflated) footprint when the straight line would cross it, then straight to the plan; the arm folds to
    ``robot.arm_stow`` so the gripper cannot sweep the receptacle; gripper open;
 2. ``transit``: arm to ``transit_height`` above the pre-grasp pose, to reach over the receptacle and
@@ -71,9 +71,7 @@ class OraclePolicyCfg:
     guess_steps: int = MISSING
     """Standoffs tried for the initial guess (the first that keeps the robot's boxes off the receptacle wins)."""
     entry_steps: int = MISSING
-    """Poses checked behind the plan for the drive's last leg (its entry is the first where the base can turn)."""
-    entry_clearance: float = MISSING
-    """The last leg's entry keeps the footprint's farthest point this far from the top [m]."""
+    """Poses checked behind the plan for the drive's last leg (its entry is the first off the top)."""
     footprint: list[float] = MISSING
     """The robot's floor rectangle: reach ahead of and behind the base origin, half width [m]. Used
     against the floor obstacles and by the drive's detours around the receptacle."""
@@ -376,17 +374,13 @@ class OracleArmPolicy:
         converged = (pos_err < cfg.ik_tolerance[0]) & (ang_err < math.radians(cfg.ik_tolerance[1]))
 
         # The last leg of the drive: straight along the planned heading, from the entry (the nearest
-        # pose behind the plan where the base can turn on the spot: its footprint's farthest point
-        # entry_clearance off the top, the base origin outside the drive's detour box) to the plan.
-        # No pose on it may touch the receptacle or a floor obstacle. (Turning next to the top, the
-        # footprint's long rear swept it: v2 stalled in the drive in 6 of the first 100 episodes.)
+        # pose behind the plan whose floor footprint is off the top and whose base origin is outside
+        # the drive's detour box) to the plan. No pose on it may touch the receptacle.
         heading = torch.stack([torch.cos(base[..., 2]), torch.sin(base[..., 2])], -1)
         backs = cfg.guess_step * torch.arange(cfg.entry_steps, device=self.device)  # (J,)
         leg = torch.cat([base[..., None, :2] - backs[:, None] * heading[..., None, :],
                          base[..., None, 2:3].expand(-1, -1, cfg.entry_steps, 1)], -1)  # (W, C2, J, 3)
-        front, rear, half_width = cfg.footprint
-        turning = math.hypot(max(front, rear), half_width) + cfg.entry_clearance
-        outside = (self._top_distance(worlds, leg[..., :2]) > turning) & ~self._inside_detour_box(worlds, leg[..., :2])
+        outside = ~self._footprint_hits_top(worlds, leg) & ~self._inside_detour_box(worlds, leg[..., :2])
         entry_index = outside.float().argmax(-1)  # the first True
         has_entry = outside.any(-1)
         on_leg = torch.arange(cfg.entry_steps, device=self.device) <= entry_index[..., None]
@@ -394,12 +388,12 @@ class OracleArmPolicy:
         hits_receptacle = leg_hits | ~has_entry
         entry = torch.gather(leg[..., :2], 2, entry_index[..., None, None].expand(-1, -1, 1, 2))[:, :, 0]
 
-        leg_heading = heading[..., None, :].expand_as(leg[..., :2])
-        centre = leg[..., :2] + 0.5 * (front - rear) * leg_heading  # (W, C2, J, 2)
-        half = torch.tensor([(front + rear) / 2, half_width], device=self.device)
+        front, rear, half_width = cfg.footprint
+        centre = base[..., :2] + 0.5 * (front - rear) * heading
+        half = torch.tensor([(front + rear) / 2, half_width], device=self.device).expand(w_count, c2, 2)
         obs = self._obstacles[worlds]  # (W, K, 5)
-        hits_obstacle = (_rectangles_overlap(centre[..., None, :], half, leg[..., None, 2], obs[:, None, None, :, :2],
-                                             obs[:, None, None, :, 2:4], obs[:, None, None, :, 4]).any(-1) & on_leg).any(-1)
+        hits_obstacle = _rectangles_overlap(centre[:, :, None], half[:, :, None], base[:, :, None, 2],
+                                            obs[:, None, :, :2], obs[:, None, :, 2:4], obs[:, None, :, 4]).any(-1)
         # The pre-grasp pose must be reachable by the arm alone from the planned base: the approach
         # starts there. A grasp whose IK converges with the arm stretched out may have its pre-grasp,
         # pregrasp_offset farther back, out of reach, and the arm then stalls short of it.
@@ -458,15 +452,6 @@ class OracleArmPolicy:
         extra = [1] * (base.dim() - 2)
         return _rectangles_overlap(centre, half, base[..., 2], self._top_center[worlds].view(-1, *extra, 2),
                                    self._top_half[worlds].view(-1, *extra, 2), self._top_yaw[worlds].view(-1, *extra))
-
-    def _top_distance(self, worlds: torch.Tensor, point: torch.Tensor) -> torch.Tensor:
-        """(W, ...) distance [m] of points (W, ..., 2) from the receptacle top's rectangle (0 inside)."""
-        extra = [1] * (point.dim() - 2)
-        yaw = self._top_yaw[worlds].view(-1, *extra)
-        c, s = torch.cos(yaw), torch.sin(yaw)
-        rel = point - self._top_center[worlds].view(-1, *extra, 2)
-        local = torch.stack([c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1]], -1)
-        return (local.abs() - self._top_half[worlds].view(-1, *extra, 2)).clamp(min=0.0).norm(dim=-1)
 
     def _inside_detour_box(self, worlds: torch.Tensor, point: torch.Tensor) -> torch.Tensor:
         """(W, ...) bool: points (W, ..., 2) inside the box the drive detours around (the top grown by
