@@ -45,7 +45,6 @@ oracle:                   # the scripted IK oracle (policy=oracle); gamma_newton
   detour_margin: 0.05     # [m] detour corners clear the footprint's farthest point by this
   arm_lead: 0.15          # [rad] an arm target leads its joint by at most this
   pregrasp_offset: 0.2    # [m] backed off along the approach axis
-  short_pregrasp_offset: 0.1   # [m] the pre-grasp offset where the one at pregrasp_offset is out of reach
   approach_steps: 40      # policy steps of the final approach
   base_tolerance: [0.03, 3.0]      # [m, deg]
   transit_tolerance: [0.04, 10.0]  # [m, deg]

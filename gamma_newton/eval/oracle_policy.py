@@ -100,8 +100,6 @@ class OraclePolicyCfg:
     """Largest lead of an arm joint's target over its measured position [rad] (no wind-up against contacts)."""
     pregrasp_offset: float = MISSING
     """Backed-off distance along the approach axis before the final approach [m]."""
-    short_pregrasp_offset: float = MISSING
-    """The pre-grasp offset of a plan whose pre-grasp at ``pregrasp_offset`` is out of the arm's reach [m]."""
     approach_steps: int = MISSING
     """Policy steps of the final approach."""
     base_tolerance: list[float] = MISSING
@@ -203,8 +201,6 @@ class OracleArmPolicy:
         self.grasp_local = torch.zeros((n, 7), device=d)
         self.grasp_local[:, 6] = 1.0
         self.base_goal = torch.zeros((n, 3), device=d)
-        self.pregrasp_offset = torch.full((n,), float(cfg.pregrasp_offset), device=d)
-        """(N,) the plan's pre-grasp offset: ``pregrasp_offset``, or ``short_pregrasp_offset`` where only that is reachable."""
         self.base_entry = torch.zeros((n, 2), device=d)
         """(N, 2) where the drive's last leg starts: the plan moved back along its heading until the
         floor footprint is off the top (the plan itself where it already is)."""
@@ -397,17 +393,11 @@ class OracleArmPolicy:
         # The pre-grasp pose must be reachable by the arm alone from the planned base: the approach
         # starts there. A grasp whose IK converges with the arm stretched out may have its pre-grasp,
         # pregrasp_offset farther back, out of reach, and the arm then stalls short of it.
-        # Where it is out of reach, the shorter short_pregrasp_offset is tried (a grasp from above at
-        # the height of a counter leaves the Z1's wrist at its limit, 20 cm higher it cannot point down).
         flat_n = w_count * c2
-        reached = []
-        for offset in (cfg.pregrasp_offset, cfg.short_pregrasp_offset):
-            pre = torch.cat([world[..., :3] - offset * approach, world[..., 3:]], -1)
-            _, _, pre_pos, pre_ang = self.kin.solve(pre.reshape(flat_n, 7), base.reshape(flat_n, 3), arm.reshape(flat_n, -1),
-                                                    move_base=False, iterations=30)
-            reached.append(((pre_pos < cfg.ik_tolerance[0]) & (pre_ang < math.radians(cfg.ik_tolerance[1]))).view(w_count, c2))
-        pre_reached = reached[0] | reached[1]
-        pre_offset = torch.where(reached[0] | ~reached[1], cfg.pregrasp_offset, cfg.short_pregrasp_offset)
+        pre = torch.cat([world[..., :3] - cfg.pregrasp_offset * approach, world[..., 3:]], -1)
+        _, _, pre_pos, pre_ang = self.kin.solve(pre.reshape(flat_n, 7), base.reshape(flat_n, 3), arm.reshape(flat_n, -1),
+                                                move_base=False, iterations=30)
+        pre_reached = ((pre_pos < cfg.ik_tolerance[0]) & (pre_ang < math.radians(cfg.ik_tolerance[1]))).view(w_count, c2)
         feasible = ok & converged & pre_reached & ~hits_receptacle & ~hits_obstacle
         checks = {"clear_of_top": ok, "ik_converged": converged, "pregrasp_reached": pre_reached,
                   "off_receptacle": ~hits_receptacle, "footprint_off_obstacles": ~hits_obstacle}
@@ -439,7 +429,6 @@ class OracleArmPolicy:
         self.base_goal[worlds] = base[rows, best]
         self.base_entry[worlds] = entry[rows, best]
         self.arm_plan[worlds] = arm[rows, best]
-        self.pregrasp_offset[worlds] = pre_offset[rows, best]
         self.feasible[worlds] = feasible[rows, best]
 
     def _footprint_hits_top(self, worlds: torch.Tensor, base: torch.Tensor) -> torch.Tensor:
@@ -557,8 +546,9 @@ class OracleArmPolicy:
         def arm_goal(phase, steps):
             """Grasp-frame goal of each world's phase (N, 7)."""
             progress = (steps.float() / cfg.approach_steps).clamp(max=1.0)
-            offset = torch.where(phase == APPROACH, self.pregrasp_offset * (1.0 - progress),
-                                 torch.where(phase >= CALL, torch.zeros_like(progress), self.pregrasp_offset))
+            offset = torch.where(phase == APPROACH, cfg.pregrasp_offset * (1.0 - progress),
+                                 torch.where(phase >= CALL, torch.zeros_like(progress),
+                                             torch.full_like(progress, cfg.pregrasp_offset)))
             p = grasp[:, :3] - offset[:, None] * approach
             p = p + torch.where((phase <= TRANSIT)[:, None], cfg.transit_height * up, torch.zeros_like(up))
             return torch.cat([p, grasp[:, 3:]], -1), progress
