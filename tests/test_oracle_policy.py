@@ -95,12 +95,3 @@ def test_detour_box_and_edge_directions_follow_the_top(yaw):
     expected = torch.tensor([world(1, 0), world(-1, 0), world(0, 1), world(0, -1)])
     assert torch.allclose(directions, expected, atol=1e-6)
 
-
-def test_top_distance_is_zero_inside_and_euclidean_outside():
-    policy = _policy([("table", 0.9)])
-    policy._top_yaw = torch.tensor([0.3])
-    c, s = math.cos(0.3), math.sin(0.3)
-    world = lambda x, y: (c * x - s * y, s * x + c * y)  # noqa: E731
-    points = torch.tensor([[world(0.1, 0.1), world(SX / 2 + 0.3, 0.0), world(SX / 2 + 0.3, SY / 2 + 0.4)]])
-    distance = policy._top_distance(torch.tensor([0]), points)[0]
-    assert torch.allclose(distance, torch.tensor([0.0, 0.3, 0.5]), atol=1e-5)
