@@ -36,7 +36,8 @@ oracle:                   # the scripted IK oracle (policy=oracle); gamma_newton
   box_margin: 0.03        # [m] robot_boxes vs the receptacle's collision boxes
   guess_step: 0.04        # [m] standoffs tried for the IK's initial guess, poses checked along the drive's last leg
   guess_steps: 20
-  entry_steps: 30
+  entry_steps: 40         # up to 1.56 m behind the plan
+  entry_clearance: 0.05   # [m] the last leg's entry: the turning footprint this far off the top
   base_weight: 0.1        # IK weight of the base columns (the arm does most of the motion)
   table_clearance: 0.005  # [m] fingers' lowest point above the receptacle top
   max_lift: 0.03          # [m] a grasp whose fingers reach at most this below the clearance is raised by that much
@@ -46,6 +47,7 @@ oracle:                   # the scripted IK oracle (policy=oracle); gamma_newton
   detour_margin: 0.05     # [m] detour corners clear the footprint's farthest point by this
   arm_lead: 0.15          # [rad] an arm target leads its joint by at most this
   pregrasp_offset: 0.2    # [m] backed off along the approach axis
+  short_pregrasp_offset: 0.1   # [m] the pre-grasp offset where the one at pregrasp_offset is out of reach
   approach_steps: 40      # policy steps of the final approach
   base_tolerance: [0.03, 3.0]      # [m, deg]
   transit_tolerance: [0.04, 10.0]  # [m, deg]

@@ -18,7 +18,7 @@ one (base travel, plus penalties for driving through a floor obstacle and for gr
 target's middle, which tip tall objects over). Then, every step:
 
 1. ``drive``: base velocity towards the last leg's entry (the plan moved back along its heading
-   until the floor rectangle is off the top), around the receptacle through a corner of its
+   until the base can turn on the spot clear of the top), around the receptacle through a corner of its
    (inflated) footprint when the straight line would cross it, then straight to the plan; the arm folds to
    ``robot.arm_stow`` so the gripper cannot sweep the receptacle; gripper open;
 2. ``transit``: arm to ``transit_height`` above the pre-grasp pose, to reach over the receptacle and
@@ -71,7 +71,9 @@ class OraclePolicyCfg:
     guess_steps: int = MISSING
     """Standoffs tried for the initial guess (the first that keeps the robot's boxes off the receptacle wins)."""
     entry_steps: int = MISSING
-    """Poses checked behind the plan for the drive's last leg (its entry is the first off the top)."""
+    """Poses tried behind the plan for the drive's last leg (its entry is the first where the base can turn)."""
+    entry_clearance: float = MISSING
+    """The last leg's entry keeps the footprint's farthest point this far from the top [m] (the base turns there)."""
     footprint: list[float] = MISSING
     """The robot's floor rectangle: reach ahead of and behind the base origin, half width [m]. Used
     against the floor obstacles and by the drive's detours around the receptacle."""
@@ -100,6 +102,8 @@ class OraclePolicyCfg:
     """Largest lead of an arm joint's target over its measured position [rad] (no wind-up against contacts)."""
     pregrasp_offset: float = MISSING
     """Backed-off distance along the approach axis before the final approach [m]."""
+    short_pregrasp_offset: float = MISSING
+    """The pre-grasp offset of a plan whose pre-grasp at ``pregrasp_offset`` is out of the arm's reach [m]."""
     approach_steps: int = MISSING
     """Policy steps of the final approach."""
     base_tolerance: list[float] = MISSING
@@ -201,6 +205,8 @@ class OracleArmPolicy:
         self.grasp_local = torch.zeros((n, 7), device=d)
         self.grasp_local[:, 6] = 1.0
         self.base_goal = torch.zeros((n, 3), device=d)
+        self.pregrasp_offset = torch.full((n,), float(cfg.pregrasp_offset), device=d)
+        """(N,) the plan's pre-grasp offset: ``pregrasp_offset``, or ``short_pregrasp_offset`` where only that is reachable."""
         self.base_entry = torch.zeros((n, 2), device=d)
         """(N, 2) where the drive's last leg starts: the plan moved back along its heading until the
         floor footprint is off the top (the plan itself where it already is)."""
@@ -297,11 +303,13 @@ class OracleArmPolicy:
         inside = (local_p.abs() <= half).all(-1)
         return torch.where(inside, t.min(-1).values.clamp(min=0.0), torch.zeros_like(t[..., 0]))
 
-    def _hits_receptacle(self, worlds: torch.Tensor, base: torch.Tensor) -> torch.Tensor:
+    def _hits_receptacle(self, worlds: torch.Tensor, base: torch.Tensor, back: torch.Tensor | None = None) -> torch.Tensor:
         """(W, ...) bool: at base poses ``base`` (W, ..., 3), one of the robot's boxes (``robot_boxes``)
         overlaps one of the receptacle's collision boxes of its world, in the floor plane and in
         height, both with ``box_margin``. So the trunk and legs may stand under a table top that is
-        higher than they are, between its legs, while the arm's column may not."""
+        higher than they are, between its legs, while the arm's column may not. With ``back`` (W, ...)
+        [m], the boxes are swept straight back along the heading by that much: the check covers the
+        whole straight leg from ``back`` behind the pose to the pose (one rectangle per box)."""
         m = self.cfg.box_margin
         parts = self._robot_boxes  # (P, 5): front, rear, half width, bottom, top
         rec = self._receptacle[worlds]  # (W, B, 7)
@@ -309,11 +317,22 @@ class OracleArmPolicy:
         b = base[..., None, None, :]  # (W, ..., 1, 1, 3)
         heading = torch.stack([torch.cos(b[..., 2]), torch.sin(b[..., 2])], -1)
         front, rear, half_width, bottom, top = parts.unbind(-1)
-        centre = b[..., :2] + (0.5 * (front - rear))[:, None, None] * heading  # (W, ..., P, 1, 2)
-        half = torch.stack([0.5 * (front + rear) + m, half_width + m], -1)[:, None, :]  # (P, 1, 2)
+        sweep = torch.zeros_like(b[..., 0]) if back is None else back[..., None, None]  # (W, ..., 1, 1)
+        centre = b[..., :2] + ((0.5 * (front - rear))[:, None] - 0.5 * sweep)[..., None] * heading  # (W, ..., P, 1, 2)
+        half = torch.stack([(0.5 * (front + rear) + m)[:, None] + 0.5 * sweep,
+                            (half_width + m)[:, None] + 0.0 * sweep], -1)  # (W, ..., P, 1, 2)
         flat = _rectangles_overlap(centre, half, b[..., 2], rec[..., :2], rec[..., 2:4], rec[..., 4])
         tall = (rec[..., 5] < top[:, None] + m) & (rec[..., 6] > bottom[:, None] - m)  # (W, ..., P, B)
         return (flat & tall).flatten(-2).any(-1)
+
+    def _top_distance(self, worlds: torch.Tensor, point: torch.Tensor) -> torch.Tensor:
+        """(W, ...) distance [m] of points (W, ..., 2) from the receptacle top's rectangle (0 inside)."""
+        extra = [1] * (point.dim() - 2)
+        yaw = self._top_yaw[worlds].view(-1, *extra)
+        c, s = torch.cos(yaw), torch.sin(yaw)
+        rel = point - self._top_center[worlds].view(-1, *extra, 2)
+        local = torch.stack([c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1]], -1)
+        return (local.abs() - self._top_half[worlds].view(-1, *extra, 2)).clamp(min=0.0).norm(dim=-1)
 
     def _edge_directions(self, worlds: torch.Tensor) -> torch.Tensor:
         """(W, 4, 2) unit horizontal directions that cross each of the receptacle top's four edges
@@ -370,34 +389,43 @@ class OracleArmPolicy:
         converged = (pos_err < cfg.ik_tolerance[0]) & (ang_err < math.radians(cfg.ik_tolerance[1]))
 
         # The last leg of the drive: straight along the planned heading, from the entry (the nearest
-        # pose behind the plan whose floor footprint is off the top and whose base origin is outside
-        # the drive's detour box) to the plan. No pose on it may touch the receptacle.
+        # pose behind the plan where the base can turn on the spot: its footprint's farthest point
+        # entry_clearance off the top, the base origin outside the drive's detour box) to the plan.
+        # No pose on it may touch the receptacle or a floor obstacle: both checks sweep the boxes
+        # along the leg (one rectangle per box and leg, not one per pose). Where the entry was only
+        # the footprint off the top, 8 of the first 100 episodes with a feasible plan stalled in the
+        # drive, the base turning at the entry with its 0.7 m rear over the top (50904f4).
         heading = torch.stack([torch.cos(base[..., 2]), torch.sin(base[..., 2])], -1)
         backs = cfg.guess_step * torch.arange(cfg.entry_steps, device=self.device)  # (J,)
-        leg = torch.cat([base[..., None, :2] - backs[:, None] * heading[..., None, :],
-                         base[..., None, 2:3].expand(-1, -1, cfg.entry_steps, 1)], -1)  # (W, C2, J, 3)
-        outside = ~self._footprint_hits_top(worlds, leg) & ~self._inside_detour_box(worlds, leg[..., :2])
+        leg = base[..., None, :2] - backs[:, None] * heading[..., None, :]  # (W, C2, J, 2)
+        front, rear, half_width = cfg.footprint
+        turning = math.hypot(max(front, rear), half_width) + cfg.entry_clearance
+        outside = (self._top_distance(worlds, leg) > turning) & ~self._inside_detour_box(worlds, leg)
         entry_index = outside.float().argmax(-1)  # the first True
         has_entry = outside.any(-1)
-        on_leg = torch.arange(cfg.entry_steps, device=self.device) <= entry_index[..., None]
-        leg_hits = (self._hits_receptacle(worlds, leg) & on_leg).any(-1)
-        hits_receptacle = leg_hits | ~has_entry
-        entry = torch.gather(leg[..., :2], 2, entry_index[..., None, None].expand(-1, -1, 1, 2))[:, :, 0]
+        back = backs[entry_index]  # (W, C2) the leg's length
+        hits_receptacle = self._hits_receptacle(worlds, base, back) | ~has_entry
+        entry = torch.gather(leg, 2, entry_index[..., None, None].expand(-1, -1, 1, 2))[:, :, 0]
 
-        front, rear, half_width = cfg.footprint
-        centre = base[..., :2] + 0.5 * (front - rear) * heading
-        half = torch.tensor([(front + rear) / 2, half_width], device=self.device).expand(w_count, c2, 2)
+        centre = base[..., :2] + (0.5 * (front - rear - back))[..., None] * heading  # the footprint swept along the leg
+        half = torch.stack([0.5 * (front + rear + back), torch.full_like(back, half_width)], -1)
         obs = self._obstacles[worlds]  # (W, K, 5)
         hits_obstacle = _rectangles_overlap(centre[:, :, None], half[:, :, None], base[:, :, None, 2],
                                             obs[:, None, :, :2], obs[:, None, :, 2:4], obs[:, None, :, 4]).any(-1)
         # The pre-grasp pose must be reachable by the arm alone from the planned base: the approach
         # starts there. A grasp whose IK converges with the arm stretched out may have its pre-grasp,
         # pregrasp_offset farther back, out of reach, and the arm then stalls short of it.
+        # Where it is out of reach, the shorter short_pregrasp_offset is tried (a grasp from above at
+        # the height of a counter leaves the Z1's wrist at its limit, 20 cm higher it cannot point down).
         flat_n = w_count * c2
-        pre = torch.cat([world[..., :3] - cfg.pregrasp_offset * approach, world[..., 3:]], -1)
-        _, _, pre_pos, pre_ang = self.kin.solve(pre.reshape(flat_n, 7), base.reshape(flat_n, 3), arm.reshape(flat_n, -1),
-                                                move_base=False, iterations=30)
-        pre_reached = ((pre_pos < cfg.ik_tolerance[0]) & (pre_ang < math.radians(cfg.ik_tolerance[1]))).view(w_count, c2)
+        reached = []
+        for offset in (cfg.pregrasp_offset, cfg.short_pregrasp_offset):
+            pre = torch.cat([world[..., :3] - offset * approach, world[..., 3:]], -1)
+            _, _, pre_pos, pre_ang = self.kin.solve(pre.reshape(flat_n, 7), base.reshape(flat_n, 3), arm.reshape(flat_n, -1),
+                                                    move_base=False, iterations=30)
+            reached.append(((pre_pos < cfg.ik_tolerance[0]) & (pre_ang < math.radians(cfg.ik_tolerance[1]))).view(w_count, c2))
+        pre_reached = reached[0] | reached[1]
+        pre_offset = torch.where(reached[0] | ~reached[1], cfg.pregrasp_offset, cfg.short_pregrasp_offset)
         feasible = ok & converged & pre_reached & ~hits_receptacle & ~hits_obstacle
         checks = {"clear_of_top": ok, "ik_converged": converged, "pregrasp_reached": pre_reached,
                   "off_receptacle": ~hits_receptacle, "footprint_off_obstacles": ~hits_obstacle}
@@ -421,6 +449,9 @@ class OracleArmPolicy:
         # guess stands back as far as the receptacle needs), and on the first 100 non-cluttered
         # episodes, chosen on travel alone, 11 of them missed that the plain plan had grasped.
         travel = travel + 10.0 * (torch.arange(c2, device=self.device) >= c).float()
+        # A plan that needs the short pre-grasp ranks after every one that does not: it changes only
+        # the episodes that had no feasible plan with pregrasp_offset.
+        travel = travel + 20.0 * (pre_offset < cfg.pregrasp_offset).float()
         # Infeasible candidates rank after every feasible one, by how far they miss.
         cost = torch.where(feasible, travel, 1e3 + pos_err * 100 + ang_err + (~ok).float() * 1e3)
         best = cost.argmin(dim=1)
@@ -429,6 +460,7 @@ class OracleArmPolicy:
         self.base_goal[worlds] = base[rows, best]
         self.base_entry[worlds] = entry[rows, best]
         self.arm_plan[worlds] = arm[rows, best]
+        self.pregrasp_offset[worlds] = pre_offset[rows, best]
         self.feasible[worlds] = feasible[rows, best]
 
     def _footprint_hits_top(self, worlds: torch.Tensor, base: torch.Tensor) -> torch.Tensor:
@@ -546,9 +578,8 @@ class OracleArmPolicy:
         def arm_goal(phase, steps):
             """Grasp-frame goal of each world's phase (N, 7)."""
             progress = (steps.float() / cfg.approach_steps).clamp(max=1.0)
-            offset = torch.where(phase == APPROACH, cfg.pregrasp_offset * (1.0 - progress),
-                                 torch.where(phase >= CALL, torch.zeros_like(progress),
-                                             torch.full_like(progress, cfg.pregrasp_offset)))
+            offset = torch.where(phase == APPROACH, self.pregrasp_offset * (1.0 - progress),
+                                 torch.where(phase >= CALL, torch.zeros_like(progress), self.pregrasp_offset))
             p = grasp[:, :3] - offset[:, None] * approach
             p = p + torch.where((phase <= TRANSIT)[:, None], cfg.transit_height * up, torch.zeros_like(up))
             return torch.cat([p, grasp[:, 3:]], -1), progress
