@@ -95,3 +95,39 @@ def test_detour_box_and_edge_directions_follow_the_top(yaw):
     expected = torch.tensor([world(1, 0), world(-1, 0), world(0, 1), world(0, -1)])
     assert torch.allclose(directions, expected, atol=1e-6)
 
+
+
+def test_boxes_swept_along_the_leg_match_the_poses_along_it():
+    """``_hits_receptacle`` with ``back`` (the drive's last leg, the boxes swept back along the
+    heading) is the union of the poses along the leg, here sampled every 5 mm."""
+    policy = _policy()
+    n = len(CASES)
+    gen = torch.Generator().manual_seed(0)
+    count = 64
+    angle = torch.rand(count, generator=gen) * 2 * math.pi
+    radius = 0.7 + 0.8 * torch.rand(count, generator=gen)
+    yaw = angle + math.pi + (torch.rand(count, generator=gen) - 0.5)  # roughly facing the top
+    poses = torch.stack([radius * torch.cos(angle), radius * torch.sin(angle), yaw], -1)
+    back = 0.8 * torch.rand(count, generator=gen)
+    worlds = torch.arange(n)
+    swept = policy._hits_receptacle(worlds, poses[None].expand(n, -1, -1), back[None].expand(n, -1))
+    samples = torch.linspace(0.0, 1.0, 161)
+    heading = torch.stack([torch.cos(yaw), torch.sin(yaw)], -1)
+    along = poses[:, None, :2] - (samples[None, :, None] * back[:, None, None]) * heading[:, None]
+    leg = torch.cat([along, yaw[:, None, None].expand(-1, samples.numel(), 1)], -1)
+    sampled = policy._hits_receptacle(worlds, leg[None].expand(n, -1, -1, -1)).any(-1)
+    assert torch.equal(swept, sampled)
+    assert 0 < int(swept.sum()) < swept.numel()  # both outcomes occur
+    assert torch.equal(policy._hits_receptacle(worlds, poses[None].expand(n, -1, -1), torch.zeros(n, count)),
+                       policy._hits_receptacle(worlds, poses[None].expand(n, -1, -1)))
+
+
+def test_distance_to_the_top():
+    """``_top_distance`` (where the drive's last leg may start: the base turns there) on a rotated top."""
+    policy = _policy([("table", 0.9)])
+    yaw = 0.4
+    policy._top_yaw = torch.tensor([yaw])
+    c, s = math.cos(yaw), math.sin(yaw)
+    world = lambda x, y: (c * x - s * y, s * x + c * y)  # noqa: E731
+    points = torch.tensor([[world(0.1, 0.1), world(SX / 2 + 0.3, 0.0), world(SX / 2 + 0.3, -(SY / 2 + 0.4))]])
+    assert torch.allclose(policy._top_distance(torch.tensor([0]), points), torch.tensor([[0.0, 0.3, 0.5]]), atol=1e-5)
