@@ -26,6 +26,7 @@ target's middle, which tip tall objects over). Then, every step:
    ``pregrasp_offset`` = 20 cm back. On the first 12 non-cluttered episodes that pair grasped 10,
    against 9 for 8 cm up and 12 cm back; the stalls were at tall cans, bottles and milk cartons;
 3. ``pregrasp``: arm to the grasp pose backed off by ``pregrasp_offset`` along the approach axis
+   (``short_pregrasp_offset`` for a plan where only that is in reach; such plans rank after all others)
    (arm-only IK for the measured base, seeded with the plan's arm solution so it stays on the
    plan's branch; the joint targets integrate the error, which corrects base errors and PD sag);
 4. ``approach``: the offset shrinks to 0 along the approach axis;
