@@ -12,8 +12,8 @@ solves two IKs from there: whole-body (base x, y, yaw + arm) and arm alone. A so
 when the IK converges, the arm alone reaches the pre-grasp pose from that base, the robot's parts
 (``robot_boxes``: trunk and legs, the arm's column) stay clear of the receptacle's real collision
 boxes at the base pose and along the drive's straight last leg to it (so the body may stand under a
-table top higher than itself, between the legs), and the floor rectangle (``footprint``) misses the
-floor obstacles. The feasible whole-body solution of lowest cost wins, else the feasible arm-only
+table top higher than itself, between the legs), and the floor rectangle (``footprint``) swept along
+that leg misses the floor obstacles. The feasible whole-body solution of lowest cost wins, else the feasible arm-only
 one (base travel, plus penalties for driving through a floor obstacle and for grasps high above the
 target's middle, which tip tall objects over). Then, every step:
 
