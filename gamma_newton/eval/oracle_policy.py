@@ -293,11 +293,8 @@ class OracleArmPolicy:
     def _top_exit_distance(self, worlds: torch.Tensor, point: torch.Tensor, direction: torch.Tensor) -> torch.Tensor:
         """(W, C) distance [m] from ``point`` (W, C, 2) along unit ``direction`` (W, C, 2) to where the
         ray leaves the receptacle top of its world (0 outside it)."""
-        yaw = self._top_yaw[worlds, None]
-        c, s = torch.cos(yaw), torch.sin(yaw)
-        rel = point - self._top_center[worlds, None]
-        local_p = torch.stack([c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1]], -1)
-        local_d = torch.stack([c * direction[..., 0] + s * direction[..., 1], -s * direction[..., 0] + c * direction[..., 1]], -1)
+        local_p = self._in_top_frame(worlds, point)
+        local_d = self._in_top_frame(worlds, direction, translate=False)
         half = self._top_half[worlds, None]
         safe = torch.where(local_d.abs() > 1e-6, local_d, torch.full_like(local_d, 1e-6))
         t = (torch.sign(safe) * half - local_p) / safe  # per axis: where the ray crosses that axis' far side
@@ -328,12 +325,17 @@ class OracleArmPolicy:
 
     def _top_distance(self, worlds: torch.Tensor, point: torch.Tensor) -> torch.Tensor:
         """(W, ...) distance [m] of points (W, ..., 2) from the receptacle top's rectangle (0 inside)."""
-        extra = [1] * (point.dim() - 2)
+        half = self._top_half[worlds].view(-1, *[1] * (point.dim() - 2), 2)
+        return (self._in_top_frame(worlds, point).abs() - half).clamp(min=0.0).norm(dim=-1)
+
+    def _in_top_frame(self, worlds: torch.Tensor, vector: torch.Tensor, translate: bool = True) -> torch.Tensor:
+        """(W, ..., 2) points (or, without ``translate``, directions) (W, ..., 2) in the frame of the
+        receptacle top of their world (x, y along its half extents)."""
+        extra = [1] * (vector.dim() - 2)
         yaw = self._top_yaw[worlds].view(-1, *extra)
         c, s = torch.cos(yaw), torch.sin(yaw)
-        rel = point - self._top_center[worlds].view(-1, *extra, 2)
-        local = torch.stack([c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1]], -1)
-        return (local.abs() - self._top_half[worlds].view(-1, *extra, 2)).clamp(min=0.0).norm(dim=-1)
+        rel = vector - self._top_center[worlds].view(-1, *extra, 2) if translate else vector
+        return torch.stack([c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1]], -1)
 
     def _edge_directions(self, worlds: torch.Tensor) -> torch.Tensor:
         """(W, 4, 2) unit horizontal directions that cross each of the receptacle top's four edges
@@ -478,13 +480,8 @@ class OracleArmPolicy:
     def _inside_detour_box(self, worlds: torch.Tensor, point: torch.Tensor) -> torch.Tensor:
         """(W, ...) bool: points (W, ..., 2) inside the box the drive detours around (the top grown by
         the footprint's half width, see :meth:`_waypoint`), with 2 cm to spare."""
-        extra = [1] * (point.dim() - 2)
-        yaw = self._top_yaw[worlds].view(-1, *extra)
-        c, s = torch.cos(yaw), torch.sin(yaw)
-        rel = point - self._top_center[worlds].view(-1, *extra, 2)
-        local = torch.stack([c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1]], -1)
-        grown = self._top_half[worlds].view(-1, *extra, 2) + self.cfg.footprint[2] + 0.02
-        return (local.abs() < grown).all(-1)
+        grown = self._top_half[worlds].view(-1, *[1] * (point.dim() - 2), 2) + self.cfg.footprint[2] + 0.02
+        return (self._in_top_frame(worlds, point).abs() < grown).all(-1)
 
     def reset(self, mask: torch.Tensor) -> None:
         """Plan for the worlds where ``mask`` (N,) is set (they start a new episode)."""
