@@ -89,11 +89,15 @@ def main(cfg: DictConfig) -> None:
     if cfg.policy == "oracle":
         record["oracle_feasible_plans"] = float(policy.feasible.float().mean())
         record["oracle_misses"] = oracle_misses(results)
+        ik = policy.arm_ik
+        record["oracle_ik_cuda_graph"] = "captured" if ik.captured else (ik.failure or "off (eager)")
     (out / f"{stem}.json").write_text(json.dumps(record, indent=1))
     row = (f"| {cfg.robot.name} | {episode_set.name} | {method} | {summary['gaze_sr']:.3f} | {summary['grasp_sr']:.3f} | "
            f"{summary['lift_sr']:.3f} | {summary['success']:.3f} | {summary['episodes']} | {int(cfg.seed)} | {commit} |")
     (out / f"{stem}.md").write_text(ROW_HEADER + "\n" + row + "\n")
     print(ROW_HEADER + "\n" + row)
+    if "oracle_ik_cuda_graph" in record:
+        print(f"oracle arm IK on {env.device}: {record['oracle_ik_cuda_graph']}")
     if not timing["complete"]:
         print(f"stopped early (eval.max_steps / eval.max_wall_s): {summary['episodes']} of {int(rounds.sum())} "
               "episodes finished; the quicker ones finish first, so the rates are biased", flush=True)

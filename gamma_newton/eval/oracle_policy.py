@@ -49,6 +49,7 @@ import numpy as np
 import torch
 
 from gamma_newton.mdp.observations import matrix_from_quat, quat_multiply, quat_rotate
+from gamma_newton.utils.graphs import GraphedCall
 
 __all__ = ["OracleArmPolicy", "OraclePolicyCfg"]
 
@@ -123,6 +124,9 @@ class OraclePolicyCfg:
     """Base velocity per metre / radian of error [1/s]."""
     arm_gain: float = MISSING
     """Share of the IK joint step commanded per policy step."""
+    cuda_graph: bool = MISSING
+    """On CUDA, replay the per-step arm IK (about 24,000 small operators) as one captured CUDA graph
+    (:class:`gamma_newton.utils.graphs.GraphedCall`; eager if the capture fails or disagrees)."""
 
 
 def _wrap(angle: torch.Tensor) -> torch.Tensor:
@@ -170,6 +174,8 @@ class OracleArmPolicy:
         d = self.device = env.device
         n = self.num_envs = env.num_envs
         self.kin = env.kinematics or ArmKinematics.from_model(sim.model, sim.world.layout, env.cfg.robot, d)
+        self.arm_ik = GraphedCall(self._solve_arm, "oracle arm IK", enabled=bool(cfg.cuda_graph))
+        """The per-step arm IK (:meth:`_solve_arm`), replayed as a CUDA graph on CUDA when ``cuda_graph`` is set."""
         gt = env._gt
         import warp as wp
 
@@ -548,11 +554,15 @@ class OracleArmPolicy:
         self._detouring = crosses
         return torch.stack([c * local[:, 0] - s * local[:, 1], s * local[:, 0] + c * local[:, 1]], -1) + self._top_center
 
+    def _solve_arm(self, target: torch.Tensor, base: torch.Tensor, arm_seed: torch.Tensor) -> torch.Tensor:
+        """(N, n_arm) arm-only IK towards the grasp-frame pose ``target`` (N, 7) from ``arm_seed``, the base fixed."""
+        return self.kin.solve(target, base, arm_seed, move_base=False, iterations=10)[1]
+
     def _arm_targets(self, target: torch.Tensor, base: torch.Tensor, arm_q: torch.Tensor, arm_target: torch.Tensor,
                      scale: float) -> torch.Tensor:
         """(N, n_arm) arm actions towards the grasp-frame pose ``target`` (IK from the measured state)."""
         cfg = self.cfg
-        _, q_des, _, _ = self.kin.solve(target, base, self.arm_plan, move_base=False, iterations=10)
+        q_des = self.arm_ik(target, base, self.arm_plan)
         # The target integrates the joint error (it absorbs the PD's sag under gravity) but never
         # leads the measured joint by more than arm_lead, so a blocked arm does not push ever harder.
         wanted = arm_target + cfg.arm_gain * (q_des - arm_q)

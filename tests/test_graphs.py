@@ -1,0 +1,93 @@
+"""GraphedCall (gamma_newton.utils.graphs): eager on the CPU; on CUDA (``GAMMA_TEST_DEVICE=cuda:0``)
+the captured oracle arm IK equals the eager one on new inputs, and a function that synchronises with
+the host falls back to eager with the reason recorded."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from conftest import TEST_DEVICE, compose
+from gamma_newton.utils.graphs import GraphedCall
+
+cuda_only = pytest.mark.skipif(not TEST_DEVICE.startswith("cuda"), reason="needs GAMMA_TEST_DEVICE=cuda:N")
+
+
+def _affine(x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    return 2.0 * x + y, (x * y).sum(-1)
+
+
+def _host_sync(x: torch.Tensor) -> torch.Tensor:
+    # Boolean indexing has a data-dependent shape: it waits for the device, which capture forbids.
+    return x[x > 0].sum() * torch.ones_like(x)
+
+
+def test_cpu_calls_stay_eager():
+    call = GraphedCall(_affine, "affine")
+    g = torch.Generator().manual_seed(0)
+    x, y = torch.rand((5, 3), generator=g), torch.rand((5, 3), generator=g)
+    a, b = call(x, y)
+    torch.testing.assert_close(a, 2.0 * x + y)
+    torch.testing.assert_close(b, (x * y).sum(-1))
+    assert not call.captured and call.failure is None
+
+
+@pytest.fixture(scope="module")
+def kin():
+    from gamma_newton.sim.kinematics import ArmKinematics
+    from gamma_newton.sim.world import build_world
+
+    cfg = compose(["device=cpu"])
+    world = build_world(cfg, 1, "cpu")
+    return ArmKinematics.from_model(world.model, world.layout, cfg.robot, TEST_DEVICE)
+
+
+def _ik_inputs(kin, n: int, seed: int):
+    g = torch.Generator(device=TEST_DEVICE).manual_seed(seed)
+    lo, hi = kin.arm_lower + 0.1, kin.arm_upper - 0.1
+    arm = lo + (hi - lo) * torch.rand((n, kin.num_arm), generator=g, device=TEST_DEVICE)
+    base = torch.cat([torch.rand((n, 2), generator=g, device=TEST_DEVICE) - 0.5,
+                      math.pi * (2.0 * torch.rand((n, 1), generator=g, device=TEST_DEVICE) - 1.0)], -1)
+    target = kin.forward(base, arm)
+    seed_arm = (lo + hi).expand(n, -1) / 2
+    return target, base, seed_arm
+
+
+@cuda_only
+@pytest.mark.slow
+def test_captured_arm_ik_equals_eager(kin):
+    def solve(target, base, seed_arm):
+        return kin.solve(target, base, seed_arm, move_base=False, iterations=10)[1]
+
+    call = GraphedCall(solve, "arm IK")
+    first = _ik_inputs(kin, 256, seed=1)
+    torch.testing.assert_close(call(*first), solve(*first))  # the capture call answers eagerly
+    assert call.captured, call.failure
+    for seed in (2, 3):  # replays on new inputs, copied into the graph's buffers
+        inputs = _ik_inputs(kin, 256, seed=seed)
+        torch.testing.assert_close(call(*inputs), solve(*inputs), atol=1e-4, rtol=0)
+    # A new batch size is a new capture.
+    inputs = _ik_inputs(kin, 64, seed=4)
+    torch.testing.assert_close(call(*inputs), solve(*inputs), atol=1e-4, rtol=0)
+    assert call.captured
+
+
+@cuda_only
+def test_host_sync_falls_back_to_eager():
+    call = GraphedCall(_host_sync, "host sync")
+    x = torch.randn(64, device=TEST_DEVICE)
+    torch.testing.assert_close(call(x), _host_sync(x))
+    assert not call.captured and call.failure
+    y = torch.randn(64, device=TEST_DEVICE)
+    torch.testing.assert_close(call(y), _host_sync(y))  # and stays eager
+
+
+@cuda_only
+def test_disabled_never_captures():
+    call = GraphedCall(_affine, "affine", enabled=False)
+    x = torch.rand((4, 2), device=TEST_DEVICE)
+    call(x, x)
+    call(x, x)
+    assert not call.captured and call.failure is None
