@@ -39,8 +39,8 @@ def kin():
     from gamma_newton.sim.kinematics import ArmKinematics
     from gamma_newton.sim.world import build_world
 
-    cfg = compose(["device=cpu"])
-    world = build_world(cfg, 1, "cpu")
+    cfg = compose([f"device={TEST_DEVICE}"])
+    world = build_world(cfg, 1, TEST_DEVICE)
     return ArmKinematics.from_model(world.model, world.layout, cfg.robot, TEST_DEVICE)
 
 
