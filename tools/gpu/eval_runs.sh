@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Evaluate the latest checkpoint of each named run (outputs/gpu_runs/NAME, see train_runs.sh), and
 # optionally the scripted oracle, on both b1z1 episode sets, side by side on one GPU.
-#   bash tools/gpu/eval_runs.sh TIMEOUT_S NUM_EPISODES NAME[@SET] [NAME[@SET] ...] [oracle[@SET]]
-# NAME@SET plays one set only (non_cluttered or cluttered). Play stops TIMEOUT_S - 75 s (at least
+#   bash tools/gpu/eval_runs.sh TIMEOUT_S NUM_EPISODES NAME[@SET][:N] [NAME[@SET][:N] ...] [oracle[@SET][:N]]
+# NAME@SET plays one set only (non_cluttered or cluttered); NAME:N plays the first N episodes instead
+# of NUM_EPISODES (a slow method beside quick ones). Play stops TIMEOUT_S - 75 s (at least
 # 30 s) after the build (eval.max_wall_s) and writes the episodes that finished (complete: false); the timeout only
 # backs that up.
 # On the GPU every episode gets a world of its own (eval.one_world_per_episode's default on CUDA).
@@ -18,11 +19,13 @@ smi=$!
 latest() { ls "$1"/model_*.pt 2>/dev/null | sed 's/.*model_\([0-9]*\)\.pt/\1 &/' | sort -n | tail -1 | cut -d' ' -f2; }
 pids=()
 for spec in "$@"; do
+  count=$episodes
+  if [[ $spec == *:* ]]; then count=${spec##*:}; spec=${spec%:*}; fi
   name=${spec%@*}; sets=(non_cluttered cluttered)
   [ "$spec" != "$name" ] && sets=("${spec#*@}")
   if [ "$name" = oracle ]; then source=(policy=oracle); else source=("checkpoint=$(latest outputs/gpu_runs/$name)"); fi
   for set in "${sets[@]}"; do
-    timeout "$limit" python tools/eval.py "${source[@]}" episodes=$set eval.num_episodes="$episodes" eval.max_wall_s=$(( limit > 105 ? limit - 75 : 30 )) \
+    timeout "$limit" python tools/eval.py "${source[@]}" episodes=$set eval.num_episodes="$count" eval.max_wall_s=$(( limit > 105 ? limit - 75 : 30 )) \
       eval.out="$out/eval/$name" hydra.run.dir="outputs/gpu_runs/eval_hydra/${name}_$set" \
       > "$out/eval/${name}_$set.log" 2>&1 &
     pids+=($!)
