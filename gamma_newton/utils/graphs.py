@@ -92,7 +92,10 @@ class GraphedCall:
         except Exception as exc:  # noqa: BLE001 - any capture problem means: stay eager
             self.failure = f"{type(exc).__name__}: {exc}"
             log.warning("%s: CUDA graph capture failed, running eagerly (%s)", self.name, self.failure)
-            torch.cuda.synchronize(args[0].device)
+            try:  # let a capture that broke off settle before the eager calls go on
+                torch.cuda.synchronize(args[0].device)
+            except Exception:  # noqa: BLE001
+                pass
             return expected
         self._graph, self._static_in, self._static_out, self._single, self._key = graph, static_in, static_out, single, key
         log.info("%s: captured as a CUDA graph (first replay within %.2g of eager)", self.name, worst)
