@@ -12,7 +12,8 @@ checkpoint: null
 policy: null              # oracle: the scripted IK policy (gamma_newton/eval/oracle_policy.py)
 episodes: non_cluttered
 eval:
-  num_episodes: null      # the first N episodes (null = all 1000)
+  num_episodes: null      # N episodes from first_episode on (null = to the end of the set)
+  first_episode: 0        # where they start: with num_episodes, a shard of the set for one job
   out: null               # null = the Hydra run folder
   method: null            # name in the results row; null = from the run (GAMMA, ReachMM, GAMMA w/o fusion)
   max_steps: null

@@ -482,7 +482,10 @@ class EvalCfg:
     """``tools/eval.py``: a policy on a fixed episode set."""
 
     num_episodes: int | None = None
-    """Evaluate the first N episodes of the set (null = all)."""
+    """Evaluate N episodes of the set from ``first_episode`` on (null = to the end)."""
+    first_episode: int = 0
+    """Index of the first episode played: with ``num_episodes`` a shard of the set, for jobs that
+    split it (their JSON files hold ``per_episode.episode_id``)."""
     out: str | None = None
     """Folder of the JSON result and the markdown row (null = the Hydra run folder)."""
     method: str | None = None

@@ -69,6 +69,21 @@ def test_round_trip_order_and_subsets(tmp_path):
     assert back.subset(3, one_world_per_episode=True)[1] == back.subset(3)[1]  # N <= S: the same worlds
     with pytest.raises(ValueError, match="has 15 episodes"):
         back.subset(0, one_world_per_episode=True)
+    # Shards: episodes first .. first + n - 1, in both layouts, cover exactly the ids asked for.
+    for first, n in ((4, 8), (7, None), (10, 5), (0, 15), (13, 1)):
+        want = list(range(first, 15 if n is None else first + n))
+        for one_world in (False, True):
+            scenes, episodes, rounds = back.subset(n, one_world_per_episode=one_world, first_episode=first)
+            played = sorted(back.episode_id(e.scene_index, e.episode_index)
+                            for bank, k in zip(episodes, rounds) for e in bank[:k])
+            assert played == want, (first, n, one_world)
+            assert all(len(bank) == 3 for bank in episodes)
+            assert all(sc is back.scenes[bank[0].scene_index] for sc, bank in zip(scenes, episodes))
+    assert back.subset(7, first_episode=0)[2].tolist() == back.subset(7)[2].tolist()
+    with pytest.raises(ValueError, match="numbered 0..14"):
+        back.subset(2, first_episode=15)
+    with pytest.raises(ValueError, match="from episode 10 give 1..5"):
+        back.subset(6, first_episode=10)
 
 
 def test_bad_names_and_files_fail_clearly(tmp_path):

@@ -2,6 +2,7 @@
 
     python tools/eval.py checkpoint=outputs/.../model_1499.pt episodes=cluttered
     python tools/eval.py policy=oracle episodes=non_cluttered eval.num_episodes=100 eval.out=DIR
+    python tools/eval.py policy=oracle eval.first_episode=100 eval.num_episodes=100   # a shard: episodes 100-199
 
 Writes ``DIR/eval_<robot>_<set>_<method>.json`` (the rates, ``episodes``, per-episode values, timing,
 seed, commit) and ``DIR/eval_<robot>_<set>_<method>.md``, one markdown row of the results table
@@ -68,7 +69,8 @@ def main(cfg: DictConfig) -> None:
     one_world_per_episode = cfg.eval.one_world_per_episode
     if one_world_per_episode is None:
         one_world_per_episode = resolve_device(cfg.device).startswith("cuda")
-    scenes, episodes, rounds = episode_set.subset(cfg.eval.num_episodes, one_world_per_episode=bool(one_world_per_episode))
+    scenes, episodes, rounds = episode_set.subset(cfg.eval.num_episodes, one_world_per_episode=bool(one_world_per_episode),
+                                                  first_episode=cfg.eval.first_episode)
     with open_dict(cfg):
         cfg.scene = OmegaConf.merge(cfg.scene, episode_set.meta["scene"])
     out = run_dir(cfg.eval.out)
@@ -82,8 +84,10 @@ def main(cfg: DictConfig) -> None:
     summary = results.summary()
     slug = method.lower().replace(" ", "_").replace("/", "").replace("(", "").replace(")", "")
     stem = f"eval_{cfg.robot.name}_{episode_set.name}_{slug}"
+    if cfg.eval.first_episode:  # shards of one set written to one folder keep apart
+        stem += f"_from{int(cfg.eval.first_episode)}"
     record = {**summary, "robot": cfg.robot.name, "episode_set": episode_set.name, "method": method,
-              "checkpoint": cfg.checkpoint, "seed": int(cfg.seed), "commit": commit, "device": env.device,
+              "checkpoint": cfg.checkpoint, "first_episode": int(cfg.eval.first_episode), "seed": int(cfg.seed), "commit": commit, "device": env.device,
               "num_envs": env.num_envs, "one_world_per_episode": bool(one_world_per_episode), **timing, "blow_up_resets": env.sim.nan_reset_count(),
               "per_episode": {k: v.tolist() for k, v in results.items()}}
     if cfg.policy == "oracle":

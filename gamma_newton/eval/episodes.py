@@ -71,31 +71,44 @@ class EpisodeSet:
     def episode_id(self, scene: int, round_: int) -> int:
         return round_ * self.num_scenes + scene
 
-    def subset(self, num_episodes: int | None, one_world_per_episode: bool = False
+    def subset(self, num_episodes: int | None, one_world_per_episode: bool = False, first_episode: int = 0
                ) -> tuple[list[Scene], list[list[Episode]], np.ndarray]:
-        """The worlds that play the first ``num_episodes`` episodes (all when ``None``).
+        """The worlds that play episodes ``first_episode .. first_episode + num_episodes - 1``
+        (``num_episodes=None``: to the end of the set).
 
         Returns ``(scenes, episodes, rounds)``: per world its scene and its round list (every world
         holds all ``R`` rounds of its scene, so that every world has the same bank size, and plays
-        them from the first), and ``rounds`` (worlds,) int: how many of them belong to the first N.
-        By default the N episodes go to ``min(N, S)`` worlds, one per scene, each playing its rounds
-        one after another. With ``one_world_per_episode`` every episode gets a world of its own
-        (N worlds; world ``i`` plays episode ``i``, a copy of scene ``i % S`` whose list starts at
-        round ``i // S``): the same episodes in a quarter of the steps, for a GPU, where more worlds
-        cost little."""
+        them from the first of its list), and ``rounds`` (worlds,) int: how many of them belong to
+        the episodes asked for. By default the episodes go to one world per scene that has any of
+        them, each playing its rounds one after another, its list rotated to start at its first
+        round asked for. With ``one_world_per_episode`` every episode gets a world of its own (world
+        ``i`` plays episode ``first_episode + i``: a copy of its scene whose list starts at its
+        round): the same episodes in a quarter of the steps, for a GPU, where more worlds cost little.
+        ``first_episode`` cuts a set into shards that separate jobs play."""
         total = len(self)
-        n = total if num_episodes is None else int(num_episodes)
-        if not 1 <= n <= total:
+        first = int(first_episode)
+        if not 0 <= first < total:
+            raise ValueError(f"eval.first_episode={first_episode}: the {self.name} set of {self.robot} has {total} "
+                             f"episodes, numbered 0..{total - 1}")
+        n = total - first if num_episodes is None else int(num_episodes)
+        if not 1 <= n <= total - first:
             raise ValueError(f"eval.num_episodes={num_episodes}: the {self.name} set of {self.robot} has {total} episodes; "
-                             f"give 1..{total} or null for all")
+                             f"from episode {first} give 1..{total - first} or null for all")
         s = self.num_scenes
         if one_world_per_episode:
-            scenes = [self.scenes[i % s] for i in range(n)]
-            episodes = [self.episodes[i % s][i // s:] + self.episodes[i % s][:i // s] for i in range(n)]
+            ids = range(first, first + n)
+            scenes = [self.scenes[i % s] for i in ids]
+            episodes = [self.episodes[i % s][i // s:] + self.episodes[i % s][:i // s] for i in ids]
             return scenes, episodes, np.ones(n, dtype=np.int64)
-        worlds = min(n, s)
-        rounds = np.array([len(range(w, n, s)) for w in range(worlds)], dtype=np.int64)
-        return self.scenes[:worlds], self.episodes[:worlds], rounds
+        scenes, episodes, rounds = [], [], []
+        for w in range(s):
+            # Episode r * S + w is round r of scene w: the rounds asked for are r0 .. r1 - 1.
+            r0, r1 = -(-(first - w) // s), -(-(first + n - w) // s)
+            if r1 > r0:
+                scenes.append(self.scenes[w])
+                episodes.append(self.episodes[w][r0:] + self.episodes[w][:r0])
+                rounds.append(r1 - r0)
+        return scenes, episodes, np.array(rounds, dtype=np.int64)
 
     def save(self, path: Path) -> None:
         """Write the set as one compressed npz (a few hundred KiB for 1000 episodes)."""
