@@ -166,6 +166,7 @@ def test_eval_tool_with_the_oracle_writes_json_and_row(tmp_path):
     assert (np.min(np.asarray(shares), axis=0)[feasible] > 0).all()
     row = (out / "eval_b1z1_non_cluttered_scripted_oracle_ik.md").read_text()
     assert "| b1z1 | non_cluttered | Scripted oracle (IK) |" in row and "GraspSR" in row
+    assert record["first_episode"] == 0 and record["oracle_ik_cuda_graph"] == "off (eager)"  # CPU: no graphs
 
 
 @pytest.mark.slow
@@ -247,3 +248,35 @@ def test_oracle_draws_its_candidates_among_the_grasps_clear_of_the_top():
             assert policy._clear_of_top(worlds[w:w + 1], world[w:w + 1]).all()
             checked += 1
     assert checked >= 1
+
+
+def _shard(first: int, grasp: list[float], method: str = "GAMMA") -> dict:
+    n = len(grasp)
+    per = {"gaze_sr": [0.0] * n, "grasp_sr": grasp, "lift_sr": [0.0] * n, "success": grasp,
+           "episode_steps": [100.0] * n, "blown_up": [0.0] * n, "finished": [True] * n,
+           "episode_id": list(range(first, first + n))}
+    return {"robot": "b1z1", "episode_set": "cluttered", "method": method, "checkpoint": "run/model_9.pt", "seed": 0,
+            "commit": f"c{first}", "device": "cpu", "first_episode": first, "episodes": n, "complete": True,
+            "grasp_sr": float(np.mean(grasp)), "per_episode": per}
+
+
+def test_merge_evals_joins_shards_and_rejects_mismatches(tmp_path):
+    paths = []
+    for name, record in (("b.json", _shard(3, [0.0, 1.0, 1.0])), ("a.json", _shard(0, [1.0, 0.0, 0.0]))):
+        paths.append(tmp_path / name)
+        paths[-1].write_text(json.dumps(record))
+    run = subprocess.run([sys.executable, str(REPO / "tools" / "merge_evals.py"), str(tmp_path / "all.json"), *map(str, paths)],
+                         capture_output=True, text=True, timeout=120, cwd=REPO)
+    assert run.returncode == 0, run.stderr
+    merged = json.loads((tmp_path / "all.json").read_text())
+    assert merged["episodes"] == 6 and merged["grasp_sr"] == pytest.approx(0.5)
+    assert merged["per_episode"]["episode_id"] == [0, 1, 2, 3, 4, 5]
+    assert merged["per_episode"]["grasp_sr"] == [1.0, 0.0, 0.0, 0.0, 1.0, 1.0]
+    assert merged["commit"] == "c0+c3" and [s["first_episode"] for s in merged["shards"]] == [3, 0]
+    assert "| b1z1 | cluttered | GAMMA | 0.000 | 0.500 |" in (tmp_path / "all.md").read_text()
+    for bad, message in ((_shard(2, [1.0, 1.0]), "appear in more than one shard"),
+                         (_shard(6, [1.0], method="ReachMM"), "differ in 'method'")):
+        (tmp_path / "bad.json").write_text(json.dumps(bad))
+        run = subprocess.run([sys.executable, str(REPO / "tools" / "merge_evals.py"), str(tmp_path / "x.json"),
+                              *map(str, paths), str(tmp_path / "bad.json")], capture_output=True, text=True, timeout=120, cwd=REPO)
+        assert run.returncode != 0 and message in run.stderr, run.stderr

@@ -25,8 +25,6 @@ from gamma_newton.config import EvalCfg, check_section, register_configs  # noqa
 
 register_configs()
 
-ROW_HEADER = "| robot | episodes | method | GazeSR | GraspSR | LiftSR | success | n | seed | commit |\n|---|---|---|---:|---:|---:|---:|---:|---:|---|"
-
 
 def oracle_misses(results) -> dict:
     """Where the oracle's GraspSR misses come from: counts by the first phase that timed out (or
@@ -54,7 +52,7 @@ def main(cfg: DictConfig) -> None:
     from gamma_newton.envs.mm_env import resolve_device
     from gamma_newton.eval.episodes import load_episode_set
     from gamma_newton.eval.policies import load_policy_checkpoint, make_policy, task_config
-    from gamma_newton.eval.runner import run_episodes
+    from gamma_newton.eval.runner import RESULTS_TABLE_HEADER, results_row, run_episodes
     from gamma_newton.utils.git import commit_id
     from gamma_newton.utils.runs import run_dir
 
@@ -96,10 +94,9 @@ def main(cfg: DictConfig) -> None:
         ik = policy.arm_ik
         record["oracle_ik_cuda_graph"] = "captured" if ik.captured else (ik.failure or "off (eager)")
     (out / f"{stem}.json").write_text(json.dumps(record, indent=1))
-    row = (f"| {cfg.robot.name} | {episode_set.name} | {method} | {summary['gaze_sr']:.3f} | {summary['grasp_sr']:.3f} | "
-           f"{summary['lift_sr']:.3f} | {summary['success']:.3f} | {summary['episodes']} | {int(cfg.seed)} | {commit} |")
-    (out / f"{stem}.md").write_text(ROW_HEADER + "\n" + row + "\n")
-    print(ROW_HEADER + "\n" + row)
+    row = results_row(record)
+    (out / f"{stem}.md").write_text(RESULTS_TABLE_HEADER + "\n" + row + "\n")
+    print(RESULTS_TABLE_HEADER + "\n" + row)
     if "oracle_ik_cuda_graph" in record:
         print(f"oracle arm IK on {env.device}: {record['oracle_ik_cuda_graph']}")
     if not timing["complete"]:

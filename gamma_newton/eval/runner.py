@@ -23,6 +23,18 @@ __all__ = ["METRICS", "EpisodeResults", "run_episodes"]
 METRICS = ("gaze_sr", "grasp_sr", "lift_sr", "success", "episode_steps")
 
 
+RESULTS_TABLE_HEADER = ("| robot | episodes | method | GazeSR | GraspSR | LiftSR | success | n | seed | commit |\n"
+                        "|---|---|---|---:|---:|---:|---:|---:|---:|---|")
+"""Header of the results table whose rows :func:`results_row` writes."""
+
+
+def results_row(record: dict) -> str:
+    """The markdown row of an evaluation record (the JSON that ``tools/eval.py`` writes)."""
+    return (f"| {record['robot']} | {record['episode_set']} | {record['method']} | {record['gaze_sr']:.3f} | "
+            f"{record['grasp_sr']:.3f} | {record['lift_sr']:.3f} | {record['success']:.3f} | {record['episodes']} | "
+            f"{record['seed']} | {record['commit']} |")
+
+
 class EpisodeResults(dict):
     """Per-episode arrays (episode order of the set): the METRICS, ``blown_up`` and ``finished``."""
 
