@@ -18,7 +18,7 @@ from tqdm import tqdm
 from gamma_newton.eval.episodes import EpisodeSet
 from gamma_newton.sim.scene import Episode
 
-__all__ = ["METRICS", "EpisodeResults", "run_episodes"]
+__all__ = ["METRICS", "RESULTS_TABLE_HEADER", "EpisodeResults", "results_row", "run_episodes"]
 
 METRICS = ("gaze_sr", "grasp_sr", "lift_sr", "success", "episode_steps")
 
