@@ -1,5 +1,5 @@
 """The scripted oracle's plan geometry on hand-made cases (no env, CPU, fast): the robot's boxes
-against a receptacle's real collision boxes, the drive's detour box, the top's edge directions."""
+against a receptacle's real collision boxes, the top's edge directions, the distance to the top."""
 
 from __future__ import annotations
 
@@ -82,19 +82,14 @@ def test_a_footprint_over_a_table_leg_fails_and_one_between_the_legs_passes():
 
 
 @pytest.mark.parametrize("yaw", [0.0, 0.7])
-def test_detour_box_and_edge_directions_follow_the_top(yaw):
+def test_edge_directions_follow_the_top(yaw):
     policy = _policy([("table", 0.9)])
     policy._top_yaw = torch.tensor([yaw])
     c, s = math.cos(yaw), math.sin(yaw)
     world = lambda x, y: (c * x - s * y, s * x + c * y)  # noqa: E731
-    grown = policy.cfg.footprint[2] + 0.02
-    points = torch.tensor([[world(SX / 2 + grown - 0.01, 0.0), world(SX / 2 + grown + 0.01, 0.0),
-                            world(0.0, -(SY / 2 + grown - 0.01))]])
-    assert policy._inside_detour_box(torch.tensor([0]), points).tolist() == [[True, False, True]]
     directions = policy._edge_directions(torch.tensor([0]))[0]
     expected = torch.tensor([world(1, 0), world(-1, 0), world(0, 1), world(0, -1)])
     assert torch.allclose(directions, expected, atol=1e-6)
-
 
 
 def test_boxes_swept_along_the_leg_match_the_poses_along_it():

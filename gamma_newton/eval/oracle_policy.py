@@ -17,9 +17,11 @@ that leg misses the floor obstacles. The feasible whole-body solution of lowest 
 one (base travel, plus penalties for driving through a floor obstacle and for grasps high above the
 target's middle, which tip tall objects over). Then, every step:
 
-1. ``drive``: base velocity towards the last leg's entry (the plan moved back along its heading
-   until the base can turn on the spot clear of the top), around the receptacle through a corner of its
-   (inflated) footprint when the straight line would cross it, then straight to the plan; the arm folds to
+1. ``drive``: base velocity along the shortest path to the last leg's entry (the plan moved back
+   along its heading until the base can turn on the spot clear of the top and the floor obstacles),
+   then straight to the plan. The path (:mod:`gamma_newton.eval.base_planner`, planned at the reset)
+   keeps the disc that the turning footprint sweeps clear of the receptacle top and the floor
+   obstacles, so the base turns towards the planned heading on the way; the arm folds to
    ``robot.arm_stow`` so the gripper cannot sweep the receptacle; gripper open;
 2. ``transit``: arm to ``transit_height`` above the pre-grasp pose, to reach over the receptacle and
    the target instead of sweeping through them. The default is 0, with the pre-grasp
@@ -48,13 +50,14 @@ from omegaconf import MISSING
 import numpy as np
 import torch
 
+from gamma_newton.eval.base_planner import box_distance, plan_paths
 from gamma_newton.mdp.observations import matrix_from_quat, quat_multiply, quat_rotate
 from gamma_newton.utils.graphs import GraphedCall
 
 __all__ = ["OracleArmPolicy", "OraclePolicyCfg"]
 
 DRIVE, TRANSIT, PREGRASP, APPROACH, CALL = 0, 1, 2, 3, 4
-PLAN_CHECKS = ("clear_of_top", "ik_converged", "pregrasp_reached", "off_receptacle", "footprint_off_obstacles")
+PLAN_CHECKS = ("clear_of_top", "ik_converged", "pregrasp_reached", "off_receptacle", "footprint_off_obstacles", "entry_found")
 """The feasibility checks of a candidate (see the module docstring), in the order they are made."""
 
 
@@ -75,10 +78,12 @@ class OraclePolicyCfg:
     entry_steps: int = MISSING
     """Poses tried behind the plan for the drive's last leg (its entry is the first where the base can turn)."""
     entry_clearance: float = MISSING
-    """The last leg's entry keeps the footprint's farthest point this far from the top [m] (the base turns there)."""
+    """The last leg's entry, and the drive's path to it, keep the footprint's farthest point this far
+    from the top and the floor obstacles [m] (the base turns there)."""
     footprint: list[float] = MISSING
     """The robot's floor rectangle: reach ahead of and behind the base origin, half width [m]. Used
-    against the floor obstacles and by the drive's detours around the receptacle."""
+    against the floor obstacles along the last leg; its farthest point from the base origin (plus
+    ``entry_clearance``) is the radius of the disc that the drive's path keeps clear."""
     robot_boxes: list[list[float]] = MISSING
     """The robot's parts as boxes in the base frame, each [front, rear, half width, bottom, top] [m]
     (x from ``-rear`` to ``front``, z above the floor): checked against the receptacle's real
@@ -99,7 +104,7 @@ class OraclePolicyCfg:
     transit_height: float = MISSING
     """Height of the transit waypoint above the pre-grasp pose [m]."""
     detour_margin: float = MISSING
-    """Base detours keep the footprint's farthest point plus this from the receptacle top [m]."""
+    """The drive's path turns at corners this far outside the disc it keeps clear [m]."""
     arm_lead: float = MISSING
     """Largest lead of an arm joint's target over its measured position [rad] (no wind-up against contacts)."""
     pregrasp_offset: float = MISSING
@@ -222,12 +227,19 @@ class OracleArmPolicy:
         self.arm_plan = self._arm_init.expand(n, -1).clone()
         """(N, n_arm) the plan's arm solution at the grasp: the IK seed of every later step, which
         keeps the arm on the plan's branch (a seed at the current joints can end on a joint limit)."""
-        self._detouring = torch.zeros(n, dtype=torch.bool, device=d)
-        self._corner = torch.full((n,), -1, dtype=torch.long, device=d)
-        """(N,) the detour corner each world heads for (0-3), -1 for none: kept until reached, so the
-        base does not swing between two corners of similar cost."""
-        self._corner_done = torch.zeros((n, 4), dtype=torch.bool, device=d)
-        """(N, 4) detour corners reached this episode; never chosen again."""
+        self._boxes = torch.cat([self._obstacles, torch.cat([self._top_center, self._top_half, self._top_yaw[:, None]], -1)[:, None]], 1)
+        """(N, K + 1, 5) what the drive's path keeps clear: the floor obstacles and the receptacle top
+        [centre x, y, half x, half y, yaw]; padding has negative half sizes."""
+        path_nodes = 2 + 8 * self._boxes.shape[1]
+        self.path = torch.zeros((n, path_nodes, 2), device=d)
+        """(N, P, 2) the drive's waypoints to the entry (planned at the reset; the entry last, then repeated)."""
+        self.path_length = torch.ones(n, dtype=torch.long, device=d)
+        self.path_index = torch.zeros(n, dtype=torch.long, device=d)
+        """(N,) the waypoint each world heads for."""
+        self.path_found = torch.zeros(n, dtype=torch.bool, device=d)
+        """(N,) whether the planner found a path (else the base heads straight for the entry)."""
+        self._hold_yaw = torch.zeros(n, dtype=torch.bool, device=d)
+        """(N,) the start is closer to an obstacle than the turning disc: no turning on the first leg."""
         self.feasible = torch.zeros(n, dtype=torch.bool, device=d)
         """Whether the last plan of each world found a feasible candidate (diagnostics)."""
         self.timed_out = torch.zeros(n, dtype=torch.long, device=d)
@@ -399,7 +411,7 @@ class OracleArmPolicy:
 
         # The last leg of the drive: straight along the planned heading, from the entry (the nearest
         # pose behind the plan where the base can turn on the spot: its footprint's farthest point
-        # entry_clearance off the top, the base origin outside the drive's detour box) to the plan.
+        # entry_clearance off the top and off every floor obstacle) to the plan.
         # No pose on it may touch the receptacle or a floor obstacle: both checks sweep the boxes
         # along the leg (one rectangle per box and leg, not one per pose). Where the entry was only
         # the footprint off the top, 8 of the first 100 episodes with a feasible plan stalled in the
@@ -409,11 +421,12 @@ class OracleArmPolicy:
         leg = base[..., None, :2] - backs[:, None] * heading[..., None, :]  # (W, C2, J, 2)
         front, rear, half_width = cfg.footprint
         turning = math.hypot(max(front, rear), half_width) + cfg.entry_clearance
-        outside = (self._top_distance(worlds, leg) > turning) & ~self._inside_detour_box(worlds, leg)
+        obstacle_clearance = box_distance(leg[..., None, :], self._obstacles[worlds][:, None, None]).min(-1).values
+        outside = (self._top_distance(worlds, leg) > turning) & (obstacle_clearance > turning)
         entry_index = outside.float().argmax(-1)  # the first True
         has_entry = outside.any(-1)
         back = backs[entry_index]  # (W, C2) the leg's length
-        hits_receptacle = self._hits_receptacle(worlds, base, back) | ~has_entry
+        hits_receptacle = self._hits_receptacle(worlds, base, back)
         entry = torch.gather(leg, 2, entry_index[..., None, None].expand(-1, -1, 1, 2))[:, :, 0]
 
         centre = base[..., :2] + (0.5 * (front - rear - back))[..., None] * heading  # the footprint swept along the leg
@@ -435,9 +448,9 @@ class OracleArmPolicy:
             reached.append(((pre_pos < cfg.ik_tolerance[0]) & (pre_ang < math.radians(cfg.ik_tolerance[1]))).view(w_count, c2))
         pre_reached = reached[0] | reached[1]
         pre_offset = torch.where(reached[0] | ~reached[1], cfg.pregrasp_offset, cfg.short_pregrasp_offset)
-        feasible = ok & converged & pre_reached & ~hits_receptacle & ~hits_obstacle
+        feasible = ok & converged & pre_reached & ~hits_receptacle & ~hits_obstacle & has_entry
         checks = {"clear_of_top": ok, "ik_converged": converged, "pregrasp_reached": pre_reached,
-                  "off_receptacle": ~hits_receptacle, "footprint_off_obstacles": ~hits_obstacle}
+                  "off_receptacle": ~hits_receptacle, "footprint_off_obstacles": ~hits_obstacle, "entry_found": has_entry}
         for name, passed in checks.items():
             self.plan_checks[name][worlds] = passed.float().mean(1)
         travel = (base[..., :2] - base_now[:, None, :2]).norm(dim=-1) + 0.3 * _wrap(base[..., 2] - base_now[:, None, 2]).abs()
@@ -471,6 +484,13 @@ class OracleArmPolicy:
         self.arm_plan[worlds] = arm[rows, best]
         self.pregrasp_offset[worlds] = pre_offset[rows, best]
         self.feasible[worlds] = feasible[rows, best]
+        # The drive to the entry: a disc of the turning radius among the top and the floor obstacles.
+        path, length, found, start_clear = plan_paths(base_now[:, :2], entry[rows, best], self._boxes[worlds],
+                                                      turning, cfg.detour_margin)
+        self.path[worlds] = path
+        self.path_length[worlds] = length
+        self.path_found[worlds] = found
+        self._hold_yaw[worlds] = ~start_clear
 
     def _footprint_hits_top(self, worlds: torch.Tensor, base: torch.Tensor) -> torch.Tensor:
         """(W, ...) bool: the floor footprint (``footprint``) at base poses (W, ..., 3) overlaps the
@@ -483,12 +503,6 @@ class OracleArmPolicy:
         return _rectangles_overlap(centre, half, base[..., 2], self._top_center[worlds].view(-1, *extra, 2),
                                    self._top_half[worlds].view(-1, *extra, 2), self._top_yaw[worlds].view(-1, *extra))
 
-    def _inside_detour_box(self, worlds: torch.Tensor, point: torch.Tensor) -> torch.Tensor:
-        """(W, ...) bool: points (W, ..., 2) inside the box the drive detours around (the top grown by
-        the footprint's half width, see :meth:`_waypoint`), with 2 cm to spare."""
-        grown = self._top_half[worlds].view(-1, *[1] * (point.dim() - 2), 2) + self.cfg.footprint[2] + 0.02
-        return (self._in_top_frame(worlds, point).abs() < grown).all(-1)
-
     def reset(self, mask: torch.Tensor) -> None:
         """Plan for the worlds where ``mask`` (N,) is set (they start a new episode)."""
         worlds = torch.nonzero(mask).squeeze(1)
@@ -498,61 +512,30 @@ class OracleArmPolicy:
         self.phase[worlds] = DRIVE
         self.phase_steps[worlds] = 0
         self.timed_out[worlds] = 0
-        self._corner[worlds] = -1
-        self._corner_done[worlds] = False
+        self.path_index[worlds] = 0
         self._entered[worlds] = False
 
     def episode_info(self) -> dict[str, torch.Tensor]:
         """Per-world diagnostics of the episode in progress, recorded by the eval runner as it ends:
         ``oracle_feasible`` (its plan found a feasible candidate) and ``oracle_timeouts`` (bit p: phase
         p timed out; 1 drive, 2 transit, 4 pregrasp, 8 approach) and ``oracle_plan_<check>``, the
-        share of the plan's candidate solutions (two per candidate) that passed each of :data:`PLAN_CHECKS`."""
-        return {"oracle_feasible": self.feasible, "oracle_timeouts": self.timed_out,
+        share of the plan's candidate solutions (two per candidate) that passed each of :data:`PLAN_CHECKS`,
+        and ``oracle_path_found`` (the drive's planner found a path to the entry)."""
+        return {"oracle_feasible": self.feasible, "oracle_timeouts": self.timed_out, "oracle_path_found": self.path_found,
                 **{f"oracle_plan_{name}": share for name, share in self.plan_checks.items()}}
 
     # ---------------------------------------------------------------------------------- #
     def _waypoint(self, base: torch.Tensor) -> torch.Tensor:
-        """(N, 2) where the base heads now: the planned pose, or the corner of the inflated receptacle
-        top that leads around it when the straight line to the plan crosses the top."""
-        cfg = self.cfg
-        yaw = self._top_yaw
-        c, s = torch.cos(yaw), torch.sin(yaw)
-
-        def to_local(p):
-            rel = p - self._top_center
-            return torch.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], -1)
-
-        # A straight line is blocked when it passes the top closer than the footprint's half width;
-        # the detour corners clear the footprint's farthest point (the base turns at them).
-        blocking = self._top_half + cfg.footprint[2]
-        corner_half = self._top_half + math.hypot(max(cfg.footprint[0], cfg.footprint[1]), cfg.footprint[2]) + cfg.detour_margin
-        # The base heads for the last leg's entry, and once there at the planned heading, straight
-        # for the plan (that leg, which may pass under a table top, was checked by the plan).
+        """(N, 2) where the base heads now: the next waypoint of the planned path, then, once at the
+        entry at the planned heading, the plan itself (that last leg, which may pass under a table
+        top, was checked by the plan)."""
+        rows = torch.arange(self.num_envs, device=self.device)
+        last = self.path_length - 1
+        at_waypoint = (base[:, :2] - self.path[rows, self.path_index]).norm(dim=-1) < 0.1
+        self.path_index = torch.where(at_waypoint & (self.path_index < last), self.path_index + 1, self.path_index)
         self._entered |= ((base[:, :2] - self.base_entry).norm(dim=-1) < 0.05) & (
             _wrap(self.base_goal[:, 2] - base[:, 2]).abs() < math.radians(10.0))
-        start = to_local(base[:, :2])
-        goal = torch.where(self._entered[:, None], to_local(self.base_goal[:, :2]), to_local(self.base_entry))
-        crosses = _segment_hits_box(start, goal, blocking) & ~self._entered
-        corners = torch.stack([corner_half * torch.tensor(sign, device=self.device)
-                               for sign in ((1, 1), (1, -1), (-1, 1), (-1, -1))], 1)
-        clear = ~_segment_hits_box(start[:, None].expand_as(corners), corners, blocking[:, None])
-        to_corner = (corners - start[:, None]).norm(dim=-1)
-        rows = torch.arange(self.num_envs, device=self.device)
-        # A corner the base stands at (within 10 cm) is done for the episode: the next visible one
-        # leads on. A chosen corner is kept until then; re-choosing every step let the base swing
-        # between two corners of similar cost; 4 of the first 25 episodes were still detouring at step 440.
-        current = self._corner.clamp(min=0)
-        reached = (self._corner >= 0) & (to_corner[rows, current] < 0.1)
-        self._corner_done[rows, current] |= reached
-        usable = clear & ~self._corner_done
-        cost = to_corner + (goal[:, None] - corners).norm(dim=-1) + (~usable).float() * 100
-        keep = (self._corner >= 0) & ~self._corner_done[rows, current] & crosses
-        choice = torch.where(keep, current, cost.argmin(1))
-        # With every corner done and the line still crossing, head for the best corner again.
-        self._corner = torch.where(crosses, choice, torch.full_like(choice, -1))
-        local = torch.where(crosses[:, None], corners[rows, choice], goal)
-        self._detouring = crosses
-        return torch.stack([c * local[:, 0] - s * local[:, 1], s * local[:, 0] + c * local[:, 1]], -1) + self._top_center
+        return torch.where(self._entered[:, None], self.base_goal[:, :2], self.path[rows, self.path_index])
 
     def _solve_arm(self, target: torch.Tensor, base: torch.Tensor, arm_seed: torch.Tensor) -> torch.Tensor:
         """(N, n_arm) arm-only IK towards the grasp-frame pose ``target`` (N, 7) from ``arm_seed``, the base fixed."""
@@ -617,9 +600,9 @@ class OracleArmPolicy:
         # Base: towards the waypoint while driving, then hold the plan; body-frame command.
         aim = torch.where((self.phase == DRIVE)[:, None], self._waypoint(base), self.base_goal[:, :2])
         err_xy = aim - base[:, :2]
-        # The base turns to the planned heading on the last, straight leg only (it is long: turning
-        # beside the receptacle would sweep it).
-        yaw_err = torch.where((self.phase == DRIVE) & self._detouring, torch.zeros_like(base[:, 2]),
+        # The base turns to the planned heading on the way (the path keeps its turning disc clear),
+        # except on a first leg that leaves an obstacle closer than that disc.
+        yaw_err = torch.where((self.phase == DRIVE) & self._hold_yaw & (self.path_index == 0), torch.zeros_like(base[:, 2]),
                               _wrap(self.base_goal[:, 2] - base[:, 2]))
         c, s = torch.cos(base[:, 2]), torch.sin(base[:, 2])
         lin = torch.stack([c * err_xy[:, 0] + s * err_xy[:, 1], -s * err_xy[:, 0] + c * err_xy[:, 1]], -1)
