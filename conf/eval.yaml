@@ -38,14 +38,14 @@ oracle:                   # the scripted IK oracle (policy=oracle); gamma_newton
   guess_step: 0.04        # [m] standoffs tried for the IK's initial guess, poses checked along the drive's last leg
   guess_steps: 20
   entry_steps: 40         # up to 1.56 m behind the plan
-  entry_clearance: 0.05   # [m] the last leg's entry: the turning footprint this far off the top
+  entry_clearance: 0.05   # [m] the last leg's entry and the drive's path: the turning footprint this far off the top and the obstacles
   base_weight: 0.1        # IK weight of the base columns (the arm does most of the motion)
   table_clearance: 0.005  # [m] fingers' lowest point above the receptacle top
   max_lift: 0.03          # [m] a grasp whose fingers reach at most this below the clearance is raised by that much
   max_upward: 0.3         # largest upward component of the approach axis
   ik_tolerance: [0.01, 3.0]        # [m, deg] plan converged
   transit_height: 0.0     # [m] transit waypoint above the pre-grasp pose (0: the arm goes straight to the pre-grasp)
-  detour_margin: 0.05     # [m] detour corners clear the footprint's farthest point by this
+  detour_margin: 0.05     # [m] the drive's path turns this far outside the turning disc it keeps clear
   arm_lead: 0.15          # [rad] an arm target leads its joint by at most this
   pregrasp_offset: 0.2    # [m] backed off along the approach axis
   short_pregrasp_offset: 0.1   # [m] the pre-grasp offset where the one at pregrasp_offset is out of reach
