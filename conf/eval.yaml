@@ -54,7 +54,7 @@ oracle:                   # the scripted IK oracle (policy=oracle); gamma_newton
   transit_tolerance: [0.04, 10.0]  # [m, deg]
   pregrasp_tolerance: [0.02, 5.0]  # [m, deg]
   call_tolerance: [0.015, 5.0]     # [m, deg] the grasp is called this close to the grasp
-  phase_timeout: [450, 60, 150, 150]   # steps: drive, transit, pregrasp, approach
+  phase_timeout: [540, 60, 150, 150]   # steps: drive, transit, pregrasp, approach (with the lift's 100: the 1000 of an episode)
   height_cost: 10.0       # [1/m] plan cost of grasp height above the target's middle
   base_gain: 2.0          # [1/s]
   arm_gain: 0.5

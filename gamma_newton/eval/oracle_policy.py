@@ -239,7 +239,8 @@ class OracleArmPolicy:
         self.path_found = torch.zeros(n, dtype=torch.bool, device=d)
         """(N,) whether the planner found a path (else the base heads straight for the entry)."""
         self._hold_yaw = torch.zeros(n, dtype=torch.bool, device=d)
-        """(N,) the start is closer to an obstacle than the turning disc: no turning on the first leg."""
+        """(N,) the start is closer to an obstacle than the turning disc: no turning until the first
+        waypoint is reached."""
         self.feasible = torch.zeros(n, dtype=torch.bool, device=d)
         """Whether the last plan of each world found a feasible candidate (diagnostics)."""
         self.timed_out = torch.zeros(n, dtype=torch.long, device=d)
@@ -533,6 +534,7 @@ class OracleArmPolicy:
         last = self.path_length - 1
         at_waypoint = (base[:, :2] - self.path[rows, self.path_index]).norm(dim=-1) < 0.1
         self.path_index = torch.where(at_waypoint & (self.path_index < last), self.path_index + 1, self.path_index)
+        self._hold_yaw &= ~at_waypoint  # the first leg is done (also where it ends at the entry)
         self._entered |= ((base[:, :2] - self.base_entry).norm(dim=-1) < 0.05) & (
             _wrap(self.base_goal[:, 2] - base[:, 2]).abs() < math.radians(10.0))
         return torch.where(self._entered[:, None], self.base_goal[:, :2], self.path[rows, self.path_index])
@@ -602,7 +604,7 @@ class OracleArmPolicy:
         err_xy = aim - base[:, :2]
         # The base turns to the planned heading on the way (the path keeps its turning disc clear),
         # except on a first leg that leaves an obstacle closer than that disc.
-        yaw_err = torch.where((self.phase == DRIVE) & self._hold_yaw & (self.path_index == 0), torch.zeros_like(base[:, 2]),
+        yaw_err = torch.where((self.phase == DRIVE) & self._hold_yaw, torch.zeros_like(base[:, 2]),
                               _wrap(self.base_goal[:, 2] - base[:, 2]))
         c, s = torch.cos(base[:, 2]), torch.sin(base[:, 2])
         lin = torch.stack([c * err_xy[:, 0] + s * err_xy[:, 1], -s * err_xy[:, 0] + c * err_xy[:, 1]], -1)

@@ -13,6 +13,9 @@
 # Run folders: outputs/gpu_runs/NAME (kept on the machine between calls). $OUT/NAME.tgz holds the log,
 # the TensorBoard events, the latest checkpoint and the policy metadata: one archive per run, because
 # the device tool brings back only a few files per call.
+# Nothing outside git survives a session: commit a run that results come from, as
+# checkpoints/<robot>/<run>/{model_<it>.pt,train_config.yaml,policy_meta.json} (a few MB), and its
+# scalars under docs/bench/ (the 355-iteration runs of docs/RESULTS.md were lost that way).
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
 out=${OUT:-/tmp/out}
