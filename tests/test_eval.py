@@ -158,12 +158,13 @@ def test_eval_tool_with_the_oracle_writes_json_and_row(tmp_path):
     assert len(timeouts) == 4 and all(0 <= t <= 15 and t == int(t) for t in timeouts)
     misses = record["oracle_misses"]
     assert misses["misses"] == round(4 * (1 - record["grasp_sr"])) == sum(misses["first_timed_out_phase"].values())
-    shares = [record["per_episode"][f"oracle_plan_{name}"] for name in ("clear_of_top", "ik_converged",
-                                                                        "pregrasp_reached", "off_receptacle")]
+    shares = [record["per_episode"][f"oracle_plan_{name}"] for name in ("clear_of_top", "ik_converged", "pregrasp_reached",
+                                                                        "off_receptacle", "footprint_off_obstacles", "entry_found")]
     assert all(0.0 <= v <= 1.0 for share in shares for v in share)
     # A feasible plan has at least one candidate passing every check.
     feasible = np.asarray(record["per_episode"]["oracle_feasible"]) > 0.5
     assert (np.min(np.asarray(shares), axis=0)[feasible] > 0).all()
+    assert set(record["per_episode"]["oracle_path_found"]) <= {0.0, 1.0}  # the drive's planner: a path or none
     row = (out / "eval_b1z1_non_cluttered_scripted_oracle_ik.md").read_text()
     assert "| b1z1 | non_cluttered | Scripted oracle (IK) |" in row and "GraspSR" in row
     assert record["first_episode"] == 0 and record["oracle_ik_cuda_graph"] == "off (eager)"  # CPU: no graphs
