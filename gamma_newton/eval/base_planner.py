@@ -20,7 +20,7 @@ import math
 
 import torch
 
-__all__ = ["box_distance", "plan_paths", "segment_box_distance"]
+__all__ = ["box_distance", "plan_paths", "segment_box_distance", "segment_hits_box"]
 
 
 def _to_box_frame(points: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
@@ -51,14 +51,8 @@ def segment_box_distance(a: torch.Tensor, b: torch.Tensor, boxes: torch.Tensor) 
     half = boxes[..., 2:4]
     la, lb = torch.broadcast_tensors(la, lb)
     half = half.expand_as(la)
-    # Whether the segment meets the box (slab test).
     d = lb - la
-    safe = torch.where(d.abs() > 1e-9, d, torch.full_like(d, 1e-9))
-    t1, t2 = (-half - la) / safe, (half - la) / safe
-    t_near = torch.minimum(t1, t2).max(-1).values
-    t_far = torch.maximum(t1, t2).min(-1).values
-    parallel_out = ((d.abs() <= 1e-9) & (la.abs() > half)).any(-1)
-    meets = (t_near <= t_far) & (t_far >= 0.0) & (t_near <= 1.0) & ~parallel_out
+    meets = segment_hits_box(la, lb, half)
     ends = torch.minimum(_point_box(la, half), _point_box(lb, half))
     signs = torch.tensor([[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]], device=a.device, dtype=a.dtype)
     corners = half[..., None, :] * signs  # (..., 4, 2)
@@ -68,6 +62,17 @@ def segment_box_distance(a: torch.Tensor, b: torch.Tensor, boxes: torch.Tensor) 
     to_corners = (corners - nearest).norm(dim=-1).min(-1).values
     dist = torch.where(meets, torch.zeros_like(ends), torch.minimum(ends, to_corners))
     return torch.where((boxes[..., 2:4] < 0).any(-1).expand_as(dist), torch.full_like(dist, math.inf), dist)
+
+
+def segment_hits_box(a: torch.Tensor, b: torch.Tensor, half: torch.Tensor) -> torch.Tensor:
+    """Whether segments a -> b (..., 2) meet the origin-centred box of half sizes ``half`` (..., 2)
+    (slab test)."""
+    d = b - a
+    safe = torch.where(d.abs() > 1e-9, d, torch.full_like(d, 1e-9))
+    t1, t2 = (-half - a) / safe, (half - a) / safe
+    t_near = torch.minimum(t1, t2).max(-1).values
+    t_far = torch.maximum(t1, t2).min(-1).values
+    return (t_near <= t_far) & (t_far >= 0.0) & (t_near <= 1.0)
 
 
 def _octagon_nodes(boxes: torch.Tensor, offset: float) -> torch.Tensor:

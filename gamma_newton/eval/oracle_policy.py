@@ -50,7 +50,7 @@ from omegaconf import MISSING
 import numpy as np
 import torch
 
-from gamma_newton.eval.base_planner import box_distance, plan_paths
+from gamma_newton.eval.base_planner import box_distance, plan_paths, segment_hits_box
 from gamma_newton.mdp.observations import matrix_from_quat, quat_multiply, quat_rotate
 from gamma_newton.utils.graphs import GraphedCall
 
@@ -154,17 +154,6 @@ def _rectangles_overlap(c1, h1, yaw1, c2, h2, yaw2) -> torch.Tensor:
         r2 = h2[..., 0] * (a2x * axis).sum(-1).abs() + h2[..., 1] * (a2y * axis).sum(-1).abs()
         separated |= (d * axis).sum(-1).abs() > r1 + r2
     return ~separated
-
-
-def _segment_hits_box(a: torch.Tensor, b: torch.Tensor, half: torch.Tensor) -> torch.Tensor:
-    """Whether segments a -> b (..., 2) meet the origin-centred box of half sizes ``half`` (..., 2)
-    (slab test)."""
-    d = b - a
-    safe = torch.where(d.abs() > 1e-9, d, torch.full_like(d, 1e-9))
-    t1, t2 = (-half - a) / safe, (half - a) / safe
-    t_near = torch.minimum(t1, t2).max(-1).values
-    t_far = torch.maximum(t1, t2).min(-1).values
-    return (t_near <= t_far) & (t_far >= 0.0) & (t_near <= 1.0)
 
 
 class OracleArmPolicy:
@@ -422,7 +411,8 @@ class OracleArmPolicy:
         leg = base[..., None, :2] - backs[:, None] * heading[..., None, :]  # (W, C2, J, 2)
         front, rear, half_width = cfg.footprint
         turning = math.hypot(max(front, rear), half_width) + cfg.entry_clearance
-        obstacle_clearance = box_distance(leg[..., None, :], self._obstacles[worlds][:, None, None]).min(-1).values
+        obs = self._obstacles[worlds]  # (W, K, 5)
+        obstacle_clearance = box_distance(leg[..., None, :], obs[:, None, None]).min(-1).values
         outside = (self._top_distance(worlds, leg) > turning) & (obstacle_clearance > turning)
         entry_index = outside.float().argmax(-1)  # the first True
         has_entry = outside.any(-1)
@@ -432,7 +422,6 @@ class OracleArmPolicy:
 
         centre = base[..., :2] + (0.5 * (front - rear - back))[..., None] * heading  # the footprint swept along the leg
         half = torch.stack([0.5 * (front + rear + back), torch.full_like(back, half_width)], -1)
-        obs = self._obstacles[worlds]  # (W, K, 5)
         hits_obstacle = _rectangles_overlap(centre[:, :, None], half[:, :, None], base[:, :, None, 2],
                                             obs[:, None, :, :2], obs[:, None, :, 2:4], obs[:, None, :, 4]).any(-1)
         # The pre-grasp pose must be reachable by the arm alone from the planned base: the approach
@@ -464,7 +453,7 @@ class OracleArmPolicy:
         rel_a, rel_b = start - obs[:, None, :, :2], end - obs[:, None, :, :2]
         in_box = lambda r: torch.stack([co * r[..., 0] + so * r[..., 1], -so * r[..., 0] + co * r[..., 1]], -1)  # noqa: E731
         inflated = obs[:, None, :, 2:4] + cfg.footprint[2]
-        blocked = (_segment_hits_box(in_box(rel_a), in_box(rel_b), inflated) & (obs[:, None, :, 2] > 0)).any(-1)
+        blocked = (segment_hits_box(in_box(rel_a), in_box(rel_b), inflated) & (obs[:, None, :, 2] > 0)).any(-1)
         travel = travel + 5.0 * blocked.float()
         # Grasps far above the target's middle tip tall objects over on contact: prefer low ones.
         travel = travel + cfg.height_cost * (world[..., 2] - sim.p_goal[worlds, None, 2]).clamp(min=0.0)
