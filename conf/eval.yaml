@@ -55,6 +55,11 @@ oracle:                   # the scripted IK oracle (policy=oracle); gamma_newton
   pregrasp_tolerance: [0.02, 5.0]  # [m, deg]
   call_tolerance: [0.015, 5.0]     # [m, deg] the grasp is called this close to the grasp
   phase_timeout: [540, 60, 150, 150]   # steps: drive, transit, pregrasp, approach (with the lift's 100: the 1000 of an episode)
+  max_replans: 2          # plans again after the arm stalled in the pre-grasp or the approach, away from the stalled grasps
+  stall_steps: 40         # steps without stall_progress towards the phase's goal (the approach: the grasp) ...
+  stall_progress: 0.01    # [m]
+  stall_distance: 0.05    # [m] ... while farther than this from it
+  replan_exclusion: 0.05  # [m] candidates this near a stalled grasp (target frame) rank after all others
   height_cost: 10.0       # [1/m] plan cost of grasp height above the target's middle
   base_gain: 2.0          # [1/s]
   arm_gain: 0.5

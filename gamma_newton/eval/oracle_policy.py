@@ -35,6 +35,13 @@ target's middle, which tip tall objects over). Then, every step:
 5. ``call``: once within ``call_tolerance`` of the grasp (or after ``phase_timeout`` steps), the grasp
    is called (gripper action +1).
 
+A pre-grasp or approach whose gripper stops coming closer (``stall_steps`` steps without
+``stall_progress``, farther than ``stall_distance`` from its goal) has met an obstacle the plan does not
+model (a table edge, a shelf board, the target's side). The episode then plans again from where the
+base stands, up to ``max_replans`` times: candidates within ``replan_exclusion`` of a stalled grasp rank
+after all others, and the base waits until the arm is folded before it drives. On 8 traced misses of
+the whole-set run at 6871b50 (5 approach, 3 pre-grasp stalls; one world each) this grasped 7 against 3.
+
 The grasp is held in the target's frame, so a target that shifts is followed. Planning runs only
 for the worlds that start an episode (one host sync per reset step: this is a scripted baseline,
 not the training path).
@@ -123,6 +130,16 @@ class OraclePolicyCfg:
     """The grasp is called within [m, deg] of the grasp."""
     phase_timeout: list[int] = MISSING
     """Steps after which drive, transit, pregrasp and approach give up and move on."""
+    max_replans: int = MISSING
+    """Times an episode plans again after its arm stalled (pre-grasp or approach), away from the grasps that stalled."""
+    stall_steps: int = MISSING
+    """A pre-grasp or approach whose gripper has not come ``stall_progress`` closer for this many steps has stalled."""
+    stall_progress: float = MISSING
+    """[m] the least progress towards the phase's goal (the approach: towards the grasp) that counts."""
+    stall_distance: float = MISSING
+    """[m] a gripper closer than this to the phase's goal (the approach: the grasp) never counts as stalled."""
+    replan_exclusion: float = MISSING
+    """[m] a new plan ranks candidates within this of a stalled grasp (in the target's frame) after all others."""
     height_cost: float = MISSING
     """Plan cost per metre of grasp height above the target's middle (tall objects topple) [1/m]."""
     base_gain: float = MISSING
@@ -236,6 +253,16 @@ class OracleArmPolicy:
         """(N,) bit p set when phase p (DRIVE .. APPROACH) timed out this episode (diagnostics)."""
         self.plan_checks = {name: torch.zeros(n, device=d) for name in PLAN_CHECKS}
         """Per check of the last plan, (N,) the share of the candidates that passed it (diagnostics)."""
+        self.replans = torch.zeros(n, dtype=torch.long, device=d)
+        """(N,) how often this episode planned again after a stall."""
+        self._stalled_grasps = torch.full((n, max(int(cfg.max_replans), 1), 3), 1e3, device=d)
+        """(N, R, 3) the grasps (positions in the target's frame) this episode stalled at; 1e3 m: none."""
+        self._closest = torch.full((n,), float("inf"), device=d)
+        """(N,) the gripper's closest distance to its phase's goal so far (the approach: to the grasp) [m]."""
+        self._since_progress = torch.zeros(n, dtype=torch.long, device=d)
+        """(N,) steps since the gripper last came ``stall_progress`` closer."""
+        self._stalled = torch.zeros(n, dtype=torch.bool, device=d)
+        """(N,) the arm stalled on the last step: the next call plans again (up to ``max_replans``)."""
 
     # ---------------------------------------------------------------------------------- #
     def _target_pose(self, worlds: torch.Tensor) -> torch.Tensor:
@@ -464,6 +491,10 @@ class OracleArmPolicy:
         # A plan that needs the short pre-grasp ranks after every one that does not: it changes only
         # the episodes that had no feasible plan with pregrasp_offset.
         travel = travel + 20.0 * (pre_offset < cfg.pregrasp_offset).float()
+        # After a stall, the grasps near one that stalled rank after every other feasible one: the
+        # same grasp from about the same base meets the same obstacle (a table edge, a shelf board).
+        near_stalled = (local[:, :, None, :3] - self._stalled_grasps[worlds][:, None]).norm(dim=-1).min(-1).values
+        travel = travel + 100.0 * (near_stalled < cfg.replan_exclusion).float()
         # Infeasible candidates rank after every feasible one, by how far they miss.
         cost = torch.where(feasible, travel, 1e3 + pos_err * 100 + ang_err + (~ok).float() * 1e3)
         best = cost.argmin(dim=1)
@@ -498,20 +529,42 @@ class OracleArmPolicy:
         worlds = torch.nonzero(mask).squeeze(1)
         if worlds.numel() == 0:
             return
+        self.replans[worlds] = 0
+        self._stalled_grasps[worlds] = 1e3
+        self.timed_out[worlds] = 0
+        self._start_plan(worlds)
+
+    def _start_plan(self, worlds: torch.Tensor) -> None:
+        """Plan for ``worlds`` (W,) from where they stand and start the drive."""
         self._plan(worlds)
         self.phase[worlds] = DRIVE
         self.phase_steps[worlds] = 0
-        self.timed_out[worlds] = 0
         self.path_index[worlds] = 0
         self._entered[worlds] = False
+        self._closest[worlds] = float("inf")
+        self._since_progress[worlds] = 0
+        self._stalled[worlds] = False
+
+    def _replan_stalled(self) -> None:
+        """Plan again for the worlds whose arm stalled on the last step, away from the grasp that
+        stalled (one host sync per step; this is a scripted baseline, not the training path)."""
+        worlds = torch.nonzero(self._stalled).squeeze(1)
+        if worlds.numel() == 0:
+            return
+        slot = self.replans[worlds].clamp(max=self._stalled_grasps.shape[1] - 1)
+        self._stalled_grasps[worlds, slot] = self.grasp_local[worlds, :3]
+        self.replans[worlds] += 1
+        self._start_plan(worlds)
 
     def episode_info(self) -> dict[str, torch.Tensor]:
         """Per-world diagnostics of the episode in progress, recorded by the eval runner as it ends:
         ``oracle_feasible`` (its plan found a feasible candidate) and ``oracle_timeouts`` (bit p: phase
         p timed out; 1 drive, 2 transit, 4 pregrasp, 8 approach) and ``oracle_plan_<check>``, the
         share of the plan's candidate solutions (two per candidate) that passed each of :data:`PLAN_CHECKS`,
-        and ``oracle_path_found`` (the drive's planner found a path to the entry)."""
+        ``oracle_path_found`` (the drive's planner found a path to the entry) and ``oracle_replans``
+        (plans made again after a stall; the other values are the last plan's)."""
         return {"oracle_feasible": self.feasible, "oracle_timeouts": self.timed_out, "oracle_path_found": self.path_found,
+                "oracle_replans": self.replans,
                 **{f"oracle_plan_{name}": share for name, share in self.plan_checks.items()}}
 
     # ---------------------------------------------------------------------------------- #
@@ -546,6 +599,8 @@ class OracleArmPolicy:
     def __call__(self, obs, env) -> torch.Tensor:
         cfg = self.cfg
         sim = env.sim
+        if cfg.max_replans > 0:
+            self._replan_stalled()
         n = self.num_envs
         robot = env.cfg.robot
         all_worlds = torch.arange(n, device=self.device)
@@ -584,9 +639,21 @@ class OracleArmPolicy:
         done = reached[all_worlds, self.phase]
         timeout = (self.phase_steps >= limit) & (self.phase < CALL) & ~done
         self.timed_out |= torch.where(timeout, torch.bitwise_left_shift(torch.ones_like(self.phase), self.phase), 0)
+        # Stalls: a pre-grasp or approach whose gripper stopped coming closer (its goal's distance;
+        # the approach: the grasp's, as its goal moves) while still far from it. The arm is then
+        # blocked (a table edge, a shelf board, the target's side): the next step plans again.
+        to_grasp = (grasp[:, :3] - gripper[:, :3]).norm(dim=-1)
+        track = torch.where(self.phase == APPROACH, to_grasp, pos_err)
+        closer = track < self._closest - cfg.stall_progress
+        self._closest = torch.where(closer, track, self._closest)
+        self._since_progress = torch.where(closer, torch.zeros_like(self._since_progress), self._since_progress + 1)
+        self._stalled = (((self.phase == PREGRASP) | (self.phase == APPROACH)) & (self._since_progress >= cfg.stall_steps)
+                         & (track > cfg.stall_distance) & (self.replans < cfg.max_replans) & ~done)
         advance = done | timeout
         self.phase = torch.where(advance, self.phase + 1, self.phase)
         self.phase_steps = torch.where(advance, torch.zeros_like(self.phase_steps), self.phase_steps + 1)
+        self._closest = torch.where(advance, torch.full_like(self._closest, float("inf")), self._closest)
+        self._since_progress = torch.where(advance, torch.zeros_like(self._since_progress), self._since_progress)
 
         # Base: towards the waypoint while driving, then hold the plan; body-frame command.
         aim = torch.where((self.phase == DRIVE)[:, None], self._waypoint(base), self.base_goal[:, :2])
@@ -600,6 +667,10 @@ class OracleArmPolicy:
         lin = lin * cfg.base_gain / float(robot.base_max_lin_vel)
         lin = lin / lin.norm(dim=-1, keepdim=True).clamp_min(1.0)  # keep the direction when saturating
         yaw_rate = (cfg.base_gain * yaw_err / float(robot.base_max_yaw_rate)).clamp(-1.0, 1.0)
+        # After a stall the arm is out over the receptacle: the base waits until it is folded.
+        wait = ((self.phase == DRIVE) & (self.replans > 0) & ~stowed)
+        lin = torch.where(wait[:, None], torch.zeros_like(lin), lin)
+        yaw_rate = torch.where(wait, torch.zeros_like(yaw_rate), yaw_rate)
 
         # Arm: folding while driving, then IK towards the phase's goal.
         goal, _ = arm_goal(self.phase, self.phase_steps)
