@@ -79,9 +79,27 @@ def test_host_sync_falls_back_to_eager():
     call = GraphedCall(_host_sync, "host sync")
     x = torch.randn(64, device=TEST_DEVICE)
     torch.testing.assert_close(call(x), _host_sync(x))
-    assert not call.captured and call.failure
+    assert not call.captured and "synchronises" in call.failure  # found eagerly, before any capture
     y = torch.randn(64, device=TEST_DEVICE)
     torch.testing.assert_close(call(y), _host_sync(y))  # and stays eager
+
+
+def _device_sync(x: torch.Tensor) -> torch.Tensor:
+    # An explicit device-wide synchronise: illegal inside a capture.
+    y = 2.0 * x
+    torch.cuda.synchronize()
+    return y + 1.0
+
+
+@cuda_only
+def test_broken_capture_leaves_random_draws_working():
+    call = GraphedCall(_device_sync, "device sync")
+    x = torch.randn(64, device=TEST_DEVICE)
+    torch.testing.assert_close(call(x), 2.0 * x + 1.0)
+    assert not call.captured and call.failure
+    # A capture that broke off must not leave the default generator marked as capturing.
+    torch.testing.assert_close(call(x), 2.0 * x + 1.0)
+    assert torch.rand(8, device=TEST_DEVICE).isfinite().all()
 
 
 @cuda_only

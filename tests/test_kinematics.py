@@ -17,7 +17,7 @@ import warp as wp
 import newton
 from conftest import compose
 from gamma_newton.mdp.observations import quat_conjugate, quat_multiply, quat_rotate
-from gamma_newton.sim.kinematics import ArmKinematics, quat_angle, rotation_vector
+from gamma_newton.sim.kinematics import ArmKinematics, quat_angle, rotation_vector, spd_solve
 from gamma_newton.sim.world import build_world
 
 pytestmark = pytest.mark.slow
@@ -187,3 +187,24 @@ def test_solve_symmetric_gripper_half_turn(setup):
     # symmetric=False measures the angle against the turned target itself.
     reached = kin.forward(strict[0], strict[1])
     torch.testing.assert_close(strict[3], quat_angle(reached[:, 3:], flipped[:, 3:]), atol=1e-4, rtol=0)
+
+
+@pytest.mark.parametrize("dtype,tolerance", [(torch.float64, 1e-10), (torch.float32, 5e-5)])
+def test_spd_solve_matches_float64_linalg(dtype, tolerance):
+    """The capturable solve of the IK's CUDA path against torch.linalg.solve in float64, on random
+    damped normal matrices J J^T + lambda^2 I (J 6 x 9, some nearly rank-deficient) like the DLS step's."""
+    g = torch.Generator().manual_seed(3)
+    jac = torch.randn((300, 6, 9), generator=g, dtype=torch.float64)
+    jac[:100, 5] = jac[:100, 4] + 1e-6 * torch.randn((100, 9), generator=g, dtype=torch.float64)  # two rows alike
+    normal = jac @ jac.transpose(1, 2) + 0.05**2 * torch.eye(6, dtype=torch.float64)
+    rhs = torch.randn((300, 6), generator=g, dtype=torch.float64)
+    want = torch.linalg.solve(normal, rhs)
+    got = spd_solve(normal.to(dtype), rhs.to(dtype)).double()
+    library = torch.linalg.solve(normal.to(dtype), rhs.to(dtype)).double()
+    relative = lambda x: (x - want).norm(dim=-1) / want.norm(dim=-1)  # noqa: E731
+    # Well-conditioned systems within the tolerance; the nearly singular ones (condition about 2e4,
+    # bounded by the damping) no worse than the library's own solve in the same precision.
+    assert float(relative(got)[100:].max()) < tolerance
+    assert float(relative(got)[:100].max()) <= 2.0 * float(relative(library)[:100].max()) + tolerance
+    step = (jac.transpose(1, 2) @ spd_solve(normal, rhs)[:, :, None])[:, :, 0]
+    torch.testing.assert_close(step, ArmKinematics._dls_step(jac, rhs, 0.05**2 * torch.eye(6, dtype=torch.float64)))

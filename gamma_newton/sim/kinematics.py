@@ -59,6 +59,29 @@ def rotation_error(target: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
     return rotation_vector(quat_multiply(target, quat_conjugate(current)))
 
 
+def spd_solve(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """(N, K) solution x of ``a x = b`` for symmetric positive definite a (N, K, K), b (N, K).
+
+    Cholesky (column by column) and two triangular substitutions written as plain batched tensor
+    operations: no library call and no host sync, so a CUDA graph can capture it. For the small
+    systems of the IK (K = 6); ``torch.linalg`` is the reference (tests/test_kinematics.py).
+    """
+    k = a.shape[-1]
+    low = torch.zeros_like(a)
+    for col in range(k):
+        # a[:, col:, col] minus the part the earlier columns explain.
+        rest = a[:, col:, col] - (low[:, col:, :col] * low[:, col:col + 1, :col]).sum(-1)
+        pivot = rest[:, :1].clamp_min(1e-30).sqrt()
+        low[:, col:, col] = rest / pivot
+    y = torch.zeros_like(b)
+    for row in range(k):  # L y = b
+        y[:, row] = (b[:, row] - (low[:, row, :row] * y[:, :row]).sum(-1)) / low[:, row, row]
+    x = torch.zeros_like(b)
+    for row in reversed(range(k)):  # L^T x = y
+        x[:, row] = (y[:, row] - (low[:, row + 1:, row] * x[:, row + 1:]).sum(-1)) / low[:, row, row]
+    return x
+
+
 def damped_step(jacobian: torch.Tensor, error: torch.Tensor, damping: float = 0.05) -> torch.Tensor:
     """(N, C) damped least-squares step ``J^T (J J^T + damping^2 I)^-1 e`` for J (N, 6, C), e (N, 6)."""
     eye = torch.eye(jacobian.shape[1], dtype=jacobian.dtype, device=jacobian.device) * damping**2
@@ -292,8 +315,13 @@ class ArmKinematics:
     @staticmethod
     def _dls_step(j: torch.Tensor, e: torch.Tensor, damped_eye: torch.Tensor) -> torch.Tensor:
         """(N, C) damped least-squares step J^T (J J^T + lambda^2 I)^-1 e for J (N, 6, C), e (N, 6)."""
-        # Cholesky of the SPD damped normal matrix; the _ex form skips the error check (no sync).
-        chol, _ = torch.linalg.cholesky_ex(j @ j.transpose(1, 2) + damped_eye)
+        normal = j @ j.transpose(1, 2) + damped_eye
+        if normal.is_cuda:
+            # Elementwise kernels only: a CUDA graph can capture them (cholesky_solve's batched
+            # library path checks its status on the host).
+            return (j.transpose(1, 2) @ spd_solve(normal, e)[:, :, None])[:, :, 0]
+        # Cholesky of the SPD damped normal matrix; the _ex form skips the error check.
+        chol, _ = torch.linalg.cholesky_ex(normal)
         return (j.transpose(1, 2) @ torch.cholesky_solve(e[:, :, None], chol))[:, :, 0]
 
     def solve(self, target: torch.Tensor, base: torch.Tensor, arm_q: torch.Tensor, *, move_base: bool = False,

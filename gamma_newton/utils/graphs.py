@@ -6,9 +6,11 @@ captures it once per input shape into a ``torch.cuda.CUDAGraph`` and replays tha
 one launch from the host instead of one per operator.
 
 The function must have fixed-shape tensor inputs and outputs and must not synchronise with the host
-(no ``.item()``, no boolean indexing, no data-dependent shapes). If the capture fails, or the first
-replay disagrees with the eager result, the call warns once, says why, and stays eager: a slower
-oracle, never a wrong one. On the CPU it is always eager.
+(no ``.item()``, no boolean indexing, no data-dependent shapes). The first call runs it eagerly with
+CUDA's sync check set to raise, so a function that synchronises is never captured. If the capture
+fails anyway (the device's random generator is then restored), or the first replay disagrees with
+the eager result, the call warns once, says why, and stays eager: a slower oracle, never a wrong
+one. On the CPU it is always eager.
 """
 
 from __future__ import annotations
@@ -66,16 +68,32 @@ class GraphedCall:
         return outs[0] if self._single else outs
 
     def _capture(self, args: tuple[torch.Tensor, ...], key: tuple):
-        expected = self.fn(*args)
+        device = args[0].device
         self._graph, self._key = None, None
+        # A function that waits for the device cannot be captured. Find out eagerly, with CUDA's
+        # sync check raising, instead of in a capture that breaks off.
+        previous = torch.cuda.get_sync_debug_mode()
+        torch.cuda.set_sync_debug_mode("error")
+        try:
+            expected = self.fn(*args)
+        except RuntimeError as exc:
+            torch.cuda.set_sync_debug_mode(previous)
+            self.failure = f"it synchronises with the host ({exc})"
+            log.warning("%s: not captured as a CUDA graph, running eagerly: %s", self.name, self.failure)
+            return self.fn(*args)
+        torch.cuda.set_sync_debug_mode(previous)
+        # A capture that breaks off leaves the device's default random generator marked as capturing,
+        # and every later random draw on the device fails ("Offset increment outside graph capture").
+        generator = torch.cuda.default_generators[device.index if device.index is not None else torch.cuda.current_device()]
+        generator_state = generator.get_state()
         try:
             static_in = tuple(a.clone() for a in args)
-            side = torch.cuda.Stream(device=args[0].device)
-            side.wait_stream(torch.cuda.current_stream(args[0].device))
+            side = torch.cuda.Stream(device=device)
+            side.wait_stream(torch.cuda.current_stream(device))
             with torch.cuda.stream(side):  # warm-up off the capture (lazy inits, workspaces)
                 for _ in range(2):
                     self.fn(*static_in)
-            torch.cuda.current_stream(args[0].device).wait_stream(side)
+            torch.cuda.current_stream(device).wait_stream(side)
             graph = torch.cuda.CUDAGraph()
             with torch.cuda.graph(graph):
                 out = self.fn(*static_in)
@@ -93,9 +111,12 @@ class GraphedCall:
             self.failure = f"{type(exc).__name__}: {exc}"
             log.warning("%s: CUDA graph capture failed, running eagerly (%s)", self.name, self.failure)
             try:  # let a capture that broke off settle before the eager calls go on
-                torch.cuda.synchronize(args[0].device)
+                torch.cuda.synchronize(device)
             except Exception:  # noqa: BLE001
                 pass
+            fresh = torch.Generator(device=device)
+            fresh.set_state(generator_state)
+            generator.graphsafe_set_state(fresh.graphsafe_get_state())
             return expected
         self._graph, self._static_in, self._static_out, self._single, self._key = graph, static_in, static_out, single, key
         log.info("%s: captured as a CUDA graph (first replay within %.2g of eager)", self.name, worst)
