@@ -281,3 +281,44 @@ def test_merge_evals_joins_shards_and_rejects_mismatches(tmp_path):
         run = subprocess.run([sys.executable, str(REPO / "tools" / "merge_evals.py"), str(tmp_path / "x.json"),
                               *map(str, paths), str(tmp_path / "bad.json")], capture_output=True, text=True, timeout=120, cwd=REPO)
         assert run.returncode != 0 and message in run.stderr, run.stderr
+
+
+def test_oracle_plans_again_away_from_a_stalled_grasp():
+    """A world whose arm stopped coming closer in the pre-grasp plans again at the next step: the
+    stalled grasp is remembered, the new grasp lies beyond ``replan_exclusion`` of it, the drive
+    starts over with the base held until the arm is folded; a world making progress is left alone."""
+    from conftest import compose
+    from omegaconf import OmegaConf, open_dict
+
+    from gamma_newton.envs.gamma_env import GammaEnv
+    from gamma_newton.eval.oracle_policy import DRIVE, PREGRASP
+    from gamma_newton.eval.policies import make_policy
+
+    cfg = compose(["device=cpu", "policy=oracle", "episodes=non_cluttered", "oracle.num_candidates=64"],
+                  config_name="eval")
+    episode_set = load_episode_set("b1z1", "non_cluttered")
+    scenes, episodes, _ = episode_set.subset(2)
+    with open_dict(cfg):
+        cfg.scene = OmegaConf.merge(cfg.scene, episode_set.meta["scene"])
+    env = GammaEnv(cfg, episodes=(scenes, episodes))
+    policy, _ = make_policy(cfg, env, None)
+    policy.reset(torch.ones(2, dtype=torch.bool))
+    first_grasp = policy.grasp_local.clone()
+    # Both worlds in the pre-grasp, far from it (the arm is at its start pose); world 0 has not come
+    # closer for stall_steps - 1 steps, world 1 only just started.
+    policy.phase[:] = PREGRASP
+    policy.phase_steps[:] = 5
+    policy._closest[:] = 0.0
+    policy._since_progress[:] = torch.tensor([cfg.oracle.stall_steps - 1, 0])
+    policy(None, env)
+    assert policy._stalled.tolist() == [True, False]
+    actions = policy(None, env)  # world 0 plans again before acting
+    assert policy.replans.tolist() == [1, 0]
+    assert policy.phase.tolist() == [DRIVE, PREGRASP]
+    torch.testing.assert_close(policy._stalled_grasps[0, 0], first_grasp[0, :3])
+    assert float((policy.grasp_local[0, :3] - first_grasp[0, :3]).norm()) >= cfg.oracle.replan_exclusion
+    torch.testing.assert_close(policy.grasp_local[1], first_grasp[1])
+    assert actions[0, :3].abs().max() == 0.0  # the arm is not folded yet: the base waits
+    assert policy.episode_info()["oracle_replans"].tolist() == [1, 0]
+    policy.reset(torch.tensor([True, False]))  # a new episode forgets the stalls
+    assert policy.replans.tolist() == [0, 0] and bool((policy._stalled_grasps[0] > 100).all())

@@ -40,7 +40,9 @@ def oracle_misses(results) -> dict:
     # Per check, the median share of the candidates that passed it, over the infeasible plans.
     checks = {key.removeprefix("oracle_plan_"): float(np.median(values[infeasible])) if infeasible.any() else None
               for key, values in results.items() if key.startswith("oracle_plan_")}
+    replanned = done & (results.get("oracle_replans", np.zeros_like(timeouts)) > 0)
     return {"misses": int(miss.sum()), "first_timed_out_phase": first,
+            "replanned": int(replanned.sum()), "grasped_after_replan": int((replanned & (results["grasp_sr"] >= 0.5)).sum()),
             "infeasible_plan": int((miss & infeasible).sum()), "infeasible_plans": int(infeasible.sum()),
             "infeasible_plans_median_share_passing": checks}
 
