@@ -117,6 +117,7 @@ class GraspFusion:
         self._cell_valid = z((n, c), wp.int32)
         self._cell_score = z((n, c), wp.float32)
         self._cell_prefix = z((n, c), wp.int32)
+        self._neighbours = z((n, c, fk.NUM_FORWARD), wp.int32)  # the cluster pass's forward neighbour entries
         self._position = z((n, s), wp.vec3)
         self._quat = wp.full((n, s), wp.quat_identity(), dtype=wp.quat, device=device)
         self._score = z((n, s), wp.float32)
@@ -226,9 +227,11 @@ class GraspFusion:
         """Recompute every grasp's ``valid`` flag from its cluster, and the per-world totals."""
         n, c = self.num_worlds, self.max_cells
         wp.launch(fk.cluster_init, dim=(n, self.capacity), inputs=[self._parent, self._cluster_size], device=self.device)
-        wp.launch(fk.cluster_union, dim=(n, c),
-                  inputs=[self._cell_keys, self._cell_count, self._quat, self.grid_size, math.cos(0.5 * self.cluster_angle),
-                          self.symmetric], outputs=[self._parent], device=self.device)
+        wp.launch(fk.cell_neighbours, dim=(n, c), inputs=[self._cell_keys, self.grid_size], outputs=[self._neighbours],
+                  device=self.device)
+        wp.launch(fk.cluster_union, dim=(n, self.capacity),
+                  inputs=[self._cell_keys, self._cell_count, self._neighbours, self._quat,
+                          math.cos(0.5 * self.cluster_angle), self.symmetric], outputs=[self._parent], device=self.device)
         wp.launch(fk.cluster_count, dim=(n, c), inputs=[self._cell_keys, self._cell_count, self._parent],
                   outputs=[self._cluster_size], device=self.device)
         wp.launch(fk.cluster_mark, dim=(n, c),

@@ -307,59 +307,89 @@ def rotation_within(a: wp.quat, b: wp.quat, cos_half: float, symmetric: int) -> 
     return d > cos_half
 
 
+# The 13 "forward" neighbour offsets (di, dj, dk) of a voxel: lexicographically after (0, 0, 0),
+# so their keys are larger. Each pair of adjacent voxels is tested once, from the smaller key.
+NUM_FORWARD = 13
+
+
+@wp.func
+def forward_offset(t: int) -> wp.vec3i:
+    """Offset t (0..12) of the 13 forward neighbours: (0, 0, 1), (0, 1, -1..1), (1, -1..1, -1..1)."""
+    if t == 0:
+        return wp.vec3i(0, 0, 1)
+    if t < 4:
+        return wp.vec3i(0, 1, t - 2)
+    u = t - 4
+    return wp.vec3i(1, u // 3 - 1, u % 3 - 1)
+
+
+@wp.kernel(enable_backward=False)
+def cell_neighbours(
+    cell_keys: wp.array2d[wp.int32],
+    grid: int,
+    neighbours: wp.array3d[wp.int32],
+):
+    """Per occupied entry, the entries of its 13 forward neighbour voxels (-1 where not stored or off
+    the grid): one hash lookup per neighbour and entry, instead of one per grasp in the union pass.
+    Launch dim (N, C)."""
+    w, e = wp.tid()
+    key = cell_keys[w, e]
+    if key < 0:
+        return
+    i0 = key // (grid * grid)
+    j0 = (key // grid) % grid
+    k0 = key % grid
+    for t in range(NUM_FORWARD):
+        d = forward_offset(t)
+        i1 = i0 + d[0]
+        j1 = j0 + d[1]
+        k1 = k0 + d[2]
+        e2 = int(-1)
+        if i1 >= 0 and j1 >= 0 and k1 >= 0 and i1 < grid and j1 < grid and k1 < grid:
+            e2 = find_cell(cell_keys, w, (i1 * grid + j1) * grid + k1)
+        neighbours[w, e, t] = e2
+
+
 @wp.kernel(enable_backward=False)
 def cluster_union(
     cell_keys: wp.array2d[wp.int32],
     cell_count: wp.array2d[wp.int32],
+    neighbours: wp.array3d[wp.int32],
     quat: wp.array2d[wp.quat],
-    grid: int,
     cluster_cos_half: float,
     symmetric: int,
     parent: wp.array2d[wp.int32],
 ):
     """Connect grasps of the same or adjacent voxels (26-neighbourhood) whose rotation angle is below
     the cluster angle (given as ``cos(angle / 2)``) into sets of ``parent`` (initialised to the
-    identity). Launch dim (N, C).
+    identity). Launch dim (N, S): one thread per grasp slot, so that a voxel's grasps test their
+    pairs side by side instead of one after another.
 
-    Each unordered pair is tested once: within a voxel, pairs (a, b > a); across voxels, only from
-    the voxel with the smaller key (the 13 "forward" neighbours), which halves the work of testing
-    all 26 from both sides."""
-    w, e = wp.tid()
-    key = cell_keys[w, e]
-    if key < 0:
-        return
+    Each unordered pair is tested once: within a voxel by the smaller slot (pairs (a, b > a)), across
+    voxels by the grasps of the voxel with the smaller key (its 13 forward neighbours, from
+    :func:`cell_neighbours`)."""
+    w, slot = wp.tid()
     grasps_per_cell = quat.shape[1] // cell_keys.shape[1]
+    e = slot // grasps_per_cell
+    a = slot - e * grasps_per_cell
+    if cell_keys[w, e] < 0:
+        return
     n = cell_count[w, e]
+    if a >= n:
+        return
     base = e * grasps_per_cell
-    for a in range(n):
-        qa = quat[w, base + a]
-        for b in range(a + 1, n):
-            if rotation_within(qa, quat[w, base + b], cluster_cos_half, symmetric):
-                uf_union(parent, w, base + a, base + b)
-    i0 = key // (grid * grid)
-    j0 = (key // grid) % grid
-    k0 = key % grid
-    for di in range(-1, 2):
-        for dj in range(-1, 2):
-            for dk in range(-1, 2):
-                i1 = i0 + di
-                j1 = j0 + dj
-                k1 = k0 + dk
-                if i1 < 0 or j1 < 0 or k1 < 0 or i1 >= grid or j1 >= grid or k1 >= grid:
-                    continue
-                key1 = (i1 * grid + j1) * grid + k1
-                if key1 <= key:
-                    continue
-                e2 = find_cell(cell_keys, w, key1)
-                if e2 < 0:
-                    continue
-                n2 = cell_count[w, e2]
-                base2 = e2 * grasps_per_cell
-                for a in range(n):
-                    qa = quat[w, base + a]
-                    for b in range(n2):
-                        if rotation_within(qa, quat[w, base2 + b], cluster_cos_half, symmetric):
-                            uf_union(parent, w, base + a, base2 + b)
+    qa = quat[w, slot]
+    for b in range(a + 1, n):
+        if rotation_within(qa, quat[w, base + b], cluster_cos_half, symmetric):
+            uf_union(parent, w, slot, base + b)
+    for t in range(NUM_FORWARD):
+        e2 = neighbours[w, e, t]
+        if e2 < 0:
+            continue
+        base2 = e2 * grasps_per_cell
+        for b in range(cell_count[w, e2]):
+            if rotation_within(qa, quat[w, base2 + b], cluster_cos_half, symmetric):
+                uf_union(parent, w, slot, base2 + b)
 
 
 @wp.kernel(enable_backward=False)
