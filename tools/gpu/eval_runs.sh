@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Evaluate the latest checkpoint of each named run (outputs/gpu_runs/NAME, see train_runs.sh), and
+# Evaluate the latest checkpoint of each named run (outputs/gpu_runs/NAME, see train_runs.sh, else the
+# committed checkpoints/${ROBOT:-b1z1}/NAME), and
 # optionally the scripted oracle, on both b1z1 episode sets, side by side on one GPU.
 #   bash tools/gpu/eval_runs.sh TIMEOUT_S NUM_EPISODES NAME[@SET][:N] [NAME[@SET][:N] ...] [oracle[@SET][:N]]
 # NAME@SET plays one set only (non_cluttered or cluttered); NAME:N plays the first N episodes instead
@@ -23,7 +24,9 @@ for spec in "$@"; do
   if [[ $spec == *:* ]]; then count=${spec##*:}; spec=${spec%:*}; fi
   name=${spec%@*}; sets=(non_cluttered cluttered)
   [ "$spec" != "$name" ] && sets=("${spec#*@}")
-  if [ "$name" = oracle ]; then source=(policy=oracle); else source=("checkpoint=$(latest outputs/gpu_runs/$name)"); fi
+  # The run's latest checkpoint on this machine, else its committed one (checkpoints/<robot>/NAME).
+  ckpt=$(latest outputs/gpu_runs/$name); [ -z "$ckpt" ] && ckpt=$(latest checkpoints/${ROBOT:-b1z1}/$name)
+  if [ "$name" = oracle ]; then source=(policy=oracle); else source=("checkpoint=$ckpt"); fi
   for set in "${sets[@]}"; do
     timeout "$limit" python tools/eval.py "${source[@]}" episodes=$set eval.num_episodes="$count" eval.max_wall_s=$(( limit > 105 ? limit - 75 : 30 )) \
       eval.out="$out/eval/$name" hydra.run.dir="outputs/gpu_runs/eval_hydra/${name}_$set" \

@@ -15,7 +15,8 @@
 # the device tool brings back only a few files per call.
 # Nothing outside git survives a session: commit a run that results come from, as
 # checkpoints/<robot>/<run>/{model_<it>.pt,train_config.yaml,policy_meta.json} (a few MB), and its
-# scalars under docs/bench/ (the 355-iteration runs of docs/RESULTS.md were lost that way).
+# scalars under docs/bench/ (the 355-iteration runs of docs/RESULTS.md were lost that way). A run
+# with no checkpoint on the machine resumes from its committed one (checkpoints/${ROBOT:-b1z1}/NAME).
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
 out=${OUT:-/tmp/out}
@@ -28,6 +29,11 @@ pids=()
 for spec in "$@"; do
   name=${spec%%:*}; overrides=${spec#*:}
   dir=outputs/gpu_runs/$name; mkdir -p "$dir" "$out/$name"
+  # A fresh machine starts from the committed checkpoint of the run, if there is one.
+  committed=checkpoints/${ROBOT:-b1z1}/$name
+  if [ -z "$(latest "$dir")" ] && [ -n "$(latest "$committed")" ]; then
+    cp "$(latest "$committed")" "$dir/"; echo "$name: seeded from $(latest "$committed")"
+  fi
   resume=$(latest "$dir"); extra=()
   [ -n "$resume" ] && extra=("train.resume=$resume")
   echo "$name: $overrides ${extra[*]}"
