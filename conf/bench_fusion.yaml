@@ -11,4 +11,5 @@ num_envs: 4096
 grasps_per_env: 64
 steps: 50
 warmup: 5
+profile: false    # also time each stage of the cluster pass (synchronised after every launch)
 out: null

@@ -321,6 +321,8 @@ class BenchFusionConfig:
     steps: int = MISSING
     """Timed inserts."""
     warmup: int = MISSING
+    profile: bool = MISSING
+    """Also time each stage of the cluster pass (synchronised after every launch)."""
     out: str | None = None
     fusion: FusionCfg = MISSING
 

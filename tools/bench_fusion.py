@@ -6,7 +6,8 @@ Every world gets ``grasps_per_env`` new grasps per insert, drawn like a predicto
 a handful of true grasps near the target (position noise 1.2 cm, rotation noise 20 deg) plus 20 %
 outliers in the RoI and empty slots. Episodes restart (all worlds reset) every 20 inserts, the
 paper's prediction rate over a 20 s episode. Times ``insert`` (merge/add), the cluster pass,
-``sample`` (128 per world) and D_gg separately, each synchronised; prints them and writes
+``sample`` (128 per world) and D_gg separately, each synchronised (``profile=true`` also times each
+stage of the cluster pass); prints them and writes
 ``DIR/bench_fusion.json`` with the ms per call, bytes per world and the table occupancy.
 """
 
@@ -96,15 +97,23 @@ def main(cfg: DictConfig) -> None:
     for i in range(int(cfg.warmup) * EPISODE_INSERTS):
         insert(i)
         fusion.verify_clusters()
+    med = lambda v: float(sorted(v)[len(v) // 2])  # noqa: E731
     insert_ms, cluster_ms, stored, valid = [], [], [], []
     for i in range(steps):
         insert_ms.append(_timed(lambda _: insert(i), 1, device))
         cluster_ms.append(_timed(lambda _: fusion.verify_clusters(), 1, device))
         stored.append(float(fusion.num_stored.float().mean()))
         valid.append(float(fusion.num_valid.float().mean()))
+    stages = {}
+    if cfg.profile:  # each stage of the cluster pass on its own, synchronised after every launch
+        fusion.stage_ms = {}
+        for _ in range(steps):
+            fusion.verify_clusters()
+        stages = {name: med(times) for name, times in fusion.stage_ms.items()}
+        fusion.stage_ms = None
+        print("cluster pass stages [ms, median]: " + ", ".join(f"{k} {v:.3f}" for k, v in stages.items()))
     sample_ms = _timed(lambda _: fusion.sample(), steps, device)
     dgg_ms = _timed(lambda _: fusion.gripper_distance(gripper), steps, device)
-    med = lambda v: float(sorted(v)[len(v) // 2])  # noqa: E731
     result = {
         "num_envs": n, "grasps_per_env": m, "device": device,
         "gpu": torch.cuda.get_device_name() if device.startswith("cuda") else None,
@@ -114,7 +123,7 @@ def main(cfg: DictConfig) -> None:
         "bytes_per_world": fusion.bytes_per_world, "mb_total": fusion.bytes_per_world * n / 2**20,
         "mean_stored_per_world": sum(stored) / len(stored), "mean_valid_per_world": sum(valid) / len(valid),
         "dropped_overflow": int(fusion.dropped_overflow.sum()), "dropped_outside": int(fusion.dropped_outside.sum()),
-        "steps": steps, "insert_ms_all": insert_ms, "cluster_ms_all": cluster_ms,
+        "ms_cluster_stages": stages, "steps": steps, "insert_ms_all": insert_ms, "cluster_ms_all": cluster_ms,
         "config": OmegaConf.to_container(cfg, resolve=True),
     }
     path = out / f"bench_fusion_{n}x{m}.json"

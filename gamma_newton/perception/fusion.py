@@ -18,6 +18,7 @@ kernels (capturable in a CUDA graph).
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import torch
@@ -171,6 +172,10 @@ class GraspFusion:
         """(N, num_samples); 0 where a world has no valid grasp."""
         self.distance: torch.Tensor = t(self._distance)
         """(N,) the latest :meth:`gripper_distance` D_gg; +inf where a world has no valid grasp."""
+        self.stage_ms: dict[str, list[float]] | None = None
+        """Set to ``{}`` to record the time of each stage of the cluster pass [ms] per call (it then
+        synchronises after every launch: for benches, never on the training path)."""
+        self._stage_clock = 0.0
 
     @classmethod
     def from_config(cls, num_worlds: int, device: str, cfg, seed: int = 0, reward_score: str = "sum") -> GraspFusion:
@@ -226,19 +231,37 @@ class GraspFusion:
     def verify_clusters(self) -> None:
         """Recompute every grasp's ``valid`` flag from its cluster, and the per-world totals."""
         n, c = self.num_worlds, self.max_cells
+        self._stage(None)
         wp.launch(fk.cluster_init, dim=(n, self.capacity), inputs=[self._parent, self._cluster_size], device=self.device)
+        self._stage("init")
         wp.launch(fk.cell_neighbours, dim=(n, c), inputs=[self._cell_keys, self.grid_size], outputs=[self._neighbours],
                   device=self.device)
+        self._stage("neighbours")
         wp.launch(fk.cluster_union, dim=(n, self.capacity),
                   inputs=[self._cell_keys, self._cell_count, self._neighbours, self._quat,
                           math.cos(0.5 * self.cluster_angle), self.symmetric], outputs=[self._parent], device=self.device)
+        self._stage("union")
         wp.launch(fk.cluster_count, dim=(n, c), inputs=[self._cell_keys, self._cell_count, self._parent],
                   outputs=[self._cluster_size], device=self.device)
+        self._stage("count")
         wp.launch(fk.cluster_mark, dim=(n, c),
                   inputs=[self._cell_keys, self._cell_count, self._parent, self._cluster_size, self._score,
                           self._observations, self.cluster_min_count, self.min_observations, self._mean_score],
                   outputs=[self._valid, self._cell_valid, self._cell_score], device=self.device)
+        self._stage("mark")
         self._totals()
+        self._stage("totals")
+
+    def _stage(self, name: str | None) -> None:
+        """With :attr:`stage_ms` set (benches only: it synchronises), add the time since the last mark
+        to stage ``name`` (None: start the clock)."""
+        if self.stage_ms is None:
+            return
+        wp.synchronize_device(self.device)
+        now = time.perf_counter()
+        if name is not None:
+            self.stage_ms.setdefault(name, []).append(1e3 * (now - self._stage_clock))
+        self._stage_clock = now
 
     def _totals(self) -> None:
         wp.launch(fk.cell_totals, dim=self.num_worlds,
