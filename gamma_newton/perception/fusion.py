@@ -138,6 +138,7 @@ class GraspFusion:
         self._distance = z(n, wp.float32)
         self._seed = wp.array(np.array([seed], dtype=np.int32), dtype=wp.int32, device=device)
         self._no_mask = z(0, wp.int32)
+        self._grasp_entry = z((n, 0), wp.int32)  # per new grasp, its voxel's table entry (sized by the first insert)
 
         t = wp.to_torch
         self.position: torch.Tensor = t(self._position)
@@ -215,12 +216,23 @@ class GraspFusion:
                       inputs=[self._no_mask, 1, self._cell_keys, self._cell_count, self._score, self._valid,
                               self._cell_valid, self._cell_score], device=self.device)
             self._num_stored.zero_()
+        m = grasps.score.shape[1]
+        if self._grasp_entry.shape != (n, m):  # the first batch of this size (allocated once, not per step)
+            self._grasp_entry = wp.zeros((n, m), dtype=wp.int32, device=self.device)
         wp.launch(fk.insert_grasps, dim=n,
                   inputs=[grasps.position, grasps.quat, grasps.score, self._center, self.voxel_size, self.grid_size,
-                          self.angle_threshold, self.symmetric, int(self.enabled)],
+                          int(self.enabled)],
                   outputs=[self._cell_keys, self._cell_count, self._position, self._quat, self._score,
-                           self._observations, self._valid, self._num_stored, self._dropped_nonfinite, self._dropped_outside, self._dropped_overflow],
+                           self._observations, self._valid, self._num_stored, self._dropped_nonfinite, self._dropped_outside,
+                           self._dropped_overflow, self._grasp_entry],
                   device=self.device)
+        if self.enabled:
+            wp.launch(fk.merge_grasps, dim=(n, m),
+                      inputs=[grasps.position, grasps.quat, grasps.score, self._grasp_entry, self.angle_threshold,
+                              self.symmetric],
+                      outputs=[self._cell_count, self._position, self._quat, self._score, self._observations, self._valid,
+                               self._num_stored, self._dropped_overflow],
+                      device=self.device)
         if not verify:
             return
         if self.enabled:

@@ -144,8 +144,6 @@ def insert_grasps(
     center: wp.array[wp.vec3],
     voxel: float,
     grid: int,
-    angle_threshold: float,
-    symmetric: int,
     fuse: int,
     cell_keys: wp.array2d[wp.int32],
     cell_count: wp.array2d[wp.int32],
@@ -158,23 +156,21 @@ def insert_grasps(
     dropped_nonfinite: wp.array[wp.int32],
     dropped_outside: wp.array[wp.int32],
     dropped_overflow: wp.array[wp.int32],
+    grasp_entry: wp.array2d[wp.int32],
 ):
-    """Insert world w's batch (N, M) of new grasps in order. Launch dim: worlds (N).
+    """First half of an insert: world w's batch (N, M) of new grasps checked in order. Launch dim:
+    worlds (N).
 
     A grasp is skipped when its score is finite and <= 0 (an empty slot), counted in ``dropped_nonfinite`` when
     any value is not finite or its quaternion has no length, in ``dropped_outside`` when it lies
-    outside the grid, in ``dropped_overflow`` when its table or cell is full. With ``fuse``: the
-    fused grasp of its cell with the smallest rotation angle below ``angle_threshold`` [rad] absorbs
-    it, w = s_new / (s_fused + s_new), p = (1 - w) p_fused + w p_new, q = slerp(q_fused, q_new, w),
-    s = s_fused + s_new; then, while another grasp of the cell lies within the threshold of the
-    result, the closest one absorbs the result the same way (the result's slot is freed; the cell's
-    last slot moves into it). Without a match the grasp is appended to its cell. Without ``fuse``
-    the grasp is appended to the flat list. ``observations`` counts the predictions merged into
-    each fused grasp (summed by every merge).
+    outside the grid, in ``dropped_overflow`` when its table is full. With ``fuse`` each grasp that
+    passes gets its voxel's table entry in ``grasp_entry`` (the entry allocated here, in batch
+    order, so the table's layout is the sequential one; -1 for a grasp that is not inserted) and
+    :func:`merge_grasps` fuses it. Without ``fuse`` it is appended to the flat list here.
     """
     w = wp.tid()
-    grasps_per_cell = position.shape[1] // cell_keys.shape[1]
     for m in range(new_score.shape[1]):
+        grasp_entry[w, m] = -1
         p = new_position[w, m]
         q = new_quat[w, m]
         s = new_score[w, m]
@@ -187,7 +183,6 @@ def insert_grasps(
         if length < 1.0e-6:
             dropped_nonfinite[w] = dropped_nonfinite[w] + 1
             continue
-        q = q / length
         key = voxel_key(p, center[w], voxel, grid)
         if key < 0:
             dropped_outside[w] = dropped_outside[w] + 1
@@ -198,7 +193,7 @@ def insert_grasps(
                 dropped_overflow[w] = dropped_overflow[w] + 1
                 continue
             position[w, slot] = p
-            quat[w, slot] = q
+            quat[w, slot] = q / length
             score[w, slot] = s
             observations[w, slot] = 1
             valid[w, slot] = 1
@@ -208,7 +203,54 @@ def insert_grasps(
         if e < 0:
             dropped_overflow[w] = dropped_overflow[w] + 1
             continue
-        base = e * grasps_per_cell
+        grasp_entry[w, m] = e
+
+
+@wp.kernel(enable_backward=False)
+def merge_grasps(
+    new_position: wp.array2d[wp.vec3],
+    new_quat: wp.array2d[wp.quat],
+    new_score: wp.array2d[wp.float32],
+    grasp_entry: wp.array2d[wp.int32],
+    angle_threshold: float,
+    symmetric: int,
+    cell_count: wp.array2d[wp.int32],
+    position: wp.array2d[wp.vec3],
+    quat: wp.array2d[wp.quat],
+    score: wp.array2d[wp.float32],
+    observations: wp.array2d[wp.int32],
+    valid: wp.array2d[wp.int32],
+    num_stored: wp.array[wp.int32],
+    dropped_overflow: wp.array[wp.int32],
+):
+    """Second half of a fused insert: the grasps of each voxel entry, in batch order. Launch dim
+    (N, M): the thread of a voxel's first new grasp handles all of that voxel's, so voxels proceed
+    side by side while each sees its grasps in the same order as a sequential insert (a voxel's
+    result depends only on its own grasps).
+
+    The fused grasp of the cell with the smallest rotation angle below ``angle_threshold`` [rad]
+    absorbs a new grasp, w = s_new / (s_fused + s_new), p = (1 - w) p_fused + w p_new,
+    q = slerp(q_fused, q_new, w), s = s_fused + s_new; then, while another grasp of the cell lies
+    within the threshold of the result, the closest one absorbs the result the same way (the result's
+    slot is freed; the cell's last slot moves into it). Without a match the grasp is appended to its
+    cell, or counted in ``dropped_overflow`` when the cell is full. ``observations`` counts the
+    predictions merged into each fused grasp (summed by every merge).
+    """
+    w, first = wp.tid()
+    e = grasp_entry[w, first]
+    if e < 0:
+        return
+    for m in range(first):
+        if grasp_entry[w, m] == e:
+            return  # an earlier grasp's thread handles this voxel
+    grasps_per_cell = position.shape[1] // cell_count.shape[1]
+    base = e * grasps_per_cell
+    for m in range(first, new_score.shape[1]):
+        if grasp_entry[w, m] != e:
+            continue
+        p = new_position[w, m]
+        q = wp.normalize(new_quat[w, m])
+        s = new_score[w, m]
         n = cell_count[w, e]
         cur = int(-1)
         best = angle_threshold
@@ -219,7 +261,7 @@ def insert_grasps(
                 cur = k
         if cur < 0:
             if n >= grasps_per_cell:
-                dropped_overflow[w] = dropped_overflow[w] + 1
+                wp.atomic_add(dropped_overflow, w, 1)
                 continue
             position[w, base + n] = p
             quat[w, base + n] = q
@@ -227,7 +269,7 @@ def insert_grasps(
             observations[w, base + n] = 1
             valid[w, base + n] = 0
             cell_count[w, e] = n + 1
-            num_stored[w] = num_stored[w] + 1
+            wp.atomic_add(num_stored, w, 1)
             continue
         # Merge (p, q, s) into slot cur; repeat while the result comes within the threshold of another.
         seen = int(1)
@@ -264,7 +306,7 @@ def insert_grasps(
             score[w, base + last] = 0.0
             valid[w, base + last] = 0
             cell_count[w, e] = last
-            num_stored[w] = num_stored[w] - 1
+            wp.atomic_add(num_stored, w, -1)
             cur = other
 
 
