@@ -77,11 +77,12 @@ class GraphedCall:
         try:
             expected = self.fn(*args)
         except RuntimeError as exc:
-            torch.cuda.set_sync_debug_mode(previous)
             self.failure = f"it synchronises with the host ({exc})"
+        finally:
+            torch.cuda.set_sync_debug_mode(previous)
+        if self.failure is not None:
             log.warning("%s: not captured as a CUDA graph, running eagerly: %s", self.name, self.failure)
             return self.fn(*args)
-        torch.cuda.set_sync_debug_mode(previous)
         # A capture that breaks off leaves the device's default random generator marked as capturing,
         # and every later random draw on the device fails ("Offset increment outside graph capture").
         generator = torch.cuda.default_generators[device.index if device.index is not None else torch.cuda.current_device()]
