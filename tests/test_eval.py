@@ -205,10 +205,8 @@ def test_trace_tool_records_per_prediction_scores_and_dgg(tmp_path):
 
 
 @pytest.mark.slow
-def test_oracle_draws_its_candidates_among_the_grasps_clear_of_the_top():
-    """Every candidate is one of the target's ground-truth grasps, raised by at most ``max_lift``,
-    and all of them keep the fingers above the receptacle top where the target has such grasps at
-    all (raised ones included)."""
+def _oracle_env(num_episodes: int):
+    """(cfg, env, policy): the oracle on the first ``num_episodes`` non-cluttered episodes (CPU, 64 candidates)."""
     from conftest import compose
     from omegaconf import OmegaConf, open_dict
 
@@ -218,11 +216,19 @@ def test_oracle_draws_its_candidates_among_the_grasps_clear_of_the_top():
     cfg = compose(["device=cpu", "policy=oracle", "episodes=non_cluttered", "oracle.num_candidates=64"],
                   config_name="eval")
     episode_set = load_episode_set("b1z1", "non_cluttered")
-    scenes, episodes, _ = episode_set.subset(3)
+    scenes, episodes, _ = episode_set.subset(num_episodes)
     with open_dict(cfg):
         cfg.scene = OmegaConf.merge(cfg.scene, episode_set.meta["scene"])
     env = GammaEnv(cfg, episodes=(scenes, episodes))
     policy, _ = make_policy(cfg, env, None)
+    return cfg, env, policy
+
+
+def test_oracle_draws_its_candidates_among_the_grasps_clear_of_the_top():
+    """Every candidate is one of the target's ground-truth grasps, raised by at most ``max_lift``,
+    and all of them keep the fingers above the receptacle top where the target has such grasps at
+    all (raised ones included)."""
+    cfg, env, policy = _oracle_env(3)
     worlds = torch.arange(env.num_envs)
     local, world = policy._candidates(worlds)
     assert local.shape == (3, 64, 7)
@@ -287,21 +293,9 @@ def test_oracle_plans_again_away_from_a_stalled_grasp():
     """A world whose arm stopped coming closer in the pre-grasp plans again at the next step: the
     stalled grasp is remembered, the new grasp lies beyond ``replan_exclusion`` of it, the drive
     starts over with the base held until the arm is folded; a world making progress is left alone."""
-    from conftest import compose
-    from omegaconf import OmegaConf, open_dict
-
-    from gamma_newton.envs.gamma_env import GammaEnv
     from gamma_newton.eval.oracle_policy import DRIVE, PREGRASP
-    from gamma_newton.eval.policies import make_policy
 
-    cfg = compose(["device=cpu", "policy=oracle", "episodes=non_cluttered", "oracle.num_candidates=64"],
-                  config_name="eval")
-    episode_set = load_episode_set("b1z1", "non_cluttered")
-    scenes, episodes, _ = episode_set.subset(2)
-    with open_dict(cfg):
-        cfg.scene = OmegaConf.merge(cfg.scene, episode_set.meta["scene"])
-    env = GammaEnv(cfg, episodes=(scenes, episodes))
-    policy, _ = make_policy(cfg, env, None)
+    cfg, env, policy = _oracle_env(2)
     policy.reset(torch.ones(2, dtype=torch.bool))
     first_grasp = policy.grasp_local.clone()
     # Both worlds in the pre-grasp, far from it (the arm is at its start pose); world 0 has not come

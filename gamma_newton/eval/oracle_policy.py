@@ -631,7 +631,8 @@ class OracleArmPolicy:
         stowed = (arm_q - self._arm_stow).abs().max(dim=-1).values < 0.1
         # The grasp is called as soon as the gripper is within call_tolerance of the grasp itself (not
         # of the moving approach goal): the last millimetres only push the target.
-        at_grasp = ((grasp[:, :3] - gripper[:, :3]).norm(dim=-1) < cfg.call_tolerance[0]) & (
+        to_grasp = (grasp[:, :3] - gripper[:, :3]).norm(dim=-1)
+        at_grasp = (to_grasp < cfg.call_tolerance[0]) & (
             self.kin.angle_between(grasp[:, 3:], gripper[:, 3:], symmetric=True) < math.radians(cfg.call_tolerance[1]))
         reached = torch.stack([at_base & stowed, near(cfg.transit_tolerance), near(cfg.pregrasp_tolerance),
                                at_grasp | ((progress >= 1.0) & near(cfg.call_tolerance)), torch.zeros_like(at_base)], 1)
@@ -642,7 +643,6 @@ class OracleArmPolicy:
         # Stalls: a pre-grasp or approach whose gripper stopped coming closer (its goal's distance;
         # the approach: the grasp's, as its goal moves) while still far from it. The arm is then
         # blocked (a table edge, a shelf board, the target's side): the next step plans again.
-        to_grasp = (grasp[:, :3] - gripper[:, :3]).norm(dim=-1)
         track = torch.where(self.phase == APPROACH, to_grasp, pos_err)
         closer = track < self._closest - cfg.stall_progress
         self._closest = torch.where(closer, track, self._closest)
