@@ -47,10 +47,6 @@ def voxel_key(p, center, voxel, grid):
     return int((idx[0] * grid + idx[1]) * grid + idx[2])
 
 
-def hash_start(key, num_cells):
-    return int((np.uint64(key) * np.uint64(2654435761)) % np.uint64(2 ** 32) % np.uint64(num_cells))
-
-
 class FusionReference:
     """One world's fused grasps, updated grasp by grasp exactly as the kernels describe."""
 
@@ -76,18 +72,17 @@ class FusionReference:
         self.repeated_merges = 0
 
     def _entry(self, key, add):
-        e = hash_start(key, self.max_cells)
-        for _ in range(self.max_cells):
-            if self.keys[e] == key:
-                return e
-            if self.keys[e] < 0:
-                if not add:
-                    return -1
-                self.keys[e] = key
-                self.count[e] = 0
-                return e
-            e = (e + 1) % self.max_cells
-        return -1
+        """Entry of ``key``; a new key takes the next free entry (entries are handed out in order)."""
+        taken = np.flatnonzero(self.keys >= 0)
+        hit = taken[self.keys[taken] == key]
+        if len(hit):
+            return int(hit[0])
+        if not add or len(taken) == self.max_cells:
+            return -1
+        e = len(taken)
+        self.keys[e] = key
+        self.count[e] = 0
+        return e
 
     def insert(self, positions, quats, scores):
         if not self.fuse:

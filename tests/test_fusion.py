@@ -93,6 +93,21 @@ def _assert_same(fusion, refs):
         assert int(fusion.dropped_overflow[w]) == ref.dropped["overflow"]
 
 
+def _assert_index_consistent(fusion):
+    """The key -> entry index of every world holds exactly its taken entries (0 .. num_cells - 1),
+    each key once, and at most half of its slots are used."""
+    keys, taken = fusion._cell_keys.numpy(), fusion._num_cells.numpy()
+    hash_keys, hash_entry = fusion._hash_keys.numpy(), fusion._hash_entry.numpy()
+    assert hash_keys.shape[1] >= 2 * fusion.max_cells
+    for w in range(fusion.num_worlds):
+        n = int(taken[w])
+        assert (keys[w, :n] >= 0).all() and (keys[w, n:] == -1).all(), f"world {w}: entries not taken in order"
+        used = hash_keys[w] >= 0
+        assert int(used.sum()) == n, f"world {w}: {int(used.sum())} index slots for {n} entries"
+        assert sorted(hash_entry[w, used]) == list(range(n))
+        np.testing.assert_array_equal(keys[w, hash_entry[w, used]], hash_keys[w, used])
+
+
 # Table sizes: the default, and a small one that overflows cells and the table.
 CASES = {
     "default": dict(max_cells=256, grasps_per_cell=8),
@@ -122,6 +137,7 @@ def test_fusion_matches_numpy_reference_on_random_streams(case, kind):
         for w in range(n):
             refs[w].insert(*(a[w] for a in arrays))
         _assert_same(fusion, refs)
+        _assert_index_consistent(fusion)
     # The streams exercised what they should.
     assert sum(r.merges for r in refs) > 50
     assert sum(r.repeated_merges for r in refs) > 0
@@ -129,6 +145,7 @@ def test_fusion_matches_numpy_reference_on_random_streams(case, kind):
     assert invalid > 0 and sum(int(r.valid.sum()) for r in refs) > 0  # clusters removed and kept
     if case == "small":
         assert sum(r.dropped["overflow"] for r in refs) > 0
+        assert (fusion._num_cells.numpy() == params["max_cells"]).any()  # a full table: absent keys still miss
     if kind == "bad":
         assert sum(r.dropped["nonfinite"] for r in refs) > 0 and sum(r.dropped["outside"] for r in refs) > 0
 
@@ -146,6 +163,7 @@ def test_fusion_off_keeps_only_the_latest_batch_all_valid():
         for w in range(n):
             refs[w].insert(*(a[w] for a in arrays))
         _assert_same(fusion, refs)
+        _assert_index_consistent(fusion)
         for w in range(n):
             s = arrays[2][w]
             accepted = np.isfinite(s) & (s > 0) & np.all(np.isfinite(arrays[0][w]), 1) & np.all(np.isfinite(arrays[1][w]), 1)
@@ -202,11 +220,19 @@ def test_reset_clears_only_its_worlds_and_recentres():
             assert float(fusion.score[w].abs().sum()) == 0 and int(fusion.valid[w].sum()) == 0
             assert float(fusion.score_sum[w]) == 0
             np.testing.assert_allclose(fusion.center[w].cpu().numpy(), new_centers[w])
-            assert (fusion._cell_keys.numpy()[w] == -1).all()
+            assert (fusion._cell_keys.numpy()[w] == -1).all() and (fusion._hash_keys.numpy()[w] == -1).all()
+            assert int(fusion._num_cells.numpy()[w]) == 0
         else:
             for k, v in before.items():
                 assert (getattr(fusion, k)[w] == v[w]).all(), f"world {w}: {k} changed by another world's reset"
             np.testing.assert_allclose(fusion.center[w].cpu().numpy(), centers[w])
+    _assert_index_consistent(fusion)
+    # The reset worlds take new grasps around their new centres through the emptied index.
+    arrays = tuple(np.stack([_stream(rng, 1, m, new_centers[w] if mask[w] else centers[w], "clean")[0][i]
+                             for w in range(n)]) for i in range(3))
+    fusion.insert(_batch(arrays, n, m))
+    assert int(fusion.num_stored.min()) > 0
+    _assert_index_consistent(fusion)
 
 
 def test_zero_scores_change_nothing_and_bad_input_is_counted():

@@ -114,6 +114,11 @@ class GraspFusion:
         z = lambda shape, dtype: wp.zeros(shape, dtype=dtype, device=device)  # noqa: E731
         self._center = z(n, wp.vec3)
         self._cell_keys = wp.full((n, c), -1, dtype=wp.int32, device=device)
+        self._num_cells = z(n, wp.int32)  # entries taken, in order of the voxels' first grasp
+        # The key -> entry index: a power of two >= 2 C slots keeps every lookup short (fusion_kernels).
+        h = 1 << max(2 * c - 1, 1).bit_length()
+        self._hash_keys = wp.full((n, h), -1, dtype=wp.int32, device=device)
+        self._hash_entry = z((n, h), wp.int32)
         self._cell_count = z((n, c), wp.int32)
         self._cell_valid = z((n, c), wp.int32)
         self._cell_score = z((n, c), wp.float32)
@@ -199,11 +204,11 @@ class GraspFusion:
         mask = self._no_mask if world_mask is None else world_mask
         every = int(world_mask is None)
         wp.launch(fk.clear_cells, dim=(self.num_worlds, self.max_cells),
-                  inputs=[mask, every, self._cell_keys, self._cell_count, self._score, self._valid, self._cell_valid,
-                          self._cell_score], device=self.device)
+                  inputs=[mask, every, self._hash_keys, self._cell_keys, self._cell_count, self._score, self._valid,
+                          self._cell_valid, self._cell_score], device=self.device)
         wp.launch(fk.reset_worlds, dim=self.num_worlds,
-                  inputs=[mask, centers, every, self._center, self._num_stored, self._num_valid, self._score_sum],
-                  device=self.device)
+                  inputs=[mask, centers, every, self._center, self._num_cells, self._num_stored, self._num_valid,
+                          self._score_sum], device=self.device)
 
     def insert(self, grasps: GraspBatch, verify: bool = True) -> None:
         """Fuse a batch (N, M) of new grasps (score 0 = empty slot), then (with ``verify``) run the
@@ -213,18 +218,19 @@ class GraspFusion:
         n, c = self.num_worlds, self.max_cells
         if not self.enabled:
             wp.launch(fk.clear_cells, dim=(n, c),
-                      inputs=[self._no_mask, 1, self._cell_keys, self._cell_count, self._score, self._valid,
-                              self._cell_valid, self._cell_score], device=self.device)
+                      inputs=[self._no_mask, 1, self._hash_keys, self._cell_keys, self._cell_count, self._score,
+                              self._valid, self._cell_valid, self._cell_score], device=self.device)
             self._num_stored.zero_()
+            self._num_cells.zero_()
         m = grasps.score.shape[1]
         if self._grasp_entry.shape != (n, m):  # the first batch of this size (allocated once, not per step)
             self._grasp_entry = wp.zeros((n, m), dtype=wp.int32, device=self.device)
         wp.launch(fk.insert_grasps, dim=n,
                   inputs=[grasps.position, grasps.quat, grasps.score, self._center, self.voxel_size, self.grid_size,
                           int(self.enabled)],
-                  outputs=[self._cell_keys, self._cell_count, self._position, self._quat, self._score,
-                           self._observations, self._valid, self._num_stored, self._dropped_nonfinite, self._dropped_outside,
-                           self._dropped_overflow, self._grasp_entry],
+                  outputs=[self._hash_keys, self._hash_entry, self._num_cells, self._cell_keys, self._cell_count,
+                           self._position, self._quat, self._score, self._observations, self._valid, self._num_stored,
+                           self._dropped_nonfinite, self._dropped_outside, self._dropped_overflow, self._grasp_entry],
                   device=self.device)
         if self.enabled:
             wp.launch(fk.merge_grasps, dim=(n, m),
@@ -246,7 +252,8 @@ class GraspFusion:
         self._stage(None)
         wp.launch(fk.cluster_init, dim=(n, self.capacity), inputs=[self._parent, self._cluster_size], device=self.device)
         self._stage("init")
-        wp.launch(fk.cell_neighbours, dim=(n, c), inputs=[self._cell_keys, self.grid_size], outputs=[self._neighbours],
+        wp.launch(fk.cell_neighbours, dim=(n, c), inputs=[self._cell_keys, self._hash_keys, self._hash_entry, self.grid_size],
+                  outputs=[self._neighbours],
                   device=self.device)
         self._stage("neighbours")
         wp.launch(fk.cluster_union, dim=(n, self.capacity),

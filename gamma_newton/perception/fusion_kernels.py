@@ -1,10 +1,15 @@
 """Warp kernels of the online grasp fusion module (OGFM, GAMMA Sec. IV-B); no torch here.
 
-Layout per world w (C cell entries of a hash table, K grasp slots per entry, S = C K slots):
+Layout per world w (C cell entries, K grasp slots per entry, S = C K slots):
 
 - ``cell_keys[w, e]``: linear voxel key ``(i G + j) G + k`` of entry e, or -1 when free. The key of a
   position p is ``floor((p - center[w]) / voxel + G / 2)`` per axis (G = grid size); outside
-  [0, G) it has none. Entry of a key: linear probing from ``hash(key) % C``.
+  [0, G) it has none. Entries are handed out in order (``num_cells[w]`` are taken) as new voxels
+  arrive, so entries ``0 .. num_cells - 1`` are the occupied ones.
+- ``hash_keys[w, h]`` / ``hash_entry[w, h]``: the index from key to entry, an open-addressing table
+  of H >= 2 C slots (linear probing from ``hash(key) % H``). At most C keys live in H >= 2 C slots,
+  so a lookup, also of an absent key, ends after a few probes: a table with as many slots as
+  entries filled up in long episodes, and every lookup of an absent neighbour then read all of it.
 - ``cell_count[w, e]``: grasps in entry e; they occupy slots ``e K .. e K + cell_count - 1``.
 - per slot ``position`` (vec3, m), ``quat`` (xyzw, unit), ``score`` (sum of merged scores), ``valid``
   (1 once the cluster verification passed it).
@@ -90,34 +95,49 @@ def hash_start(key: int, num_cells: int) -> int:
 
 
 @wp.func
-def find_cell(cell_keys: wp.array2d[wp.int32], w: int, key: int) -> int:
+def find_cell(hash_keys: wp.array2d[wp.int32], hash_entry: wp.array2d[wp.int32], w: int, key: int) -> int:
     """Entry of ``key`` in world w's table, or -1 if it has none."""
-    num_cells = cell_keys.shape[1]
-    e = hash_start(key, num_cells)
-    for _t in range(num_cells):
-        k = cell_keys[w, e]
+    num_slots = hash_keys.shape[1]
+    h = hash_start(key, num_slots)
+    for _t in range(num_slots):
+        k = hash_keys[w, h]
         if k == key:
-            return e
+            return hash_entry[w, h]
         if k < 0:
             return -1
-        e = (e + 1) % num_cells
+        h = (h + 1) % num_slots
     return -1
 
 
 @wp.func
-def find_or_add_cell(cell_keys: wp.array2d[wp.int32], cell_count: wp.array2d[wp.int32], w: int, key: int) -> int:
-    """Entry of ``key``, allocated (empty) if new; -1 when the table is full."""
-    num_cells = cell_keys.shape[1]
-    e = hash_start(key, num_cells)
-    for _t in range(num_cells):
-        k = cell_keys[w, e]
+def find_or_add_cell(
+    hash_keys: wp.array2d[wp.int32],
+    hash_entry: wp.array2d[wp.int32],
+    cell_keys: wp.array2d[wp.int32],
+    cell_count: wp.array2d[wp.int32],
+    num_cells: wp.array[wp.int32],
+    w: int,
+    key: int,
+) -> int:
+    """Entry of ``key``, the next free one (empty) if the key is new; -1 when all C are taken.
+    One thread per world calls it (no other thread writes the world's table meanwhile)."""
+    num_slots = hash_keys.shape[1]
+    h = hash_start(key, num_slots)
+    for _t in range(num_slots):
+        k = hash_keys[w, h]
         if k == key:
-            return e
+            return hash_entry[w, h]
         if k < 0:
+            e = num_cells[w]
+            if e >= cell_keys.shape[1]:
+                return -1
+            hash_keys[w, h] = key
+            hash_entry[w, h] = e
             cell_keys[w, e] = key
             cell_count[w, e] = 0
+            num_cells[w] = e + 1
             return e
-        e = (e + 1) % num_cells
+        h = (h + 1) % num_slots
     return -1
 
 
@@ -145,6 +165,9 @@ def insert_grasps(
     voxel: float,
     grid: int,
     fuse: int,
+    hash_keys: wp.array2d[wp.int32],
+    hash_entry: wp.array2d[wp.int32],
+    num_cells: wp.array[wp.int32],
     cell_keys: wp.array2d[wp.int32],
     cell_count: wp.array2d[wp.int32],
     position: wp.array2d[wp.vec3],
@@ -199,7 +222,7 @@ def insert_grasps(
             valid[w, slot] = 1
             num_stored[w] = slot + 1
             continue
-        e = find_or_add_cell(cell_keys, cell_count, w, key)
+        e = find_or_add_cell(hash_keys, hash_entry, cell_keys, cell_count, num_cells, w, key)
         if e < 0:
             dropped_overflow[w] = dropped_overflow[w] + 1
             continue
@@ -312,11 +335,23 @@ def merge_grasps(
 
 @wp.func
 def uf_find(parent: wp.array2d[wp.int32], w: int, i: int) -> int:
-    # Parents only ever point to smaller slots, so a stale read still ends at a (former) root.
-    r = i
-    while parent[w, r] != r:
-        r = parent[w, r]
-    return r
+    """Root of slot i's set, halving the path on the way (each visited slot is pointed at its
+    grandparent), so that chains stay short while many threads join sets.
+
+    Parents only ever point to smaller slots, so a stale read still ends at a (former) root, and a
+    halving write stores an ancestor: racing writes are benign. Only non-roots are written here;
+    roots change only through the compare-and-swap of :func:`uf_union`."""
+    x = i
+    while True:
+        p = parent[w, x]
+        if p == x:
+            return x
+        g = parent[w, p]
+        if g == p:
+            return p
+        parent[w, x] = g
+        x = g
+    return x
 
 
 @wp.func
@@ -368,6 +403,8 @@ def forward_offset(t: int) -> wp.vec3i:
 @wp.kernel(enable_backward=False)
 def cell_neighbours(
     cell_keys: wp.array2d[wp.int32],
+    hash_keys: wp.array2d[wp.int32],
+    hash_entry: wp.array2d[wp.int32],
     grid: int,
     neighbours: wp.array3d[wp.int32],
 ):
@@ -388,7 +425,7 @@ def cell_neighbours(
         k1 = k0 + d[2]
         e2 = int(-1)
         if i1 >= 0 and j1 >= 0 and k1 >= 0 and i1 < grid and j1 < grid and k1 < grid:
-            e2 = find_cell(cell_keys, w, (i1 * grid + j1) * grid + k1)
+            e2 = find_cell(hash_keys, hash_entry, w, (i1 * grid + j1) * grid + k1)
         neighbours[w, e, t] = e2
 
 
@@ -531,6 +568,7 @@ def cluster_init(parent: wp.array2d[wp.int32], cluster_size: wp.array2d[wp.int32
 def clear_cells(
     world_mask: wp.array[wp.int32],
     all_worlds: int,
+    hash_keys: wp.array2d[wp.int32],
     cell_keys: wp.array2d[wp.int32],
     cell_count: wp.array2d[wp.int32],
     score: wp.array2d[wp.float32],
@@ -538,13 +576,18 @@ def clear_cells(
     cell_valid: wp.array2d[wp.int32],
     cell_score: wp.array2d[wp.float32],
 ):
-    """Empty entry e (and its K slots) of every world whose ``world_mask`` is set, or of every world
-    with ``all_worlds``. Launch dim (N, C)."""
+    """Empty entry e (and its K slots, and the index slots e, e + C, ...) of every world whose
+    ``world_mask`` is set, or of every world with ``all_worlds``. Launch dim (N, C)."""
     w, e = wp.tid()
     if all_worlds == 0:
         if world_mask[w] == 0:
             return
-    grasps_per_cell = score.shape[1] // cell_keys.shape[1]
+    num_entries = cell_keys.shape[1]
+    grasps_per_cell = score.shape[1] // num_entries
+    h = e
+    while h < hash_keys.shape[1]:
+        hash_keys[w, h] = -1
+        h += num_entries
     cell_keys[w, e] = -1
     cell_count[w, e] = 0
     cell_valid[w, e] = 0
@@ -561,6 +604,7 @@ def reset_worlds(
     new_center: wp.array[wp.vec3],
     all_worlds: int,
     center: wp.array[wp.vec3],
+    num_cells: wp.array[wp.int32],
     num_stored: wp.array[wp.int32],
     num_valid: wp.array[wp.int32],
     score_sum: wp.array[wp.float32],
@@ -571,6 +615,7 @@ def reset_worlds(
         if world_mask[w] == 0:
             return
     center[w] = new_center[w]
+    num_cells[w] = 0
     num_stored[w] = 0
     num_valid[w] = 0
     score_sum[w] = 0.0
