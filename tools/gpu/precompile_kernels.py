@@ -26,6 +26,7 @@ CUDA (tile kernels that need libmathdx, for one) are compiled there.
     bash tools/gpu/kernel_cache.sh pack-dir /tmp/warpcache .gpu/warpcache.tgz
     # carry .gpu/warpcache.tgz with the last piece, then on the GPU, after .gpu/install.sh:
     bash tools/gpu/kernel_cache.sh unpack .gpu/warpcache.tgz /tmp/site
+    # (tools/gpu/bundle.sh make / install does these steps, with the GitPython packages)
 
 Measured on an H100 (docs/BENCHMARKS.md, "Fifth session"): 60 of 70 modules loaded from this
 cache, and the 1024-world env built in 58.7 s instead of 239 s cold.

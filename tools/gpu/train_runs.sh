@@ -3,12 +3,11 @@
 # exists, so that the same call continues them in the next 10-minute slot. Run after .gpu/install.sh.
 #   bash tools/gpu/train_runs.sh WALL_S NUM_ENVS "NAME:OVERRIDES" ["NAME:OVERRIDES" ...]
 #   bash tools/gpu/train_runs.sh 540 1024 "gamma:reward=o2g" "reachmm:reward=reach" "nofusion:fusion=no_fusion"
-# rsl-rl imports GitPython, which the GPU machine lacks and ../shared/hooks/gpu-prep does not pack:
-# copy git, gitdb and smmap from this machine's site-packages into .gpu/extra (after gpu-prep, which
-# clears .gpu), carry it with the last piece and run `cp -r .gpu/extra/* /tmp/site/` after install.sh.
-# A fresh machine compiles Warp's kernels first: about 6 min cold, 1 min with the cache that
-# tools/gpu/precompile_kernels.py builds on the CPU machine (unpack it with tools/gpu/kernel_cache.sh
-# in the install call). A second call on the still-warm machine resumes every run from its latest
+# rsl-rl imports GitPython, which the GPU machine lacks and ../shared/hooks/gpu-prep does not pack,
+# and a fresh machine compiles Warp's kernels first (about 6 min cold, 1 min from a cache built on
+# the CPU machine): `bash tools/gpu/bundle.sh make` packs both into .gpu/bundle after gpu-prep, and
+# `bash tools/gpu/bundle.sh install` in the call that carries the last piece installs everything.
+# A second call on the still-warm machine resumes every run from its latest
 # checkpoint.
 # Run folders: outputs/gpu_runs/NAME (kept on the machine between calls). $OUT/NAME.tgz holds the log,
 # the TensorBoard events, the latest checkpoint and the policy metadata: one archive per run, because
