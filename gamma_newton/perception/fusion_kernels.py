@@ -8,8 +8,9 @@ Layout per world w (C cell entries, K grasp slots per entry, S = C K slots):
   arrive, so entries ``0 .. num_cells - 1`` are the occupied ones.
 - ``hash_keys[w, h]`` / ``hash_entry[w, h]``: the index from key to entry, an open-addressing table
   of H >= 2 C slots (linear probing from ``hash(key) % H``). At most C keys live in H >= 2 C slots,
-  so a lookup, also of an absent key, ends after a few probes: a table with as many slots as
-  entries filled up in long episodes, and every lookup of an absent neighbour then read all of it.
+  so a lookup, also of an absent key, ends after a few probes. (With as many slots as entries, a
+  bench episode filled 74 % of them, where a lookup of an absent key reads about 8 slots and, in a
+  full table, all of them; docs/FUSION.md.)
 - ``cell_count[w, e]``: grasps in entry e; they occupy slots ``e K .. e K + cell_count - 1``.
 - per slot ``position`` (vec3, m), ``quat`` (xyzw, unit), ``score`` (sum of merged scores), ``valid``
   (1 once the cluster verification passed it).
