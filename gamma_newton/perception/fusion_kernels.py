@@ -96,17 +96,25 @@ def hash_start(key: int, num_cells: int) -> int:
 
 
 @wp.func
-def find_cell(hash_keys: wp.array2d[wp.int32], hash_entry: wp.array2d[wp.int32], w: int, key: int) -> int:
-    """Entry of ``key`` in world w's table, or -1 if it has none."""
+def probe_slot(hash_keys: wp.array2d[wp.int32], w: int, key: int) -> int:
+    """Index slot of ``key`` in world w, or the free slot where it would go: linear probing from
+    ``hash(key) % H``. There always is a free slot (at most C keys in H >= 2 C slots)."""
     num_slots = hash_keys.shape[1]
     h = hash_start(key, num_slots)
     for _t in range(num_slots):
         k = hash_keys[w, h]
-        if k == key:
-            return hash_entry[w, h]
-        if k < 0:
-            return -1
+        if k == key or k < 0:
+            return h
         h = (h + 1) % num_slots
+    return h
+
+
+@wp.func
+def find_cell(hash_keys: wp.array2d[wp.int32], hash_entry: wp.array2d[wp.int32], w: int, key: int) -> int:
+    """Entry of ``key`` in world w's table, or -1 if it has none."""
+    h = probe_slot(hash_keys, w, key)
+    if hash_keys[w, h] == key:
+        return hash_entry[w, h]
     return -1
 
 
@@ -122,24 +130,18 @@ def find_or_add_cell(
 ) -> int:
     """Entry of ``key``, the next free one (empty) if the key is new; -1 when all C are taken.
     One thread per world calls it (no other thread writes the world's table meanwhile)."""
-    num_slots = hash_keys.shape[1]
-    h = hash_start(key, num_slots)
-    for _t in range(num_slots):
-        k = hash_keys[w, h]
-        if k == key:
-            return hash_entry[w, h]
-        if k < 0:
-            e = num_cells[w]
-            if e >= cell_keys.shape[1]:
-                return -1
-            hash_keys[w, h] = key
-            hash_entry[w, h] = e
-            cell_keys[w, e] = key
-            cell_count[w, e] = 0
-            num_cells[w] = e + 1
-            return e
-        h = (h + 1) % num_slots
-    return -1
+    h = probe_slot(hash_keys, w, key)
+    if hash_keys[w, h] == key:
+        return hash_entry[w, h]
+    e = num_cells[w]
+    if e >= cell_keys.shape[1]:
+        return -1
+    hash_keys[w, h] = key
+    hash_entry[w, h] = e
+    cell_keys[w, e] = key
+    cell_count[w, e] = 0
+    num_cells[w] = e + 1
+    return e
 
 
 @wp.func
