@@ -198,14 +198,18 @@ class GraspFusion:
         total = sum(a.capacity for a in vars(self).values() if isinstance(a, wp.array) and a is not self._seed)
         return total // self.num_worlds
 
+    def _clear_cells(self, world_mask: wp.array, every: int) -> None:
+        """Empty the entries, their grasp slots and the key index of the masked worlds (all with ``every``)."""
+        wp.launch(fk.clear_cells, dim=(self.num_worlds, self.max_cells),
+                  inputs=[world_mask, every, self._hash_keys, self._cell_keys, self._cell_count, self._score,
+                          self._valid, self._cell_valid, self._cell_score], device=self.device)
+
     def reset(self, centers: wp.array, world_mask: wp.array | None = None) -> None:
         """Empty the worlds whose ``world_mask`` (N,) int32 is non-zero (all with None) and centre
         their grids on ``centers`` (N,) vec3 [m] (rows of other worlds are ignored)."""
         mask = self._no_mask if world_mask is None else world_mask
         every = int(world_mask is None)
-        wp.launch(fk.clear_cells, dim=(self.num_worlds, self.max_cells),
-                  inputs=[mask, every, self._hash_keys, self._cell_keys, self._cell_count, self._score, self._valid,
-                          self._cell_valid, self._cell_score], device=self.device)
+        self._clear_cells(mask, every)
         wp.launch(fk.reset_worlds, dim=self.num_worlds,
                   inputs=[mask, centers, every, self._center, self._num_cells, self._num_stored, self._num_valid,
                           self._score_sum], device=self.device)
@@ -215,11 +219,9 @@ class GraspFusion:
         cluster verification. Without fusion the batch replaces the previous one."""
         if grasps.num_worlds != self.num_worlds:
             raise ValueError(f"grasp batch has {grasps.num_worlds} worlds, fusion {self.num_worlds}")
-        n, c = self.num_worlds, self.max_cells
+        n = self.num_worlds
         if not self.enabled:
-            wp.launch(fk.clear_cells, dim=(n, c),
-                      inputs=[self._no_mask, 1, self._hash_keys, self._cell_keys, self._cell_count, self._score,
-                              self._valid, self._cell_valid, self._cell_score], device=self.device)
+            self._clear_cells(self._no_mask, 1)
             self._num_stored.zero_()
             self._num_cells.zero_()
         m = grasps.score.shape[1]
