@@ -25,9 +25,8 @@ import warp as wp
 
 __all__ = [
     "advance_seed",
-    "cell_totals",
+    "cell_totals_tiled",
     "clear_cells",
-    "cluster_init",
     "cluster_count",
     "cluster_mark",
     "cluster_union",
@@ -36,6 +35,7 @@ __all__ = [
     "insert_grasps",
     "reset_worlds",
     "sample_grasps",
+    "stored_totals",
 ]
 
 HASH_MULTIPLIER = wp.constant(wp.uint32(2654435761))
@@ -338,22 +338,19 @@ def merge_grasps(
 
 @wp.func
 def uf_find(parent: wp.array2d[wp.int32], w: int, i: int) -> int:
-    """Root of slot i's set, halving the path on the way (each visited slot is pointed at its
-    grandparent), so that chains stay short while many threads join sets.
+    """Root of slot i's set. Read-only: on an H100, halving the path on the way (pointing each
+    visited slot at its grandparent) made the union pass 1.5x slower (5.96 against 3.94 ms, 4096
+    worlds; docs/BENCHMARKS.md), because the writes of many threads to the same slots cost more
+    than the longer chains they save.
 
-    Parents only ever point to smaller slots, so a stale read still ends at a (former) root, and a
-    halving write stores an ancestor: racing writes are benign. Only non-roots are written here;
-    roots change only through the compare-and-swap of :func:`uf_union`."""
+    Parents only ever point to smaller slots, so a stale read still ends at a (former) root; roots
+    change only through the compare-and-swap of :func:`uf_union`."""
     x = i
     while True:
         p = parent[w, x]
         if p == x:
             return x
-        g = parent[w, p]
-        if g == p:
-            return p
-        parent[w, x] = g
-        x = g
+        x = p
     return x
 
 
@@ -408,16 +405,25 @@ def cell_neighbours(
     cell_keys: wp.array2d[wp.int32],
     hash_keys: wp.array2d[wp.int32],
     hash_entry: wp.array2d[wp.int32],
+    cell_count: wp.array2d[wp.int32],
     grid: int,
     neighbours: wp.array3d[wp.int32],
+    parent: wp.array2d[wp.int32],
+    cluster_size: wp.array2d[wp.int32],
 ):
     """Per occupied entry, the entries of its 13 forward neighbour voxels (-1 where not stored or off
     the grid): one hash lookup per neighbour and entry, instead of one per grasp in the union pass.
-    Launch dim (N, C)."""
+    Also makes each of the entry's grasps a set of its own (size 0 until counted): the union-find
+    only ever visits stored grasps. Launch dim (N, C)."""
     w, e = wp.tid()
     key = cell_keys[w, e]
     if key < 0:
         return
+    grasps_per_cell = parent.shape[1] // cell_keys.shape[1]
+    for a in range(cell_count[w, e]):
+        slot = e * grasps_per_cell + a
+        parent[w, slot] = slot
+        cluster_size[w, slot] = 0
     i0 = key // (grid * grid)
     j0 = (key // grid) % grid
     k0 = key % grid
@@ -529,42 +535,24 @@ def cluster_mark(
 
 
 @wp.kernel(enable_backward=False)
-def cell_totals(
-    cell_valid: wp.array2d[wp.int32],
-    cell_score: wp.array2d[wp.float32],
+def stored_totals(
     score: wp.array2d[wp.float32],
     valid: wp.array2d[wp.int32],
     num_stored: wp.array[wp.int32],
-    fuse: int,
-    cell_prefix: wp.array2d[wp.int32],
     num_valid: wp.array[wp.int32],
     score_sum: wp.array[wp.float32],
 ):
-    """Per world: exclusive prefix of the entries' valid counts, the valid count and the valid score
-    sum (summed in a fixed order, so it is deterministic). Launch dim: worlds."""
+    """With fusion off, per world the valid count and valid score sum of the flat slot list, summed
+    in slot order (deterministic). Launch dim: worlds. (Fusion on: :func:`cell_totals_tiled`.)"""
     w = wp.tid()
     count = int(0)
     total = float(0.0)
-    if fuse != 0:
-        for e in range(cell_valid.shape[1]):
-            cell_prefix[w, e] = count
-            count += cell_valid[w, e]
-            total += cell_score[w, e]
-    else:
-        for slot in range(num_stored[w]):
-            if valid[w, slot] != 0:
-                count += 1
-                total += score[w, slot]
+    for slot in range(num_stored[w]):
+        if valid[w, slot] != 0:
+            count += 1
+            total += score[w, slot]
     num_valid[w] = count
     score_sum[w] = total
-
-
-@wp.kernel(enable_backward=False)
-def cluster_init(parent: wp.array2d[wp.int32], cluster_size: wp.array2d[wp.int32]):
-    """Every slot its own set, of size 0 until counted. Launch dim (N, S)."""
-    w, slot = wp.tid()
-    parent[w, slot] = slot
-    cluster_size[w, slot] = 0
 
 
 @wp.kernel(enable_backward=False)
@@ -719,3 +707,33 @@ def gripper_distance(
             best = wp.min(best, d)
     if best < wp.inf:
         wp.atomic_min(distance, w, best)
+
+
+_CELL_TOTALS_TILED: dict[int, wp.Kernel] = {}
+
+
+def cell_totals_tiled(max_cells: int) -> wp.Kernel:
+    """Per world with fusion on: the exclusive prefix of the entries' valid counts
+    (``cell_prefix``), the valid count and the valid score sum, from block-wide scans and reductions
+    over the world's row, one block per world (a fixed reduction order, so deterministic), instead of
+    one thread's loop of ``max_cells`` dependent steps. Launch with
+    ``wp.launch_tiled(dim=N, block_dim=...)``; one kernel per ``max_cells`` (the tile shape is fixed
+    at compile time)."""
+    if max_cells not in _CELL_TOTALS_TILED:
+
+        @wp.kernel(enable_backward=False, module="unique")
+        def totals(
+            cell_valid: wp.array2d[wp.int32],
+            cell_score: wp.array2d[wp.float32],
+            cell_prefix: wp.array2d[wp.int32],
+            num_valid: wp.array[wp.int32],
+            score_sum: wp.array[wp.float32],
+        ):
+            w, _lane = wp.tid()
+            counts = wp.tile_load(cell_valid[w], shape=max_cells)
+            wp.tile_store(cell_prefix[w], wp.tile_scan_exclusive(counts))
+            wp.tile_store(num_valid, wp.tile_sum(counts), offset=w)
+            wp.tile_store(score_sum, wp.tile_sum(wp.tile_load(cell_score[w], shape=max_cells)), offset=w)
+
+        _CELL_TOTALS_TILED[max_cells] = totals
+    return _CELL_TOTALS_TILED[max_cells]
