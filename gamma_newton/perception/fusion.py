@@ -252,14 +252,15 @@ class GraspFusion:
         """Recompute every grasp's ``valid`` flag from its cluster, and the per-world totals."""
         n, c = self.num_worlds, self.max_cells
         self._stage(None)
-        wp.launch(fk.cell_neighbours, dim=(n, c),
-                  inputs=[self._cell_keys, self._hash_keys, self._hash_entry, self._cell_count, self.grid_size],
-                  outputs=[self._neighbours, self._parent, self._cluster_size],
-                  device=self.device)
-        self._stage("neighbours")
+        cos_half = math.cos(0.5 * self.cluster_angle)
+        wp.launch(fk.cluster_cells, dim=(n, c),
+                  inputs=[self._cell_keys, self._hash_keys, self._hash_entry, self._cell_count, self._quat,
+                          self.grid_size, cos_half, self.symmetric],
+                  outputs=[self._neighbours, self._parent, self._cluster_size], device=self.device)
+        self._stage("cells")
         wp.launch(fk.cluster_union, dim=(n, self.capacity),
-                  inputs=[self._cell_keys, self._cell_count, self._neighbours, self._quat,
-                          math.cos(0.5 * self.cluster_angle), self.symmetric], outputs=[self._parent], device=self.device)
+                  inputs=[self._cell_keys, self._cell_count, self._neighbours, self._quat, cos_half, self.symmetric],
+                  outputs=[self._parent], device=self.device)
         self._stage("union")
         wp.launch(fk.cluster_count, dim=(n, c), inputs=[self._cell_keys, self._cell_count, self._parent],
                   outputs=[self._cluster_size], device=self.device)

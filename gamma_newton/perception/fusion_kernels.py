@@ -26,6 +26,7 @@ import warp as wp
 __all__ = [
     "advance_seed",
     "cell_totals_tiled",
+    "cluster_cells",
     "clear_cells",
     "cluster_count",
     "cluster_mark",
@@ -401,29 +402,45 @@ def forward_offset(t: int) -> wp.vec3i:
 
 
 @wp.kernel(enable_backward=False)
-def cell_neighbours(
+def cluster_cells(
     cell_keys: wp.array2d[wp.int32],
     hash_keys: wp.array2d[wp.int32],
     hash_entry: wp.array2d[wp.int32],
     cell_count: wp.array2d[wp.int32],
+    quat: wp.array2d[wp.quat],
     grid: int,
+    cluster_cos_half: float,
+    symmetric: int,
     neighbours: wp.array3d[wp.int32],
     parent: wp.array2d[wp.int32],
     cluster_size: wp.array2d[wp.int32],
 ):
-    """Per occupied entry, the entries of its 13 forward neighbour voxels (-1 where not stored or off
-    the grid): one hash lookup per neighbour and entry, instead of one per grasp in the union pass.
-    Also makes each of the entry's grasps a set of its own (size 0 until counted): the union-find
-    only ever visits stored grasps. Launch dim (N, C)."""
+    """First half of the cluster pass, one thread per occupied entry: the entries of its 13 forward
+    neighbour voxels (-1 where not stored or off the grid; one hash lookup per neighbour and entry,
+    not one per grasp), and the entry's own grasps joined into sets (sizes 0 until counted).
+
+    A voxel's at most K grasps are joined here by the one thread that owns their slots, with plain
+    reads and writes, so that the atomics of :func:`cluster_union` handle only pairs across voxels.
+    (An H100 probe: the unions within voxels took 1.1 ms of the union pass, more than the 0.63 ms
+    of all its pair tests; docs/BENCHMARKS.md.) Launch dim (N, C)."""
     w, e = wp.tid()
     key = cell_keys[w, e]
     if key < 0:
         return
     grasps_per_cell = parent.shape[1] // cell_keys.shape[1]
-    for a in range(cell_count[w, e]):
-        slot = e * grasps_per_cell + a
-        parent[w, slot] = slot
-        cluster_size[w, slot] = 0
+    base = e * grasps_per_cell
+    n = cell_count[w, e]
+    for a in range(n):
+        parent[w, base + a] = base + a
+        cluster_size[w, base + a] = 0
+    for a in range(1, n):
+        qa = quat[w, base + a]
+        for b in range(a):
+            if rotation_within(qa, quat[w, base + b], cluster_cos_half, symmetric):
+                ra = uf_find(parent, w, base + a)
+                rb = uf_find(parent, w, base + b)
+                if ra != rb:
+                    parent[w, wp.max(ra, rb)] = wp.min(ra, rb)
     i0 = key // (grid * grid)
     j0 = (key // grid) % grid
     k0 = key % grid
@@ -448,28 +465,22 @@ def cluster_union(
     symmetric: int,
     parent: wp.array2d[wp.int32],
 ):
-    """Connect grasps of the same or adjacent voxels (26-neighbourhood) whose rotation angle is below
-    the cluster angle (given as ``cos(angle / 2)``) into sets of ``parent`` (initialised to the
-    identity). Launch dim (N, S): one thread per grasp slot, so that a voxel's grasps test their
-    pairs side by side instead of one after another.
+    """Second half of the cluster pass: connect grasps of adjacent voxels (the 26-neighbourhood;
+    :func:`cluster_cells` has joined each voxel's own) whose rotation angle is below the cluster
+    angle (given as ``cos(angle / 2)``). Launch dim (N, S): one thread per grasp slot, so that a
+    voxel's grasps test their pairs side by side instead of one after another.
 
-    Each unordered pair is tested once: within a voxel by the smaller slot (pairs (a, b > a)), across
-    voxels by the grasps of the voxel with the smaller key (its 13 forward neighbours, from
-    :func:`cell_neighbours`)."""
+    Each unordered pair of adjacent voxels is tested once, by the grasps of the voxel with the
+    smaller key (its 13 forward neighbours, from :func:`cluster_cells`)."""
     w, slot = wp.tid()
     grasps_per_cell = quat.shape[1] // cell_keys.shape[1]
     e = slot // grasps_per_cell
     a = slot - e * grasps_per_cell
     if cell_keys[w, e] < 0:
         return
-    n = cell_count[w, e]
-    if a >= n:
+    if a >= cell_count[w, e]:
         return
-    base = e * grasps_per_cell
     qa = quat[w, slot]
-    for b in range(a + 1, n):
-        if rotation_within(qa, quat[w, base + b], cluster_cos_half, symmetric):
-            uf_union(parent, w, slot, base + b)
     for t in range(NUM_FORWARD):
         e2 = neighbours[w, e, t]
         if e2 < 0:
