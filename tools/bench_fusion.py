@@ -7,7 +7,7 @@ a handful of true grasps near the target (position noise 1.2 cm, rotation noise 
 outliers in the RoI and empty slots. Episodes restart (all worlds reset) every 20 inserts, the
 paper's prediction rate over a 20 s episode. Times ``insert`` (merge/add), the cluster pass,
 ``sample`` (128 per world) and D_gg separately, each synchronised (``profile=true`` also times each
-stage of the cluster pass); prints them and writes
+stage of the insert and of the cluster pass); prints them and writes
 ``DIR/bench_fusion.json`` with the ms per call, bytes per world and the table occupancy.
 """
 
@@ -104,13 +104,20 @@ def main(cfg: DictConfig) -> None:
         cluster_ms.append(_timed(lambda _: fusion.verify_clusters(), 1, device))
         stored.append(float(fusion.num_stored.float().mean()))
         valid.append(float(fusion.num_valid.float().mean()))
-    stages = {}
-    if cfg.profile:  # each stage of the cluster pass on its own, synchronised after every launch
+    stages, insert_stages = {}, {}
+    if cfg.profile:  # each stage on its own, synchronised after every launch
+        # The inserts again (the same batches, so the tables end as the timed loop left them), then
+        # the cluster pass over that last table.
+        fusion.stage_ms = {}
+        for i in range(steps):
+            insert(i)
+        insert_stages = {name: med(times) for name, times in fusion.stage_ms.items()}
         fusion.stage_ms = {}
         for _ in range(steps):
             fusion.verify_clusters()
         stages = {name: med(times) for name, times in fusion.stage_ms.items()}
         fusion.stage_ms = None
+        print("insert stages [ms, median]: " + ", ".join(f"{k} {v:.3f}" for k, v in insert_stages.items()))
         print("cluster pass stages [ms, median]: " + ", ".join(f"{k} {v:.3f}" for k, v in stages.items()))
     sample_ms = _timed(lambda _: fusion.sample(), steps, device)
     dgg_ms = _timed(lambda _: fusion.gripper_distance(gripper), steps, device)
@@ -123,7 +130,7 @@ def main(cfg: DictConfig) -> None:
         "bytes_per_world": fusion.bytes_per_world, "mb_total": fusion.bytes_per_world * n / 2**20,
         "mean_stored_per_world": sum(stored) / len(stored), "mean_valid_per_world": sum(valid) / len(valid),
         "dropped_overflow": int(fusion.dropped_overflow.sum()), "dropped_outside": int(fusion.dropped_outside.sum()),
-        "ms_cluster_stages": stages, "steps": steps, "insert_ms_all": insert_ms, "cluster_ms_all": cluster_ms,
+        "ms_cluster_stages": stages, "ms_insert_stages": insert_stages, "steps": steps, "insert_ms_all": insert_ms, "cluster_ms_all": cluster_ms,
         "config": OmegaConf.to_container(cfg, resolve=True),
     }
     path = out / f"bench_fusion_{n}x{m}.json"

@@ -225,6 +225,7 @@ class GraspFusion:
             self._num_stored.zero_()
             self._num_cells.zero_()
         m = grasps.score.shape[1]
+        self._stage(None)
         if self._grasp_entry.shape != (n, m):  # the first batch of this size (allocated once, not per step)
             self._grasp_entry = wp.zeros((n, m), dtype=wp.int32, device=self.device)
         wp.launch(fk.insert_grasps, dim=n,
@@ -234,6 +235,7 @@ class GraspFusion:
                            self._position, self._quat, self._score, self._observations, self._valid, self._num_stored,
                            self._dropped_nonfinite, self._dropped_outside, self._dropped_overflow, self._grasp_entry],
                   device=self.device)
+        self._stage("assign")
         if self.enabled:
             wp.launch(fk.merge_grasps, dim=(n, m),
                       inputs=[grasps.position, grasps.quat, grasps.score, self._grasp_entry, self.angle_threshold,
@@ -241,6 +243,7 @@ class GraspFusion:
                       outputs=[self._cell_count, self._position, self._quat, self._score, self._observations, self._valid,
                                self._num_stored, self._dropped_overflow],
                       device=self.device)
+            self._stage("merge")
         if not verify:
             return
         if self.enabled:
