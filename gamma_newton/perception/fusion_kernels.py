@@ -341,8 +341,8 @@ def merge_grasps(
 def uf_find(parent: wp.array2d[wp.int32], w: int, i: int) -> int:
     """Root of slot i's set. Read-only: on an H100, halving the path on the way (pointing each
     visited slot at its grandparent) made the union pass 1.5x slower (5.96 against 3.94 ms, 4096
-    worlds; docs/BENCHMARKS.md), because the writes of many threads to the same slots cost more
-    than the longer chains they save.
+    worlds; docs/BENCHMARKS.md): the writes of many threads to the slots of a world's one big
+    cluster cost more than the longer chains they save.
 
     Parents only ever point to smaller slots, so a stale read still ends at a (former) root; roots
     change only through the compare-and-swap of :func:`uf_union`."""
