@@ -13,6 +13,7 @@
 #   (cd /tmp/cand && git diff --name-only main...HEAD | tar -cf - -T -) | (mkdir -p .gpu/overlay && tar -C .gpu/overlay -xf -)
 # Prints one line per bench run and per test run; $OUT/fusion_ab.tgz holds every log and JSON
 # folder (one archive: the device tool brings back only a few files per call).
+# FUSION_AB_PROFILE=false leaves out the stage timings (for an overlay older than them).
 # FUSION_AB_ARGS and FUSION_AB_TEST_DEVICE replace the bench's arguments and the tests' device (a
 # dry run on the CPU machine: FUSION_AB_ARGS="num_envs=64 grasps_per_env=16 steps=3 device=cpu"
 # FUSION_AB_TEST_DEVICE=cpu).
@@ -31,7 +32,7 @@ for overlay in "$@"; do
 done
 trees+=(base_again); dirs+=("$PWD")
 # The stage timings (profile=true) run after the timed inserts and cluster passes, so they leave
-# those untouched; an older commit's overlay may lack them (the bench then fails on the key).
+# those untouched.
 for i in "${!trees[@]}"; do
   name=${trees[$i]}
   (cd "${dirs[$i]}" && PYTHONPATH=/tmp/site:${dirs[$i]} timeout 150 python "${bench[@]}" profile=${FUSION_AB_PROFILE:-true} \
