@@ -104,21 +104,22 @@ def main(cfg: DictConfig) -> None:
         cluster_ms.append(_timed(lambda _: fusion.verify_clusters(), 1, device))
         stored.append(float(fusion.num_stored.float().mean()))
         valid.append(float(fusion.num_valid.float().mean()))
-    stages, insert_stages = {}, {}
-    if cfg.profile:  # each stage on its own, synchronised after every launch
-        # The inserts again (the same batches, so the tables end as the timed loop left them), then
-        # the cluster pass over that last table.
+    def stage_medians(label: str, run) -> dict[str, float]:
+        """Median ms per stage of ``run(i)`` over ``steps`` calls, each stage synchronised."""
         fusion.stage_ms = {}
         for i in range(steps):
-            insert(i)
-        insert_stages = {name: med(times) for name, times in fusion.stage_ms.items()}
-        fusion.stage_ms = {}
-        for _ in range(steps):
-            fusion.verify_clusters()
-        stages = {name: med(times) for name, times in fusion.stage_ms.items()}
+            run(i)
+        medians = {name: med(times) for name, times in fusion.stage_ms.items()}
         fusion.stage_ms = None
-        print("insert stages [ms, median]: " + ", ".join(f"{k} {v:.3f}" for k, v in insert_stages.items()))
-        print("cluster pass stages [ms, median]: " + ", ".join(f"{k} {v:.3f}" for k, v in stages.items()))
+        print(f"{label} stages [ms, median]: " + ", ".join(f"{k} {v:.3f}" for k, v in medians.items()))
+        return medians
+
+    stages, insert_stages = {}, {}
+    if cfg.profile:
+        # The inserts again (the same batches, so the tables end as the timed loop left them), then
+        # the cluster pass over that last table.
+        insert_stages = stage_medians("insert", insert)
+        stages = stage_medians("cluster pass", lambda _: fusion.verify_clusters())
     sample_ms = _timed(lambda _: fusion.sample(), steps, device)
     dgg_ms = _timed(lambda _: fusion.gripper_distance(gripper), steps, device)
     result = {
