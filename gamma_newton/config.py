@@ -307,6 +307,9 @@ class FusionCfg:
     """beta1 of D_gg [1/m] (paper: 0.3)."""
     dgg_beta_angle: float = MISSING
     """beta2 of D_gg [1/rad] (paper: 0.2)."""
+    cluster_kernel: str = MISSING
+    """How the cluster pass runs: auto, block (one block per world, union-find in shared memory) or
+    launches (four launches, union-find in global memory); same results."""
 
 
 @dataclass

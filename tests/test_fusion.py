@@ -115,10 +115,13 @@ CASES = {
 }
 
 
+@pytest.mark.parametrize("cluster_kernel", ["block", "launches"])
 @pytest.mark.parametrize("case", ["default", "small"])
 @pytest.mark.parametrize("kind", ["clean", "bad"])
-def test_fusion_matches_numpy_reference_on_random_streams(case, kind):
-    """25 worlds = 25 independent streams per case; 100 streams over the four cases."""
+def test_fusion_matches_numpy_reference_on_random_streams(case, kind, cluster_kernel):
+    """25 worlds = 25 independent streams per case; 100 streams over the four cases, for each of
+    the two cluster passes (on the CPU the block pass runs one lane per block; on CUDA, with
+    ``GAMMA_TEST_DEVICE=cuda:0``, its lanes race through the shared-memory union-find)."""
     n, m, steps = 25, 24, 6
     # A fixed seed per case. Python's hash() of strings is salted per process, so it gave new streams
     # on every run. About 1 stream in 3000 then put a merge decision on a knife edge: the float64
@@ -127,7 +130,8 @@ def test_fusion_matches_numpy_reference_on_random_streams(case, kind):
     centers = rng.uniform(-1, 1, (n, 3))
     streams = [_stream(rng, steps, m, centers[w], kind) for w in range(n)]
     params = CASES[case]
-    fusion = _fusion(n, centers, **params)
+    fusion = _fusion(n, centers, cluster_kernel=cluster_kernel, **params)
+    assert fusion.cluster_kernel == cluster_kernel
     refs = [FusionReference(centers[w].astype(np.float32), max_cells=params["max_cells"],
                             per_cell=params["grasps_per_cell"], min_observations=params.get("min_observations", 1))
             for w in range(n)]
@@ -338,9 +342,17 @@ def test_bad_config_is_rejected_with_the_field_names():
         GraspFusion(1, DEVICE, max_cells=0)
     with pytest.raises(ValueError, match="voxel_size=-0.1"):
         GraspFusion(1, DEVICE, voxel_size=-0.1)
+    with pytest.raises(ValueError, match="cluster_kernel='fast'"):
+        GraspFusion(1, DEVICE, cluster_kernel="fast")
+    with pytest.raises(ValueError, match="shared memory for max_cells=4096"):
+        GraspFusion(1, DEVICE, max_cells=4096, cluster_kernel="block")
+    assert GraspFusion(1, DEVICE, max_cells=4096).cluster_kernel == "launches"  # auto: too large for a block
+    assert GraspFusion(1, DEVICE).cluster_kernel == "block"
 
 
-def test_bench_tool_writes_timings_and_the_stages(tmp_path):
+@pytest.mark.parametrize("cluster_kernel,stages", [("block", {"world", "totals"}),
+                                                   ("launches", {"cells", "union", "count", "mark", "totals"})])
+def test_bench_tool_writes_timings_and_the_stages(tmp_path, cluster_kernel, stages):
     import json
     import subprocess
     import sys
@@ -348,11 +360,11 @@ def test_bench_tool_writes_timings_and_the_stages(tmp_path):
 
     root = Path(__file__).resolve().parent.parent
     run = subprocess.run([sys.executable, str(root / "tools" / "bench_fusion.py"), "device=cpu", "num_envs=8",
-                          "grasps_per_env=16", "steps=2", "warmup=1", "profile=true", f"out={tmp_path}"],
+                          "grasps_per_env=16", "steps=2", "warmup=1", "profile=true", f"fusion.cluster_kernel={cluster_kernel}", f"out={tmp_path}"],
                          capture_output=True, text=True, timeout=600, cwd=root)
     assert run.returncode == 0, run.stderr[-3000:]
     result = json.loads((tmp_path / "bench_fusion_8x16.json").read_text())
-    assert set(result["ms_cluster_stages"]) == {"cells", "union", "count", "mark", "totals"}
+    assert set(result["ms_cluster_stages"]) == stages
     assert set(result["ms_insert_stages"]) == {"assign", "merge"}
     assert all(v >= 0.0 for v in result["ms_cluster_stages"].values())
     assert result["ms_insert"] > 0 and result["ms_cluster"] > 0 and result["mean_stored_per_world"] > 0

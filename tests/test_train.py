@@ -57,7 +57,7 @@ def test_export_onnx_matches_torch(trained):
     assert json.loads(props["arm_joints"]) and props["robot"] == "b1z1" and "action_layout" in props
 
 
-def test_run_configs_from_before_fused_score_read_as_the_papers_sum(trained, tmp_path):
+def test_run_configs_from_before_fused_score_and_cluster_kernel_read_as_then(trained, tmp_path):
     from omegaconf import OmegaConf
 
     from gamma_newton.rl.policy import load_run_config
@@ -66,9 +66,12 @@ def test_run_configs_from_before_fused_score_read_as_the_papers_sum(trained, tmp
     assert load_run_config(out)[0].reward.fused_score == "mean"  # conf/reward/o2g.yaml
     old = OmegaConf.load(out / "train_config.yaml")
     del old.reward["fused_score"]
+    del old.fusion["cluster_kernel"]
     OmegaConf.save(old, tmp_path / "train_config.yaml")
     (tmp_path / "policy_meta.json").write_text((out / "policy_meta.json").read_text())
-    assert load_run_config(tmp_path)[0].reward.fused_score == "sum"
+    cfg = load_run_config(tmp_path)[0]
+    assert cfg.reward.fused_score == "sum"
+    assert cfg.fusion.cluster_kernel == "auto"  # a speed choice only: older runs take the default
 
 
 def test_resume_continues_and_bad_checkpoints_fail_clearly(trained, tmp_path):

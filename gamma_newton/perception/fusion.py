@@ -32,6 +32,15 @@ __all__ = ["REWARD_SCORES", "GraspFusion"]
 REWARD_SCORES = ("sum", "mean")
 """What r_go and D_gg read of a fused grasp: its fused score (the paper) or that per merged prediction."""
 
+CLUSTER_KERNELS = ("auto", "block", "launches")
+"""How the cluster pass runs: ``block``, one block per world with its union-find in shared memory
+(:func:`~gamma_newton.perception.fusion_kernels.cluster_world_tiled`); ``launches``, a chain of
+four launches with the union-find in global memory, for tables too large for a block's shared
+memory; ``auto``, ``block`` where the table fits."""
+
+CLUSTER_BLOCK_DIM = 128
+"""Threads per world in the ``block`` cluster pass (CPU: one; Warp runs CPU blocks with one lane)."""
+
 
 class GraspFusion:
     """Fused grasp sets of N worlds.
@@ -60,6 +69,8 @@ class GraspFusion:
             predictor score every time a grasp is seen again; or ``"mean"``, the fused score per
             merged prediction, on the predictor's scale (``reward.fused_score``, docs/RESULTS.md).
             Merging, the samples and :attr:`score` keep the fused score either way.
+        cluster_kernel: One of :data:`CLUSTER_KERNELS` (same results; ``auto`` picks the faster
+            ``block`` where the table fits a block's shared memory).
     """
 
     def __init__(
@@ -82,6 +93,7 @@ class GraspFusion:
         dgg_beta_angle: float = 0.2,
         seed: int = 0,
         reward_score: str = "sum",
+        cluster_kernel: str = "auto",
     ):
         problems = [f"{name}={value} (must be >= 1)" for name, value in
                     (("grid_size", grid_size), ("max_cells", max_cells), ("grasps_per_cell", grasps_per_cell),
@@ -92,6 +104,14 @@ class GraspFusion:
                             f"cluster_angle_factor={cluster_angle_factor} (need > 0, angle in (0, 180])")
         if reward_score not in REWARD_SCORES:
             problems.append(f"reward_score={reward_score!r} (sum: the fused score, mean: per merged prediction)")
+        if cluster_kernel not in CLUSTER_KERNELS:
+            problems.append(f"cluster_kernel={cluster_kernel!r} (one of {', '.join(CLUSTER_KERNELS)})")
+        elif cluster_kernel == "block" and max_cells >= 1 and grasps_per_cell >= 1:
+            need = fk.cluster_block_shared_bytes(max_cells, grasps_per_cell)
+            if need > fk.CLUSTER_BLOCK_SHARED_LIMIT:
+                problems.append(f"cluster_kernel='block' needs {need} bytes of shared memory for max_cells={max_cells}"
+                                f" x grasps_per_cell={grasps_per_cell}, over {fk.CLUSTER_BLOCK_SHARED_LIMIT}"
+                                " (use cluster_kernel=auto or launches, or a smaller table)")
         if grid_size ** 3 >= 2 ** 31:
             problems.append(f"grid_size={grid_size} (keys must fit in int32: grid_size < 1290)")
         if problems:
@@ -109,6 +129,9 @@ class GraspFusion:
         self.num_samples = int(num_samples)
         self.beta_position, self.beta_angle = float(dgg_beta_position), float(dgg_beta_angle)
         self._mean_score = int(reward_score == "mean")  # the kernels' flag
+        fits = fk.cluster_block_shared_bytes(self.max_cells, self.grasps_per_cell) <= fk.CLUSTER_BLOCK_SHARED_LIMIT
+        self.cluster_kernel = cluster_kernel if cluster_kernel != "auto" else ("block" if fits else "launches")
+        """The cluster pass in use: ``block`` or ``launches`` (``auto`` resolved)."""
 
         n, c, s = self.num_worlds, self.max_cells, self.capacity
         z = lambda shape, dtype: wp.zeros(shape, dtype=dtype, device=device)  # noqa: E731
@@ -189,7 +212,7 @@ class GraspFusion:
         from the reward group (``reward.fused_score``)."""
         keys = ("enabled", "grid_size", "voxel_size", "max_cells", "grasps_per_cell", "angle_threshold_deg",
                 "cluster_angle_factor", "cluster_min_count", "min_observations", "symmetric_gripper", "num_samples",
-                "dgg_beta_position", "dgg_beta_angle")
+                "dgg_beta_position", "dgg_beta_angle", "cluster_kernel")
         return cls(num_worlds, device, seed=seed, reward_score=reward_score, **{k: cfg[k] for k in keys})
 
     @property
@@ -256,6 +279,17 @@ class GraspFusion:
         n, c = self.num_worlds, self.max_cells
         self._stage(None)
         cos_half = math.cos(0.5 * self.cluster_angle)
+        if self.cluster_kernel == "block":
+            wp.launch_tiled(fk.cluster_world_tiled(c, self.grasps_per_cell), dim=n,
+                            inputs=[self._cell_keys, self._hash_keys, self._hash_entry, self._cell_count, self._quat,
+                                    self._score, self._observations, self.grid_size, cos_half, self.symmetric,
+                                    self.cluster_min_count, self.min_observations, self._mean_score],
+                            outputs=[self._neighbours, self._valid, self._cell_valid, self._cell_score],
+                            block_dim=CLUSTER_BLOCK_DIM, device=self.device)
+            self._stage("world")
+            self._totals()
+            self._stage("totals")
+            return
         wp.launch(fk.cluster_cells, dim=(n, c),
                   inputs=[self._cell_keys, self._hash_keys, self._hash_entry, self._cell_count, self._quat,
                           self.grid_size, cos_half, self.symmetric],

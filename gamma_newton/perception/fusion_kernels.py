@@ -28,9 +28,11 @@ __all__ = [
     "cell_totals_tiled",
     "cluster_cells",
     "clear_cells",
+    "cluster_block_shared_bytes",
     "cluster_count",
     "cluster_mark",
     "cluster_union",
+    "cluster_world_tiled",
     "gripper_distance",
     "init_distance",
     "insert_grasps",
@@ -543,6 +545,255 @@ def cluster_mark(
         valid[w, slot] = ok
     cell_valid[w, e] = count
     cell_score[w, e] = total
+
+
+# One block per world runs the whole cluster pass with the union-find in shared memory (CUDA) or,
+# on the CPU (one lane per block), in a static array: the same code either way, so the CPU tests
+# against the numpy reference test it too. ``@C@`` and ``@K@`` are filled in per table size.
+_CLUSTER_WORLD_SNIPPET = r"""
+    const int C = @C@;
+    const int K = @K@;
+    const int S = C * K;
+    const int F = 13;  // forward neighbours per voxel (NUM_FORWARD)
+#if defined(__CUDA_ARCH__)
+    const int B = blockDim.x;
+    __shared__ int parent_s[S];
+    __shared__ int size_s[S];
+    __shared__ int occupied_s[S];
+    __shared__ int count_s[C];
+    __shared__ int num_occupied_s;
+#else
+    const int B = 1;  // Warp runs CPU blocks with one lane, one block after another
+    static int parent_s[S];
+    static int size_s[S];
+    static int occupied_s[S];
+    static int count_s[C];
+    static int num_occupied_s;
+#endif
+    const int* keys = (const int*)((const char*)cell_keys.data + w * cell_keys.strides[0]);
+    const int* counts = (const int*)((const char*)cell_count.data + w * cell_count.strides[0]);
+    const int* nbrs = (const int*)((const char*)neighbours.data + w * neighbours.strides[0]);
+    const wp::quatf* q = (const wp::quatf*)((const char*)quat.data + w * quat.strides[0]);
+    const float* sc = (const float*)((const char*)score.data + w * score.strides[0]);
+    const int* obs = (const int*)((const char*)observations.data + w * observations.strides[0]);
+    int* valid_row = (int*)((char*)valid.data + w * valid.strides[0]);
+    int* cvalid = (int*)((char*)cell_valid.data + w * cell_valid.strides[0]);
+    float* cscore = (float*)((char*)cell_score.data + w * cell_score.strides[0]);
+    volatile int* par = parent_s;
+
+    auto sync = [&]() {
+#if defined(__CUDA_ARCH__)
+        __syncthreads();
+#endif
+    };
+    auto cas = [&](int i, int expected, int value) -> int {
+#if defined(__CUDA_ARCH__)
+        return atomicCAS(&parent_s[i], expected, value);
+#else
+        int old = parent_s[i];
+        if (old == expected) parent_s[i] = value;
+        return old;
+#endif
+    };
+    auto fetch_add = [&](int* target, int value) -> int {
+#if defined(__CUDA_ARCH__)
+        return atomicAdd(target, value);
+#else
+        int old = *target;
+        *target = old + value;
+        return old;
+#endif
+    };
+    // rotation_within(): |a.b| (and, symmetric, |a.(b * FLIP_X)| with b * FLIP_X = (b.w, b.z, -b.y, -b.x))
+    // above cos(angle / 2), in rotation_within's order of operations.
+    auto within = [&](const wp::quatf& a, const wp::quatf& b) -> bool {
+        float d = a.x * b.x + a.y * b.y + a.z * b.z + a.w * b.w;
+        d = d < 0.0f ? -d : d;
+        if (symmetric != 0) {
+            float f = a.x * b.w + a.y * b.z + a.z * (-b.y) + a.w * (-b.x);
+            f = f < 0.0f ? -f : f;
+            d = d > f ? d : f;
+        }
+        return d > cluster_cos_half;
+    };
+    // Root of x, halving the path on the way. Safe among concurrent unions: only roots change
+    // through the compare-and-swap, a non-root stays one, and a grandparent is in x's set.
+    auto find = [&](int x) -> int {
+        for (;;) {
+            int p = par[x];
+            if (p == x) return x;
+            int g = par[p];
+            if (g == p) return p;
+            par[x] = g;
+            x = g;
+        }
+    };
+    // Join the sets of a and b, hooking the larger root under the smaller (parents only point down).
+    auto unite = [&](int a, int b) {
+        for (int attempt = 0; attempt < (1 << 20); ++attempt) {
+            int ra = find(a);
+            int rb = find(b);
+            if (ra == rb) return;
+            if (ra < rb) { int t = ra; ra = rb; rb = t; }
+            int old = cas(ra, ra, rb);
+            if (old == ra) return;
+            a = old;  // ra got a parent meanwhile: go on from it
+            b = rb;
+        }
+    };
+
+    if (lane == 0) num_occupied_s = 0;
+    for (int e = lane; e < C; e += B) count_s[e] = keys[e] >= 0 ? counts[e] : 0;
+    for (int i = lane; i < S; i += B) { parent_s[i] = i; size_s[i] = 0; }
+    sync();
+    // Each voxel's own grasps, joined by the one lane that owns them (plain writes), and the list
+    // of occupied slots.
+    for (int e = lane; e < C; e += B) {
+        const int n = count_s[e];
+        if (n == 0) continue;
+        const int base = e * K;
+        const int start = fetch_add(&num_occupied_s, n);
+        for (int a = 0; a < n; ++a) occupied_s[start + a] = base + a;
+        for (int a = 1; a < n; ++a) {
+            const wp::quatf qa = q[base + a];
+            for (int b = 0; b < a; ++b) {
+                if (within(qa, q[base + b])) {
+                    const int ra = find(base + a);
+                    const int rb = find(base + b);
+                    if (ra != rb) parent_s[ra > rb ? ra : rb] = ra < rb ? ra : rb;
+                }
+            }
+        }
+    }
+    sync();
+    // Pairs across voxels: one work item per (occupied slot, forward neighbour).
+    const int num_items = num_occupied_s * F;
+    for (int i = lane; i < num_items; i += B) {
+        const int slot = occupied_s[i / F];
+        const int e2 = nbrs[(slot / K) * F + i % F];
+        if (e2 < 0) continue;
+        const int n2 = count_s[e2];
+        const wp::quatf qa = q[slot];
+        for (int b = 0; b < n2; ++b) {
+            if (within(qa, q[e2 * K + b])) unite(slot, e2 * K + b);
+        }
+    }
+    sync();
+    for (int i = lane; i < num_occupied_s; i += B) fetch_add(&size_s[find(occupied_s[i])], 1);
+    sync();
+    for (int e = lane; e < C; e += B) {
+        const int n = count_s[e];
+        int count = 0;
+        float total = 0.0f;
+        for (int a = 0; a < K; ++a) {
+            const int slot = e * K + a;
+            int ok = 0;
+            if (a < n && size_s[find(slot)] >= min_count && obs[slot] >= min_observations) {
+                ok = 1;
+                count += 1;
+                total += mean_score != 0 ? sc[slot] / (float)(obs[slot] > 1 ? obs[slot] : 1) : sc[slot];
+            }
+            valid_row[slot] = ok;
+        }
+        cvalid[e] = count;
+        cscore[e] = total;
+    }
+"""
+
+# Shared memory of one world's block [bytes] above which :func:`cluster_world_tiled` is not used:
+# CUDA's static limit per block.
+CLUSTER_BLOCK_SHARED_LIMIT = 48 * 1024
+
+_CLUSTER_WORLD_TILED: dict[tuple[int, int], wp.Kernel] = {}
+
+
+def cluster_block_shared_bytes(max_cells: int, grasps_per_cell: int) -> int:
+    """Shared memory that :func:`cluster_world_tiled` needs per block [bytes]: three ints per slot
+    (parent, set size, occupied list), one per entry (its count) and the list length."""
+    return 4 * (3 * max_cells * grasps_per_cell + max_cells + 1)
+
+
+def cluster_world_tiled(max_cells: int, grasps_per_cell: int) -> wp.Kernel:
+    """The whole cluster pass of a world in one block (what :func:`cluster_cells`,
+    :func:`cluster_union`, :func:`cluster_count` and :func:`cluster_mark` do in four launches):
+    the forward neighbour entries of every occupied entry, then in one native function with the
+    world's union-find in shared memory: each voxel's own grasps joined without atomics, pairs of
+    adjacent voxels below the cluster angle joined by compare-and-swap, every set counted, and the
+    valid flags with the per-entry valid count and score sum written.
+
+    The launch chain keeps the union-find in global memory, where its reads and writes cost 5 of
+    its 6 ms on an H100 (4096 worlds, docs/BENCHMARKS.md); a world's table fits in a block's
+    shared memory for the default size (:func:`cluster_block_shared_bytes`: 25 KiB for 256 x 8).
+
+    Launch with ``wp.launch_tiled(dim=N, block_dim=...)``; one kernel per table size (the shared
+    arrays are sized at compile time). Outputs ``neighbours`` (N, C, 13), ``valid`` (N, S),
+    ``cell_valid`` (N, C) and ``cell_score`` (N, C), as the launch chain."""
+    shape = (int(max_cells), int(grasps_per_cell))
+    if shape not in _CLUSTER_WORLD_TILED:
+        snippet = _CLUSTER_WORLD_SNIPPET.replace("@C@", str(shape[0])).replace("@K@", str(shape[1]))
+
+        @wp.func_native(snippet)
+        def cluster_world(
+            w: int,
+            lane: int,
+            cell_keys: wp.array2d[wp.int32],
+            cell_count: wp.array2d[wp.int32],
+            neighbours: wp.array3d[wp.int32],
+            quat: wp.array2d[wp.quat],
+            score: wp.array2d[wp.float32],
+            observations: wp.array2d[wp.int32],
+            cluster_cos_half: float,
+            symmetric: int,
+            min_count: int,
+            min_observations: int,
+            mean_score: int,
+            valid: wp.array2d[wp.int32],
+            cell_valid: wp.array2d[wp.int32],
+            cell_score: wp.array2d[wp.float32],
+        ): ...
+
+        @wp.kernel(enable_backward=False, module="unique")
+        def cluster_world_kernel(
+            cell_keys: wp.array2d[wp.int32],
+            hash_keys: wp.array2d[wp.int32],
+            hash_entry: wp.array2d[wp.int32],
+            cell_count: wp.array2d[wp.int32],
+            quat: wp.array2d[wp.quat],
+            score: wp.array2d[wp.float32],
+            observations: wp.array2d[wp.int32],
+            grid: int,
+            cluster_cos_half: float,
+            symmetric: int,
+            min_count: int,
+            min_observations: int,
+            mean_score: int,
+            neighbours: wp.array3d[wp.int32],
+            valid: wp.array2d[wp.int32],
+            cell_valid: wp.array2d[wp.int32],
+            cell_score: wp.array2d[wp.float32],
+        ):
+            w, lane = wp.tid()
+            for e in range(lane, cell_keys.shape[1], wp.block_dim()):
+                key = cell_keys[w, e]
+                if key >= 0:
+                    i0 = key // (grid * grid)
+                    j0 = (key // grid) % grid
+                    k0 = key % grid
+                    for t in range(NUM_FORWARD):
+                        d = forward_offset(t)
+                        i1 = i0 + d[0]
+                        j1 = j0 + d[1]
+                        k1 = k0 + d[2]
+                        e2 = int(-1)
+                        if i1 >= 0 and j1 >= 0 and k1 >= 0 and i1 < grid and j1 < grid and k1 < grid:
+                            e2 = find_cell(hash_keys, hash_entry, w, (i1 * grid + j1) * grid + k1)
+                        neighbours[w, e, t] = e2
+            # The native function's first barrier comes before any lane reads these neighbours.
+            cluster_world(w, lane, cell_keys, cell_count, neighbours, quat, score, observations, cluster_cos_half,
+                          symmetric, min_count, min_observations, mean_score, valid, cell_valid, cell_score)
+
+        _CLUSTER_WORLD_TILED[shape] = cluster_world_kernel
+    return _CLUSTER_WORLD_TILED[shape]
 
 
 @wp.kernel(enable_backward=False)
