@@ -167,6 +167,7 @@ class GraspFusion:
         self._seed = wp.array(np.array([seed], dtype=np.int32), dtype=wp.int32, device=device)
         self._no_mask = z(0, wp.int32)
         self._grasp_entry = z((n, 0), wp.int32)  # per new grasp, its voxel's table entry (sized by the first insert)
+        self._grasp_key = z((n, 0), wp.int32)  # per new grasp, its voxel key (-1: not inserted)
 
         t = wp.to_torch
         self.position: torch.Tensor = t(self._position)
@@ -251,12 +252,18 @@ class GraspFusion:
         self._stage(None)
         if self._grasp_entry.shape != (n, m):  # the first batch of this size (allocated once, not per step)
             self._grasp_entry = wp.zeros((n, m), dtype=wp.int32, device=self.device)
-        wp.launch(fk.insert_grasps, dim=n,
+            self._grasp_key = wp.zeros((n, m), dtype=wp.int32, device=self.device)
+        wp.launch(fk.grasp_keys, dim=(n, m),
                   inputs=[grasps.position, grasps.quat, grasps.score, self._center, self.voxel_size, self.grid_size,
-                          int(self.enabled)],
+                          int(self.enabled), self._hash_keys, self._hash_entry],
+                  outputs=[self._dropped_nonfinite, self._dropped_outside, self._grasp_key, self._grasp_entry],
+                  device=self.device)
+        self._stage("keys")
+        wp.launch(fk.insert_grasps, dim=n,
+                  inputs=[grasps.position, grasps.quat, grasps.score, self._grasp_key, int(self.enabled)],
                   outputs=[self._hash_keys, self._hash_entry, self._num_cells, self._cell_keys, self._cell_count,
                            self._position, self._quat, self._score, self._observations, self._valid, self._num_stored,
-                           self._dropped_nonfinite, self._dropped_outside, self._dropped_overflow, self._grasp_entry],
+                           self._dropped_overflow, self._grasp_entry],
                   device=self.device)
         self._stage("assign")
         if self.enabled:

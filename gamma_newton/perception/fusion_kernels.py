@@ -33,6 +33,7 @@ __all__ = [
     "cluster_mark",
     "cluster_union",
     "cluster_world_tiled",
+    "grasp_keys",
     "gripper_distance",
     "init_distance",
     "insert_grasps",
@@ -163,13 +164,54 @@ def finite_grasp(p: wp.vec3, q: wp.quat, s: float) -> bool:
 
 
 @wp.kernel(enable_backward=False)
-def insert_grasps(
+def grasp_keys(
     new_position: wp.array2d[wp.vec3],
     new_quat: wp.array2d[wp.quat],
     new_score: wp.array2d[wp.float32],
     center: wp.array[wp.vec3],
     voxel: float,
     grid: int,
+    fuse: int,
+    hash_keys: wp.array2d[wp.int32],
+    hash_entry: wp.array2d[wp.int32],
+    dropped_nonfinite: wp.array[wp.int32],
+    dropped_outside: wp.array[wp.int32],
+    grasp_key: wp.array2d[wp.int32],
+    grasp_entry: wp.array2d[wp.int32],
+):
+    """First step of an insert, one thread per new grasp: its voxel key (``grasp_key``, -1 for a
+    grasp that is not inserted) and, with ``fuse``, the table entry its voxel already has
+    (``grasp_entry``, -1 if none yet). Launch dim (N, M).
+
+    A grasp is skipped when its score is finite and <= 0 (an empty slot), counted in
+    ``dropped_nonfinite`` when any value is not finite or its quaternion has no length, and in
+    ``dropped_outside`` when it lies outside the grid."""
+    w, m = wp.tid()
+    grasp_key[w, m] = -1
+    grasp_entry[w, m] = -1
+    p = new_position[w, m]
+    q = new_quat[w, m]
+    s = new_score[w, m]
+    if wp.isfinite(s) and s <= 0.0:
+        return
+    if not finite_grasp(p, q, s) or wp.length(q) < 1.0e-6:
+        wp.atomic_add(dropped_nonfinite, w, 1)
+        return
+    key = voxel_key(p, center[w], voxel, grid)
+    if key < 0:
+        wp.atomic_add(dropped_outside, w, 1)
+        return
+    grasp_key[w, m] = key
+    if fuse != 0:
+        grasp_entry[w, m] = find_cell(hash_keys, hash_entry, w, key)  # nothing writes the index in this launch
+
+
+@wp.kernel(enable_backward=False)
+def insert_grasps(
+    new_position: wp.array2d[wp.vec3],
+    new_quat: wp.array2d[wp.quat],
+    new_score: wp.array2d[wp.float32],
+    grasp_key: wp.array2d[wp.int32],
     fuse: int,
     hash_keys: wp.array2d[wp.int32],
     hash_entry: wp.array2d[wp.int32],
@@ -182,52 +224,34 @@ def insert_grasps(
     observations: wp.array2d[wp.int32],
     valid: wp.array2d[wp.int32],
     num_stored: wp.array[wp.int32],
-    dropped_nonfinite: wp.array[wp.int32],
-    dropped_outside: wp.array[wp.int32],
     dropped_overflow: wp.array[wp.int32],
     grasp_entry: wp.array2d[wp.int32],
 ):
-    """First half of an insert: world w's batch (N, M) of new grasps checked in order. Launch dim:
-    worlds (N).
-
-    A grasp is skipped when its score is finite and <= 0 (an empty slot), counted in ``dropped_nonfinite`` when
-    any value is not finite or its quaternion has no length, in ``dropped_outside`` when it lies
-    outside the grid, in ``dropped_overflow`` when its table is full. With ``fuse`` each grasp that
-    passes gets its voxel's table entry in ``grasp_entry`` (the entry allocated here, in batch
-    order, so the table's layout is the sequential one; -1 for a grasp that is not inserted) and
-    :func:`merge_grasps` fuses it. Without ``fuse`` it is appended to the flat list here.
-    """
+    """Second step of an insert: world w's accepted grasps (:func:`grasp_keys`) in batch order, by
+    one thread per world, which only has to allocate the entries of voxels new to the table (in
+    batch order, so the table's layout is the sequential one) and count ``dropped_overflow`` when
+    the table is full. With ``fuse``, :func:`merge_grasps` then fuses each grasp into its entry;
+    without, the grasp is appended to the flat list here. Launch dim: worlds (N)."""
     w = wp.tid()
-    for m in range(new_score.shape[1]):
-        grasp_entry[w, m] = -1
-        p = new_position[w, m]
-        q = new_quat[w, m]
-        s = new_score[w, m]
-        if wp.isfinite(s) and s <= 0.0:
-            continue
-        if not finite_grasp(p, q, s):
-            dropped_nonfinite[w] = dropped_nonfinite[w] + 1
-            continue
-        length = wp.length(q)
-        if length < 1.0e-6:
-            dropped_nonfinite[w] = dropped_nonfinite[w] + 1
-            continue
-        key = voxel_key(p, center[w], voxel, grid)
+    for m in range(grasp_key.shape[1]):
+        key = grasp_key[w, m]
         if key < 0:
-            dropped_outside[w] = dropped_outside[w] + 1
             continue
         if fuse == 0:
             slot = num_stored[w]
             if slot >= position.shape[1]:
                 dropped_overflow[w] = dropped_overflow[w] + 1
                 continue
-            position[w, slot] = p
-            quat[w, slot] = q / length
-            score[w, slot] = s
+            q = new_quat[w, m]
+            position[w, slot] = new_position[w, m]
+            quat[w, slot] = q / wp.length(q)
+            score[w, slot] = new_score[w, m]
             observations[w, slot] = 1
             valid[w, slot] = 1
             num_stored[w] = slot + 1
             continue
+        if grasp_entry[w, m] >= 0:
+            continue  # the voxel had its entry before this batch
         e = find_or_add_cell(hash_keys, hash_entry, cell_keys, cell_count, num_cells, w, key)
         if e < 0:
             dropped_overflow[w] = dropped_overflow[w] + 1
