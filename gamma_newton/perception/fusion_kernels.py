@@ -666,6 +666,7 @@ _CLUSTER_WORLD_SNIPPET = r"""
         }
     };
 
+    sync();  // with a grid-stride loop the block's previous world may still be read
     if (lane == 0) num_occupied_s = 0;
     for (int e = lane; e < C; e += B) count_s[e] = keys[e] >= 0 ? counts[e] : 0;
     for (int i = lane; i < S; i += B) { parent_s[i] = i; size_s[i] = 0; }
