@@ -2,7 +2,8 @@
 # The fusion bench of this tree (with its cluster-stage timings) and of one or more candidates, one
 # after the other on the same card, then the base again (the spread of the two base runs is the
 # noise), then the fusion tests on CUDA of every candidate (FUSION_AB_TEST_BASE=1: of the tree too;
-# FUSION_AB_TEST_CANDIDATES=0: not of the candidates, for variants of the tree). Run after .gpu/install.sh.
+# FUSION_AB_TEST_CANDIDATES=0: not of the candidates, for variants of the tree; the bench tool's test
+# runs on the CPU whatever the device, so it is left out). Run after .gpu/install.sh.
 #   bash tools/gpu/fusion_ab.sh OVERLAY_DIR [OVERLAY_DIR ...]
 # An OVERLAY_DIR holds a candidate's files at their repository paths, in a folder under .gpu/ (git
 # ignores it), carried with the call. The candidate is often an older commit's files, to time a
@@ -45,7 +46,7 @@ for i in "${!trees[@]}"; do
   [ "$name" = base ] && [ "${FUSION_AB_TEST_BASE:-0}" != 1 ] && continue
   [ "$name" != base ] && [ "${FUSION_AB_TEST_CANDIDATES:-1}" = 0 ] && continue
   (cd "${dirs[$i]}" && PYTHONPATH=/tmp/site:${dirs[$i]} GAMMA_TEST_DEVICE=${FUSION_AB_TEST_DEVICE:-cuda:0} timeout 200 \
-    python -m pytest -q -p no:cacheprovider tests/test_fusion.py > "$out/test_$name.log" 2>&1)
+    python -m pytest -q -p no:cacheprovider tests/test_fusion.py -k "not bench_tool" > "$out/test_$name.log" 2>&1)
   tail -1 "$out/test_$name.log" | sed "s/^/tests ($name): /"
 done
 sed -i '/^Module .*(cached)/d' "$out"/*.log
