@@ -7,10 +7,11 @@
 # (tools/gpu/precompile_kernels.py, 30 s to 5 min) and packed (tools/gpu/kernel_cache.sh).
 # install: .gpu/install.sh (all pieces into /tmp/site), the extra packages, the kernel cache;
 # prints the card and the commit. Then: export PYTHONPATH=/tmp/site:$PWD.
-# Carry DIR with the last piece: the call is e.g.
-#   run carry=[".gpu/p7", ".gpu/stash.sh", ".gpu/install.sh", ".gpu/bundle"]
+# The pieces no longer fit a call beside the working tree: after make, cut them into chunks that do
+# (bash tools/gpu/chunk_pieces.sh), stash every chunk, then carry DIR in the install call, e.g.
+#   run carry=[".gpu/stash.sh", ".gpu/install.sh", ".gpu/bundle"]
 #       command='bash tools/gpu/bundle.sh install && export PYTHONPATH=/tmp/site:$PWD && ...'
-# A session's calls were: the stash calls, then this install with the first work in the same call
+# A session's calls are: the stash calls, then this install with the first work in the same call
 # (a machine idle for ~30 s is given back and everything on it is lost).
 set -euo pipefail
 dir=${2:-.gpu/bundle}
