@@ -122,6 +122,20 @@ def test_fusion_matches_numpy_reference_on_random_streams(case, kind, cluster_ke
     """25 worlds = 25 independent streams per case; 100 streams over the four cases, for each of
     the two cluster passes (on the CPU the block pass runs one lane per block; on CUDA, with
     ``GAMMA_TEST_DEVICE=cuda:0``, its lanes race through the shared-memory union-find)."""
+    _check_against_reference(case, kind, cluster_kernel)
+
+
+@pytest.mark.skipif(DEVICE != "cpu", reason="CPU lanes as fibers; on CUDA the reference test runs real threads")
+@pytest.mark.parametrize("case,kind", [("default", "bad"), ("small", "clean")])
+def test_block_cluster_pass_with_cooperative_cpu_lanes_matches_reference(case, kind, monkeypatch):
+    """With ``enable_cpu_blocks`` Warp runs a CPU block's lanes as fibers that switch only at
+    barriers: the block pass's 128 lanes then split the work as on CUDA, and a missing barrier
+    shows (a lane runs ahead into slots the others have not written yet)."""
+    monkeypatch.setattr(wp.config, "enable_cpu_blocks", True)
+    _check_against_reference(case, kind, "block")
+
+
+def _check_against_reference(case, kind, cluster_kernel):
     n, m, steps = 25, 24, 6
     # A fixed seed per case. Python's hash() of strings is salted per process, so it gave new streams
     # on every run. About 1 stream in 3000 then put a merge decision on a knife edge: the float64

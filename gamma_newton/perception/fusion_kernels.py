@@ -587,7 +587,9 @@ _CLUSTER_WORLD_SNIPPET = r"""
     __shared__ int count_s[C];
     __shared__ int num_occupied_s;
 #else
-    const int B = 1;  // Warp runs CPU blocks with one lane, one block after another
+    // CPU: one block after another, its lanes as cooperative fibers that switch only at barriers
+    // (one lane unless warp.config.enable_cpu_blocks), so statics serve as shared memory.
+    const int B = WP_TILE_BLOCK_DIM;
     static int parent_s[S];
     static int size_s[S];
     static int occupied_s[S];
@@ -605,11 +607,7 @@ _CLUSTER_WORLD_SNIPPET = r"""
     float* cscore = (float*)((char*)cell_score.data + w * cell_score.strides[0]);
     volatile int* par = parent_s;
 
-    auto sync = [&]() {
-#if defined(__CUDA_ARCH__)
-        __syncthreads();
-#endif
-    };
+    auto sync = [&]() { WP_TILE_SYNC(); };
     auto cas = [&](int i, int expected, int value) -> int {
 #if defined(__CUDA_ARCH__)
         return atomicCAS(&parent_s[i], expected, value);
