@@ -39,7 +39,8 @@ four launches with the union-find in global memory, for tables too large for a b
 memory; ``auto``, ``block`` where the table fits."""
 
 CLUSTER_BLOCK_DIM = 128
-"""Threads per world in the ``block`` cluster pass (CPU: one; Warp runs CPU blocks with one lane)."""
+"""Threads per world in the ``block`` cluster pass (on the CPU one lane, or this many as fibers with
+``warp.config.enable_cpu_blocks``)."""
 
 
 class GraspFusion:
@@ -69,8 +70,9 @@ class GraspFusion:
             predictor score every time a grasp is seen again; or ``"mean"``, the fused score per
             merged prediction, on the predictor's scale (``reward.fused_score``, docs/RESULTS.md).
             Merging, the samples and :attr:`score` keep the fused score either way.
-        cluster_kernel: One of :data:`CLUSTER_KERNELS` (same results; ``auto`` picks the faster
-            ``block`` where the table fits a block's shared memory).
+        cluster_kernel: One of :data:`CLUSTER_KERNELS` (same results; ``auto`` picks ``block``
+            where the table fits a block's shared memory: expected faster, not yet timed on a
+            GPU, docs/BENCHMARKS.md).
     """
 
     def __init__(

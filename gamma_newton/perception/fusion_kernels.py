@@ -572,8 +572,9 @@ def cluster_mark(
 
 
 # One block per world runs the whole cluster pass with the union-find in shared memory (CUDA) or,
-# on the CPU (one lane per block), in a static array: the same code either way, so the CPU tests
-# against the numpy reference test it too. ``@C@`` and ``@K@`` are filled in per table size.
+# on the CPU (blocks one after another, lanes as fibers that switch at barriers), in static arrays:
+# the same code either way, so the CPU tests against the numpy reference test it too. ``@C@`` and
+# ``@K@`` are filled in per table size.
 _CLUSTER_WORLD_SNIPPET = r"""
     const int C = @C@;
     const int K = @K@;
