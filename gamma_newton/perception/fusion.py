@@ -154,8 +154,10 @@ class GraspFusion:
         self._score = z((n, s), wp.float32)
         self._valid = z((n, s), wp.int32)
         self._observations = z((n, s), wp.int32)
-        self._parent = z((n, s), wp.int32)
-        self._cluster_size = z((n, s), wp.int32)
+        # The launch chain's union-find in global memory (the block pass keeps its own in shared memory).
+        uf_slots = s if self.cluster_kernel == "launches" else 0
+        self._parent = z((n, uf_slots), wp.int32)
+        self._cluster_size = z((n, uf_slots), wp.int32)
         self._num_stored = z(n, wp.int32)
         self._num_valid = z(n, wp.int32)
         self._score_sum = z(n, wp.float32)

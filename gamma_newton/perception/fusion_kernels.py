@@ -427,6 +427,32 @@ def forward_offset(t: int) -> wp.vec3i:
     return wp.vec3i(1, u // 3 - 1, u % 3 - 1)
 
 
+@wp.func
+def write_forward_neighbours(
+    hash_keys: wp.array2d[wp.int32],
+    hash_entry: wp.array2d[wp.int32],
+    w: int,
+    e: int,
+    key: int,
+    grid: int,
+    neighbours: wp.array3d[wp.int32],
+):
+    """``neighbours[w, e, t]``: the entry of voxel ``key``'s forward neighbour t (0..12), or -1 where
+    it is not stored or off the grid (one hash lookup per neighbour and entry, not per grasp)."""
+    i0 = key // (grid * grid)
+    j0 = (key // grid) % grid
+    k0 = key % grid
+    for t in range(NUM_FORWARD):
+        d = forward_offset(t)
+        i1 = i0 + d[0]
+        j1 = j0 + d[1]
+        k1 = k0 + d[2]
+        e2 = int(-1)
+        if i1 >= 0 and j1 >= 0 and k1 >= 0 and i1 < grid and j1 < grid and k1 < grid:
+            e2 = find_cell(hash_keys, hash_entry, w, (i1 * grid + j1) * grid + k1)
+        neighbours[w, e, t] = e2
+
+
 @wp.kernel(enable_backward=False)
 def cluster_cells(
     cell_keys: wp.array2d[wp.int32],
@@ -467,18 +493,7 @@ def cluster_cells(
                 rb = uf_find(parent, w, base + b)
                 if ra != rb:
                     parent[w, wp.max(ra, rb)] = wp.min(ra, rb)
-    i0 = key // (grid * grid)
-    j0 = (key // grid) % grid
-    k0 = key % grid
-    for t in range(NUM_FORWARD):
-        d = forward_offset(t)
-        i1 = i0 + d[0]
-        j1 = j0 + d[1]
-        k1 = k0 + d[2]
-        e2 = int(-1)
-        if i1 >= 0 and j1 >= 0 and k1 >= 0 and i1 < grid and j1 < grid and k1 < grid:
-            e2 = find_cell(hash_keys, hash_entry, w, (i1 * grid + j1) * grid + k1)
-        neighbours[w, e, t] = e2
+    write_forward_neighbours(hash_keys, hash_entry, w, e, key, grid, neighbours)
 
 
 @wp.kernel(enable_backward=False)
@@ -800,18 +815,7 @@ def cluster_world_tiled(max_cells: int, grasps_per_cell: int) -> wp.Kernel:
             for e in range(lane, cell_keys.shape[1], wp.block_dim()):
                 key = cell_keys[w, e]
                 if key >= 0:
-                    i0 = key // (grid * grid)
-                    j0 = (key // grid) % grid
-                    k0 = key % grid
-                    for t in range(NUM_FORWARD):
-                        d = forward_offset(t)
-                        i1 = i0 + d[0]
-                        j1 = j0 + d[1]
-                        k1 = k0 + d[2]
-                        e2 = int(-1)
-                        if i1 >= 0 and j1 >= 0 and k1 >= 0 and i1 < grid and j1 < grid and k1 < grid:
-                            e2 = find_cell(hash_keys, hash_entry, w, (i1 * grid + j1) * grid + k1)
-                        neighbours[w, e, t] = e2
+                    write_forward_neighbours(hash_keys, hash_entry, w, e, key, grid, neighbours)
             # The native function's first barrier comes before any lane reads these neighbours.
             cluster_world(w, lane, cell_keys, cell_count, neighbours, quat, score, observations, cluster_cos_half,
                           symmetric, min_count, min_observations, mean_score, valid, cell_valid, cell_score)
