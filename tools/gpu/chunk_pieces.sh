@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Re-cut ../shared/hooks/gpu-prep's wheel pieces (.gpu/p1 .. .gpu/p7, about 32 MB each) into chunks
+# Re-cut ../shared/hooks/gpu-prep's wheel pieces (.gpu/p1 .. .gpu/pN, sized by gpu-prep) into chunks
 # that each fit one device call beside the working tree, and set .gpu/install.sh's count to match.
 #   ../shared/hooks/gpu-prep && bash tools/gpu/bundle.sh make && bash tools/gpu/chunk_pieces.sh
 # Why: a call carries the working tree (tracked and untracked-not-ignored files) plus its carried
@@ -8,7 +8,10 @@
 # Then: one stash call per chunk, back to back (carry [".gpu/pcNN", ".gpu/stash.sh"], command
 # `bash .gpu/stash.sh`), and the install call carries no chunk, only [".gpu/stash.sh",
 # ".gpu/install.sh", ".gpu/bundle"] and any overlay, so that it fits whatever the last chunk's size.
-# The chunks are cut from the pieces' concatenation, so install.sh's checksum of that stream holds.
+# The chunks are cut from the pieces' concatenation in piece order (p1, p2, ..., p10), and
+# install.sh's checksum is recomputed from the chunks: gpu-prep sums `cat .gpu/p*/piece.*`, whose
+# glob order (p1, p10, p2, ...) is not the tar stream's once there are ten pieces or more, so its
+# own sum would never match on the device.
 set -euo pipefail
 [ -f .gpu/install.sh ] || { echo "no .gpu/install.sh: run ../shared/hooks/gpu-prep first" >&2; exit 2; }
 pieces=$(ls -d .gpu/p[0-9]* 2>/dev/null | sort -V)
@@ -24,6 +27,10 @@ for f in "$tmp"/piece.c*; do
   dir=.gpu/pc${f##*.c}; mkdir -p "$dir"; mv "$f" "$dir/"; count=$((count + 1))
 done
 rmdir "$tmp"
+tar -tf <(cat .gpu/pc[0-9]*/piece.c*) > /dev/null || { echo "the chunks do not make a valid tar stream" >&2; exit 3; }
+sum=$(cat .gpu/pc[0-9]*/piece.c* | sha256sum | cut -c1-64)
+sed -i "s/\"[0-9a-f]\{64\}\"/\"$sum\"/" .gpu/install.sh
+grep -q "\"$sum\"" .gpu/install.sh || { echo "could not set the checksum in .gpu/install.sh" >&2; exit 3; }
 sed -i "s/\[ \"\$n\" -eq [0-9]* \]/[ \"\$n\" -eq $count ]/; s/only \$n of [0-9]* pieces/only \$n of $count pieces/" .gpu/install.sh
 sed -i "s/of [0-9]*\( (chunks)\)\?\"\$/of $count (chunks)\"/" .gpu/stash.sh
 grep -q "\"\$n\" -eq $count \]" .gpu/install.sh || { echo "could not set the chunk count in .gpu/install.sh" >&2; exit 3; }
