@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import io
-import os
 import re
 import shutil
 import subprocess
@@ -60,17 +59,15 @@ def _fake_gpu_prep(repo: Path, stream: bytes, num_pieces: int) -> None:
 def test_chunks_rebuild_the_wheel_stream_with_ten_pieces_and_install_checks_their_sum(tmp_path):
     repo = tmp_path / "repo"
     repo.mkdir()
-    env = {**os.environ, "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t",
-           "GIT_COMMITTER_EMAIL": "t@t"}
     # A 40 MiB working tree leaves 62 - 41 = 21 MiB per chunk, so a 50 MiB stream makes 3 chunks.
     (repo / "big.bin").write_bytes(np.random.default_rng(1).integers(0, 256, 40 << 20, dtype=np.uint8).tobytes())
     (repo / ".gitignore").write_text(".gpu/\n")
-    subprocess.run(["git", "init", "-q"], cwd=repo, check=True, env=env)
-    subprocess.run(["git", "add", "."], cwd=repo, check=True, env=env)
+    subprocess.run(["git", "init", "-q"], cwd=repo, check=True)
+    subprocess.run(["git", "add", "."], cwd=repo, check=True)  # chunk_pieces sizes the tree by git ls-files
     stream = _wheel_tar(num_files=5, size=10 << 20, seed=0)
     _fake_gpu_prep(repo, stream, num_pieces=10)
 
-    result = subprocess.run(["bash", str(CHUNK_PIECES)], cwd=repo, env=env, capture_output=True, text=True)
+    result = subprocess.run(["bash", str(CHUNK_PIECES)], cwd=repo, capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     assert "3 chunks of at most 21 MiB" in result.stdout
 

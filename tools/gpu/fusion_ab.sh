@@ -36,7 +36,9 @@ for overlay in "$@"; do
 done
 trees+=(base_again); dirs+=("$PWD")
 deadline=${FUSION_AB_DEADLINE:-0}
-time_for() { [ "$deadline" -eq 0 ] || [ $(( deadline - $(date +%s) )) -ge "$1" ]; }
+# Seconds left before the deadline (as good as unlimited without one).
+seconds_left() { if [ "$deadline" -eq 0 ]; then echo 1000000; else echo $(( deadline - $(date +%s) )); fi; }
+time_for() { [ "$(seconds_left)" -ge "$1" ]; }
 pack() { tar -C "$(dirname "$out")" -czf "$out.tgz.part" fusion_ab && mv "$out.tgz.part" "$out.tgz"; }
 # The stage timings (profile=true) run after the timed inserts and cluster passes, so they leave
 # those untouched.
@@ -59,10 +61,7 @@ test_run() {
   pack
 }
 # A run's timeout: its own limit, or what is left before the deadline if that is less.
-budget() {
-  local left=$(( deadline - $(date +%s) - 5 ))
-  if [ "$deadline" -eq 0 ] || [ "$left" -ge "$1" ]; then echo "$1"; else echo "$left"; fi
-}
+budget() { local left=$(( $(seconds_left) - 5 )); echo $(( left < $1 ? left : $1 )); }
 last=$(( ${#trees[@]} - 1 ))
 bench_run 0
 [ "$last" -gt 1 ] && bench_run 1
