@@ -21,6 +21,10 @@
 # that finished. Prints one line per bench run and per test run; $OUT/fusion_ab.tgz holds every log
 # and JSON folder, and is rewritten after every run (one archive: the device tool brings back only a
 # few files per call, and what a killed call leaves under $OUT still comes back).
+# FUSION_AB_PROFILE=false leaves out the stage timings (for an overlay older than them).
+# FUSION_AB_ARGS and FUSION_AB_TEST_DEVICE replace the bench's arguments and the tests' device (a
+# dry run on the CPU machine: FUSION_AB_ARGS="num_envs=64 grasps_per_env=16 steps=3 device=cpu"
+# FUSION_AB_TEST_DEVICE=cpu).
 set -uo pipefail
 out=${OUT:-/tmp/out}/fusion_ab
 export PYTHONUNBUFFERED=1
@@ -39,6 +43,8 @@ deadline=${FUSION_AB_DEADLINE:-0}
 # Seconds left before the deadline (as good as unlimited without one).
 seconds_left() { if [ "$deadline" -eq 0 ]; then echo 1000000; else echo $(( deadline - $(date +%s) )); fi; }
 time_for() { [ "$(seconds_left)" -ge "$1" ]; }
+# A run's timeout: its own limit, or what is left before the deadline if that is less.
+budget() { local left=$(( $(seconds_left) - 5 )); echo $(( left < $1 ? left : $1 )); }
 pack() { tar -C "$(dirname "$out")" -czf "$out.tgz.part" fusion_ab && mv "$out.tgz.part" "$out.tgz"; }
 # The stage timings (profile=true) run after the timed inserts and cluster passes, so they leave
 # those untouched.
@@ -60,8 +66,6 @@ test_run() {
   tail -1 "$out/test_$name.log" | sed "s/^/tests ($name): /"
   pack
 }
-# A run's timeout: its own limit, or what is left before the deadline if that is less.
-budget() { local left=$(( $(seconds_left) - 5 )); echo $(( left < $1 ? left : $1 )); }
 last=$(( ${#trees[@]} - 1 ))
 bench_run 0
 [ "$last" -gt 1 ] && bench_run 1
