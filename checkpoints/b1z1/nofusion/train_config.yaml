@@ -201,6 +201,7 @@ fusion:
   num_samples: 128
   dgg_beta_position: 0.3
   dgg_beta_angle: 0.2
+  cluster_kernel: auto
 rollout: null
 grasp:
   name: antipodal
@@ -272,9 +273,9 @@ reward:
     force:
       weight: -0.0001
 train:
-  max_iterations: 270
-  resume: null
-  max_wall_s: 495.0
+  max_iterations: 91
+  resume: outputs/gpu_runs/nofusion/model_178.pt
+  max_wall_s: 447.0
   log_dir: outputs/gpu_runs/nofusion
   runner:
     num_steps_per_env: 24
