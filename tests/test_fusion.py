@@ -368,14 +368,21 @@ def test_bad_config_is_rejected_with_the_field_names():
                                                    ("launches", {"cells", "union", "count", "mark", "totals"})])
 def test_bench_tool_writes_timings_and_the_stages(tmp_path, cluster_kernel, stages):
     import json
+    import os
     import subprocess
     import sys
     from pathlib import Path
 
     root = Path(__file__).resolve().parent.parent
+    # The bench needs Warp, not the simulator: a GPU machine with only Warp installed runs it. A
+    # ``newton`` package that fails on import, first on the path, shows any import of Newton.
+    blocked = tmp_path / "blocked" / "newton"
+    blocked.mkdir(parents=True)
+    (blocked / "__init__.py").write_text('raise ImportError("tools/bench_fusion.py must not import newton")\n')
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(blocked.parent), str(root)]))
     run = subprocess.run([sys.executable, str(root / "tools" / "bench_fusion.py"), "device=cpu", "num_envs=8",
                           "grasps_per_env=16", "steps=2", "warmup=1", "profile=true", f"fusion.cluster_kernel={cluster_kernel}", f"out={tmp_path}"],
-                         capture_output=True, text=True, timeout=600, cwd=root)
+                         capture_output=True, text=True, timeout=600, cwd=root, env=env)
     assert run.returncode == 0, run.stderr[-3000:]
     result = json.loads((tmp_path / "bench_fusion_8x16.json").read_text())
     assert set(result["ms_cluster_stages"]) == stages

@@ -66,7 +66,7 @@ def _timed(fn, steps: int, device: str) -> float:
 
 @hydra.main(version_base=None, config_path="../conf", config_name="bench_fusion")
 def main(cfg: DictConfig) -> None:
-    from gamma_newton.envs.mm_env import resolve_device
+    from gamma_newton.utils.runs import resolve_device
     from gamma_newton.perception.fusion import GraspFusion
     from gamma_newton.perception.grasps import GraspBatch
 

@@ -20,21 +20,9 @@ from gamma_newton.config import Config
 from gamma_newton.sensors.depth import DepthCameras
 from gamma_newton.sim import kernels
 from gamma_newton.sim.world import BuiltWorld, build_world
+from gamma_newton.utils.runs import resolve_device
 
 __all__ = ["MobileManipEnv", "resolve_device", "resolve_num_envs"]
-
-
-def resolve_device(device: str) -> str:
-    """``auto`` -> ``cuda:0`` when Warp sees a CUDA device, else ``cpu``; others are checked."""
-    if device == "auto":
-        return "cuda:0" if wp.is_cuda_available() else "cpu"
-    if device.startswith("cuda"):
-        if not wp.is_cuda_available():
-            raise ValueError(f"device={device} but no CUDA device is available; use device=cpu or device=auto")
-        return "cuda:0" if device == "cuda" else device
-    if device != "cpu":
-        raise ValueError(f"unknown device {device!r}; use auto, cpu, cuda or cuda:N")
-    return device
 
 
 def resolve_num_envs(cfg: Config, device: str) -> int:

@@ -7,7 +7,23 @@ from pathlib import Path
 import torch
 import warp as wp
 
-__all__ = ["run_dir", "synchronize"]
+__all__ = ["resolve_device", "run_dir", "synchronize"]
+
+
+def resolve_device(device: str) -> str:
+    """``auto`` -> ``cuda:0`` when Warp sees a CUDA device, else ``cpu``; others are checked.
+
+    Here, not in ``gamma_newton.envs``, so that tools that need only Warp (the fusion bench) do not
+    import Newton."""
+    if device == "auto":
+        return "cuda:0" if wp.is_cuda_available() else "cpu"
+    if device.startswith("cuda"):
+        if not wp.is_cuda_available():
+            raise ValueError(f"device={device} but no CUDA device is available; use device=cpu or device=auto")
+        return "cuda:0" if device == "cuda" else device
+    if device != "cpu":
+        raise ValueError(f"unknown device {device!r}; use auto, cpu, cuda or cuda:N")
+    return device
 
 
 def run_dir(configured: str | None) -> Path:
