@@ -1,4 +1,5 @@
-"""The GPU-session shell tools that can run on this machine: the wheel chunks of tools/gpu/chunk_pieces.sh."""
+"""The GPU-session shell tools that can run on this machine: the wheel chunks of tools/gpu/chunk_pieces.sh
+and the xz packs of tools/gpu/packs.sh."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import re
 import shutil
 import subprocess
 import tarfile
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +17,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 CHUNK_PIECES = REPO / "tools" / "gpu" / "chunk_pieces.sh"
+PACKS = REPO / "tools" / "gpu" / "packs.sh"
 
 pytestmark = pytest.mark.skipif(shutil.which("git") is None or shutil.which("bash") is None,
                                 reason="needs git and bash")
@@ -91,3 +94,80 @@ def test_chunk_pieces_refuses_a_stream_that_is_not_a_tar(tmp_path):
     result = subprocess.run(["bash", str(CHUNK_PIECES)], cwd=repo, capture_output=True, text=True)
     assert result.returncode != 0
     assert "do not make a valid tar stream" in result.stderr
+
+
+def _wheel(files: dict[str, bytes]) -> bytes:
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as wheel:
+        for name, data in files.items():
+            wheel.writestr(name, data)
+    return buffer.getvalue()
+
+
+def _tar(files: dict[str, bytes], mode: str = "w") -> bytes:
+    buffer = io.BytesIO()
+    with tarfile.open(fileobj=buffer, mode=mode) as tar:
+        for name, data in files.items():
+            info = tarfile.TarInfo(name)
+            info.size = len(data)
+            tar.addfile(info, io.BytesIO(data))
+    return buffer.getvalue()
+
+
+@pytest.mark.skipif(shutil.which("xz") is None or shutil.which("unzip") is None, reason="packs.sh make needs xz and unzip")
+def test_packs_split_the_wheels_in_two_and_install_only_when_every_chunk_is_there(tmp_path):
+    repo = tmp_path / "repo"
+    (repo / ".gpu" / "pc00").mkdir(parents=True)
+    subprocess.run(["git", "init", "-q"], cwd=repo, check=True)
+    (repo / ".gitignore").write_text(".gpu/\n")
+    warp_so = np.random.default_rng(3).integers(0, 256, 5 << 19, dtype=np.uint8).tobytes()  # 2.5 MiB, incompressible
+    wheels = {
+        "./warp_lang-1.19.0-py3-none-manylinux_2_28_x86_64.whl": _wheel({
+            "warp/__init__.py": b"VERSION = 1\n", "warp/bin/warp.so": warp_so, "warp/bin/warp-clang.so": b"clang",
+            "warp/tests/test_a.py": b"", "warp/examples/a.py": b""}),
+        "./hydra_core-1.3.8-py3-none-any.whl": _wheel({"hydra/__init__.py": b""}),
+        "./antlr4_python3_runtime-4.9.3-py3-none-any.whl": _wheel({
+            "antlr4/__init__.py": b"", "antlr4_python3_runtime-4.9.3.data/scripts/pygrun": b"#!",
+            "antlr4_python3_runtime-4.9.3.data/purelib/antlr_extra.py": b""}),
+        "./newton-1.8.0-py3-none-any.whl": _wheel({"newton/__init__.py": b""}),
+    }
+    (repo / ".gpu" / "pc00" / "piece.c00").write_bytes(_tar(wheels))
+    (repo / ".gpu" / "bundle" / "extra" / "git").mkdir(parents=True)
+    (repo / ".gpu" / "bundle" / "extra" / "git" / "__init__.py").write_text("")
+    (repo / ".gpu" / "bundle" / "warpcache.tgz").write_bytes(
+        _tar({"warpcache/1.19.0/m/m.sm90.cubin": b"cubin", "warpcache/1.19.0/m/m.meta": b"{}"}, mode="w:gz"))
+    env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp_path), "PACKS_CHUNK_MIB": "1",
+           "PACKS_STASH": str(tmp_path / "stash"), "PACKS_SITE": str(tmp_path / "site"),
+           "WARP_CACHE_PATH": str(tmp_path / "cache")}
+    env["PATH"] = f"{Path(shutil.which('python3')).parent}:{env['PATH']}"
+
+    def packs(*args):
+        return subprocess.run(["bash", str(PACKS), *args], cwd=repo, capture_output=True, text=True, env=env)
+
+    made = packs("make")
+    assert made.returncode == 0, made.stderr
+    ab_chunks = sorted(p.name for p in (repo / ".gpu").glob("pkA*"))
+    assert ab_chunks == ["pkA0", "pkA1", "pkA2"]  # 2.5 MiB of Warp in chunks of 1 MiB
+    assert [p.name for p in (repo / ".gpu").glob("pkT*")] == ["pkT0"]
+    sums = dict(line.split()[::-1] for line in (repo / ".gpu" / "packs.sha256").read_text().splitlines())
+    assert set(sums) == {"ab", "train"}
+
+    # A call that carries only two of pack ab's three chunks: the install stops and names the problem.
+    shutil.move(repo / ".gpu" / "pkA2", tmp_path / "pkA2")
+    missing = packs("install", "ab")
+    assert missing.returncode == 3 and "chunks missing or stale" in missing.stderr
+    assert not (tmp_path / "site" / "warp").exists()
+    shutil.move(tmp_path / "pkA2", repo / ".gpu" / "pkA2")
+    installed = packs("install", "ab")
+    assert installed.returncode == 0, installed.stderr
+    site = tmp_path / "site"
+    assert (site / "warp" / "bin" / "warp.so").read_bytes() == warp_so
+    assert not (site / "warp" / "bin" / "warp-clang.so").exists()
+    assert not (site / "warp" / "tests").exists() and not (site / "warp" / "examples").exists()
+    assert (site / "hydra" / "__init__.py").exists() and (site / "antlr_extra.py").exists()
+    assert not list(site.glob("*.data")) and not (site / "newton").exists()
+    assert (site / "sitecustomize.py").exists() and (tmp_path / "cache" / "1.19.0" / "m" / "m.sm90.cubin").exists()
+
+    trained = packs("install", "train")
+    assert trained.returncode == 0, trained.stderr
+    assert (site / "newton" / "__init__.py").exists() and (site / "git" / "__init__.py").exists()

@@ -12,20 +12,26 @@
 # named .gpu/pkA0, .gpu/pkA1, ... and .gpu/pkT0, ...; .gpu/packs.sha256 holds each pack's checksum.
 # Calls: one stash call per chunk but a pack's last (carry [".gpu/pkA0"]), then the install call
 # carries the last chunk, .gpu/packs.sha256 and .gpu/bundle (the kernel cache).
+# Environment (for tests): PACKS_CHUNK_MIB (chunk size; default: what fits beside the tree),
+# PACKS_STASH (default /tmp/gpu-packs), PACKS_SITE (default /tmp/site).
 set -euo pipefail
-stash=/tmp/gpu-packs
-ab_wheels='warp_lang-* hydra_core-* omegaconf-* antlr4_python3_runtime-*'
+stash=${PACKS_STASH:-/tmp/gpu-packs}
+site=${PACKS_SITE:-/tmp/site}
+here=$(cd "$(dirname "$0")" && pwd)
 case ${1:-} in
   make)
     [ -d .gpu/pc00 ] || { echo "no .gpu/pc00: run ../shared/hooks/gpu-prep, bundle.sh make, chunk_pieces.sh" >&2; exit 2; }
     tree_mib=$(git ls-files -z --cached --others --exclude-standard | xargs -0 stat -c %s | awk '{s += $1} END {print int(s / 1048576) + 1}')
-    chunk_mib=$(( 62 - tree_mib ))  # 2 MiB of headroom; a pack's last chunk rides with the bundle (3 MiB)
+    chunk_mib=${PACKS_CHUNK_MIB:-$(( 62 - tree_mib ))}  # 2 MiB of headroom; a pack's last chunk rides with the bundle (3 MiB)
+    [ "$chunk_mib" -ge 1 ] || { echo "the working tree is $tree_mib MiB: no room left for chunks" >&2; exit 2; }
     tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT
     mkdir -p "$tmp/wheels" "$tmp/ab" "$tmp/train"
     cat .gpu/pc[0-9]*/piece.c* | tar -C "$tmp/wheels" -xf -
     for w in "$tmp"/wheels/*.whl; do
-      dest=train
-      for pat in $ab_wheels; do case $(basename "$w") in $pat) dest=ab ;; esac; done
+      case $(basename "$w") in
+        warp_lang-*|hydra_core-*|omegaconf-*|antlr4_python3_runtime-*) dest=ab ;;  # what pack ab holds
+        *) dest=train ;;
+      esac
       unzip -q -o "$w" -d "$tmp/$dest"
     done
     # pip --target moves a wheel's .data/purelib into the site folder and drops its scripts; so do we.
@@ -59,15 +65,15 @@ case ${1:-} in
     [ -n "$want" ] || { echo "no checksum for pack $pack in .gpu/packs.sha256: carry it" >&2; exit 3; }
     got=$(cat "$stash/$pack".xz.* | sha256sum | cut -c1-64)
     [ "$got" = "$want" ] || { echo "pack $pack: chunks missing or stale ($(ls "$stash" | tr '\n' ' ')): carry the rest" >&2; exit 3; }
-    mkdir -p /tmp/site
+    mkdir -p "$site"
     # Python's lzma, not xz(1): the image is not known to have xz-utils.
-    cat "$stash/$pack".xz.* | python3 -c 'import sys, tarfile; tarfile.open(fileobj=sys.stdin.buffer, mode="r|xz").extractall("/tmp/site", filter="fully_trusted")'
+    cat "$stash/$pack".xz.* | python3 -c 'import sys, tarfile; tarfile.open(fileobj=sys.stdin.buffer, mode="r|xz").extractall(sys.argv[1], filter="fully_trusted")' "$site"
     if [ "$pack" = ab ]; then
-      bash tools/gpu/kernel_cache.sh unpack .gpu/bundle/warpcache.tgz /tmp/site
-      nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
+      bash "$here/kernel_cache.sh" unpack .gpu/bundle/warpcache.tgz "$site"
+      nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader 2>/dev/null || echo "no nvidia-smi"
       git log -1 --format=%H 2>/dev/null || true
       date -u
     fi
-    echo "pack $pack installed into /tmp/site; use: export PYTHONPATH=/tmp/site:\$PWD" ;;
+    echo "pack $pack installed into $site; use: export PYTHONPATH=$site:\$PWD" ;;
   *) echo "usage: packs.sh make | stash | install ab|train" >&2; exit 2 ;;
 esac
