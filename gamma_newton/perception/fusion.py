@@ -71,8 +71,8 @@ class GraspFusion:
             merged prediction, on the predictor's scale (``reward.fused_score``, docs/RESULTS.md).
             Merging, the samples and :attr:`score` keep the fused score either way.
         cluster_kernel: One of :data:`CLUSTER_KERNELS` (same results; ``auto`` picks ``block``
-            where the table fits a block's shared memory: expected faster, not yet timed on a
-            GPU, docs/BENCHMARKS.md).
+            where the table fits a block's shared memory: 0.92 against 3.18 ms for 4096 worlds
+            x 64 grasps on an H100, docs/BENCHMARKS.md).
     """
 
     def __init__(
