@@ -71,7 +71,8 @@ case ${1:-} in
     if [ "$pack" = ab ]; then
       bash "$here/kernel_cache.sh" unpack .gpu/bundle/warpcache.tgz "$site"
       nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader 2>/dev/null || echo "no nvidia-smi"
-      git log -1 --format=%H 2>/dev/null || true
+      # The device's .git can lag the carried working tree (it showed the session's first commit).
+      echo "git HEAD here: $(git log -1 --format=%h 2>/dev/null || echo none)"
       date -u
     fi
     echo "pack $pack installed into $site; use: export PYTHONPATH=$site:\$PWD" ;;
