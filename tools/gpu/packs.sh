@@ -71,7 +71,7 @@ case ${1:-} in
     if [ "$pack" = ab ]; then
       bash "$here/kernel_cache.sh" unpack .gpu/bundle/warpcache.tgz "$site"
       nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader 2>/dev/null || echo "no nvidia-smi"
-      # The device's .git can lag the carried working tree (it showed the session's first commit).
+      # The device's .git can lag the carried working tree (it showed the HEAD at the session's start).
       echo "git HEAD here: $(git log -1 --format=%h 2>/dev/null || echo none)"
       date -u
     fi
