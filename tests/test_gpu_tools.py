@@ -23,17 +23,22 @@ pytestmark = pytest.mark.skipif(shutil.which("git") is None or shutil.which("bas
                                 reason="needs git and bash")
 
 
-def _wheel_tar(num_files: int, size: int, seed: int) -> bytes:
-    """A tar stream of ``num_files`` incompressible files of ``size`` bytes, like gpu-prep's."""
-    rng = np.random.default_rng(seed)
+def _tar(files: dict[str, bytes], mode: str = "w") -> bytes:
+    """A tar stream (``mode`` "w") or gzipped archive ("w:gz") of ``files``, name -> contents."""
     buffer = io.BytesIO()
-    with tarfile.open(fileobj=buffer, mode="w") as tar:
-        for i in range(num_files):
-            data = rng.integers(0, 256, size, dtype=np.uint8).tobytes()
-            info = tarfile.TarInfo(f"./wheel_{i}-1.0-py3-none-any.whl")
+    with tarfile.open(fileobj=buffer, mode=mode) as tar:
+        for name, data in files.items():
+            info = tarfile.TarInfo(name)
             info.size = len(data)
             tar.addfile(info, io.BytesIO(data))
     return buffer.getvalue()
+
+
+def _wheel_tar(num_files: int, size: int, seed: int) -> bytes:
+    """A tar stream of ``num_files`` incompressible files of ``size`` bytes, like gpu-prep's."""
+    rng = np.random.default_rng(seed)
+    return _tar({f"./wheel_{i}-1.0-py3-none-any.whl": rng.integers(0, 256, size, dtype=np.uint8).tobytes()
+                 for i in range(num_files)})
 
 
 def _fake_gpu_prep(repo: Path, stream: bytes, num_pieces: int) -> None:
@@ -101,16 +106,6 @@ def _wheel(files: dict[str, bytes]) -> bytes:
     with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as wheel:
         for name, data in files.items():
             wheel.writestr(name, data)
-    return buffer.getvalue()
-
-
-def _tar(files: dict[str, bytes], mode: str = "w") -> bytes:
-    buffer = io.BytesIO()
-    with tarfile.open(fileobj=buffer, mode=mode) as tar:
-        for name, data in files.items():
-            info = tarfile.TarInfo(name)
-            info.size = len(data)
-            tar.addfile(info, io.BytesIO(data))
     return buffer.getvalue()
 
 

@@ -64,7 +64,8 @@ def analytic_views(n: int, cam, device: str, seed: int):
 
 @hydra.main(version_base=None, config_path="../conf", config_name="bench_perception")
 def main(cfg: DictConfig) -> None:
-    from gamma_newton.envs.mm_env import resolve_device, resolve_num_envs
+    from gamma_newton.envs.mm_env import resolve_num_envs
+    from gamma_newton.utils.runs import resolve_device
     from gamma_newton.perception.build import antipodal_from_config, roi_from_config
     from gamma_newton.perception.grasps import GraspBatch
 

@@ -51,7 +51,7 @@ def oracle_misses(results) -> dict:
 def main(cfg: DictConfig) -> None:
 
     from gamma_newton.envs.gamma_env import GammaEnv
-    from gamma_newton.envs.mm_env import resolve_device
+    from gamma_newton.utils.runs import resolve_device
     from gamma_newton.eval.episodes import load_episode_set
     from gamma_newton.eval.policies import load_policy_checkpoint, make_policy, task_config
     from gamma_newton.eval.runner import RESULTS_TABLE_HEADER, results_row, run_episodes

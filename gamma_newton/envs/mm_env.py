@@ -22,7 +22,7 @@ from gamma_newton.sim import kernels
 from gamma_newton.sim.world import BuiltWorld, build_world
 from gamma_newton.utils.runs import resolve_device
 
-__all__ = ["MobileManipEnv", "resolve_device", "resolve_num_envs"]
+__all__ = ["MobileManipEnv", "resolve_num_envs"]
 
 
 def resolve_num_envs(cfg: Config, device: str) -> int:

@@ -16,7 +16,7 @@ set -euo pipefail
 [ -f .gpu/install.sh ] || { echo "no .gpu/install.sh: run ../shared/hooks/gpu-prep first" >&2; exit 2; }
 pieces=$(ls -d .gpu/p[0-9]* 2>/dev/null | sort -V)
 [ -n "$pieces" ] || { echo "no .gpu/p1 .. pN: run ../shared/hooks/gpu-prep first" >&2; exit 2; }
-tree_mib=$(git ls-files -z --cached --others --exclude-standard | xargs -0 stat -c %s | awk '{s += $1} END {print int(s / 1048576) + 1}')
+tree_mib=$(bash "$(dirname "$0")/tree_mib.sh")
 chunk_mib=$(( 62 - tree_mib ))  # 2 MiB of headroom under the limit
 [ "$chunk_mib" -ge 4 ] || { echo "the working tree is $tree_mib MiB: no room left for wheel chunks" >&2; exit 2; }
 rm -rf .gpu/pc[0-9]*

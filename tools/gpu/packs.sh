@@ -21,7 +21,7 @@ here=$(cd "$(dirname "$0")" && pwd)
 case ${1:-} in
   make)
     [ -d .gpu/pc00 ] || { echo "no .gpu/pc00: run ../shared/hooks/gpu-prep, bundle.sh make, chunk_pieces.sh" >&2; exit 2; }
-    tree_mib=$(git ls-files -z --cached --others --exclude-standard | xargs -0 stat -c %s | awk '{s += $1} END {print int(s / 1048576) + 1}')
+    tree_mib=$(bash "$(dirname "$0")/tree_mib.sh")
     chunk_mib=${PACKS_CHUNK_MIB:-$(( 62 - tree_mib ))}  # 2 MiB of headroom; a pack's last chunk rides with the bundle (3 MiB)
     [ "$chunk_mib" -ge 1 ] || { echo "the working tree is $tree_mib MiB: no room left for chunks" >&2; exit 2; }
     tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT
