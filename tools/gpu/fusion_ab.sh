@@ -2,8 +2,9 @@
 # The fusion bench of this tree (with its cluster-stage timings) and of one or more candidates on
 # the same card, the base again (the spread of the two base runs is the noise), and the fusion tests
 # on CUDA of every candidate (FUSION_AB_TEST_BASE=1: of the tree too; FUSION_AB_TEST_CANDIDATES=0:
-# not of the candidates, for variants of the tree; the bench tool's test runs on the CPU whatever
-# the device, so it is left out), in the order below. Run after .gpu/install.sh.
+# not of the candidates, for variants of the tree, or a space-separated list of the overlays' names
+# to test only those; the bench tool's test runs on the CPU whatever the device, so it is left out),
+# in the order below. Run after .gpu/install.sh.
 #   bash tools/gpu/fusion_ab.sh OVERLAY_DIR [OVERLAY_DIR ...]
 # An OVERLAY_DIR holds a candidate's files at their repository paths, in a folder under .gpu/ (git
 # ignores it), carried with the call. The candidate is often an older commit's files, to time a
@@ -72,7 +73,10 @@ bench_run 0
 [ "${FUSION_AB_TEST_BASE:-0}" = 1 ] && test_run 0
 for (( i = 2; i < last; i++ )); do bench_run "$i"; done
 bench_run "$last"
-if [ "${FUSION_AB_TEST_CANDIDATES:-1}" != 0 ]; then
-  for (( i = 1; i < last; i++ )); do test_run "$i"; done
+tested=${FUSION_AB_TEST_CANDIDATES:-1}
+if [ "$tested" != 0 ]; then
+  for (( i = 1; i < last; i++ )); do
+    if [ "$tested" = 1 ] || [[ " $tested " == *" ${trees[$i]} "* ]]; then test_run "$i"; fi
+  done
 fi
 pack && rm -rf "$out"
