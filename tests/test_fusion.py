@@ -364,7 +364,7 @@ def test_bad_config_is_rejected_with_the_field_names():
     assert GraspFusion(1, DEVICE).cluster_kernel == "block"
 
 
-@pytest.mark.parametrize("cluster_kernel,stages", [("block", {"world", "totals"}),
+@pytest.mark.parametrize("cluster_kernel,stages", [("block", {"world"}),
                                                    ("launches", {"cells", "union", "count", "mark", "totals"})])
 def test_bench_tool_writes_timings_and_the_stages(tmp_path, cluster_kernel, stages):
     import json

@@ -298,11 +298,10 @@ class GraspFusion:
                             inputs=[self._cell_keys, self._hash_keys, self._hash_entry, self._cell_count, self._quat,
                                     self._score, self._observations, self.grid_size, cos_half, self.symmetric,
                                     self.cluster_min_count, self.min_observations, self._mean_score],
-                            outputs=[self._valid, self._cell_valid, self._cell_score],
+                            outputs=[self._valid, self._cell_valid, self._cell_score, self._cell_prefix, self._num_valid,
+                                     self._score_sum],
                             block_dim=CLUSTER_BLOCK_DIM, device=self.device)
-            self._stage("world")
-            self._totals()
-            self._stage("totals")
+            self._stage("world")  # the totals too
             return
         wp.launch(fk.cluster_cells, dim=(n, c),
                   inputs=[self._cell_keys, self._hash_keys, self._hash_entry, self._cell_count, self._quat,

@@ -680,6 +680,7 @@ _CLUSTER_WORLD_SNIPPET = r"""
     __shared__ int occupied_s[S];
     __shared__ int count_s[C];
     __shared__ int key_s[C];
+    __shared__ float entry_score_s[C];
     __shared__ int hash_key_s[H];
     __shared__ int hash_entry_s[H];
     __shared__ int num_occupied_s;
@@ -692,6 +693,7 @@ _CLUSTER_WORLD_SNIPPET = r"""
     static int occupied_s[S];
     static int count_s[C];
     static int key_s[C];
+    static float entry_score_s[C];
     static int hash_key_s[H];
     static int hash_entry_s[H];
     static int num_occupied_s;
@@ -706,6 +708,9 @@ _CLUSTER_WORLD_SNIPPET = r"""
     int* valid_row = (int*)((char*)valid.data + w * valid.strides[0]);
     int* cvalid = (int*)((char*)cell_valid.data + w * cell_valid.strides[0]);
     float* cscore = (float*)((char*)cell_score.data + w * cell_score.strides[0]);
+    int* prefix_row = (int*)((char*)cell_prefix.data + w * cell_prefix.strides[0]);
+    int* num_valid_row = (int*)((char*)num_valid.data + w * num_valid.strides[0]);
+    float* score_sum_row = (float*)((char*)score_sum.data + w * score_sum.strides[0]);
     volatile int* par = parent_s;
 
     auto sync = [&]() { WP_TILE_SYNC(); };
@@ -861,7 +866,26 @@ _CLUSTER_WORLD_SNIPPET = r"""
         }
         cvalid[e] = count;
         cscore[e] = total;
+        key_s[e] = count;  // the keys are no longer needed: the totals below read the counts there
+        entry_score_s[e] = total;
     }
+    sync();
+    // The world's totals and the entries' exclusive prefix of valid counts (what sample() indexes
+    // by), summed in entry order by one lane: a fixed order, so deterministic.
+    if (lane == 0) {
+        int run = 0;
+        float total = 0.0f;
+        for (int e = 0; e < C; ++e) {
+            const int count = key_s[e];
+            key_s[e] = run;
+            run += count;
+            total += entry_score_s[e];
+        }
+        num_valid_row[0] = run;
+        score_sum_row[0] = total;
+    }
+    sync();
+    for (int e = lane; e < C; e += B) prefix_row[e] = key_s[e];
 """
 
 # Shared memory of one world's block [bytes] above which :func:`cluster_world_tiled` is not used:
@@ -879,9 +903,9 @@ def index_slots(max_cells: int) -> int:
 
 def cluster_block_shared_bytes(max_cells: int, grasps_per_cell: int) -> int:
     """Shared memory that :func:`cluster_world_tiled` needs per block [bytes]: three ints per slot
-    (parent, set size, occupied list), two per entry (its key and count), two per index slot (the
-    block's copy of the index) and the list length."""
-    return 4 * (3 * max_cells * grasps_per_cell + 2 * max_cells + 2 * index_slots(max_cells) + 1)
+    (parent, set size, occupied list), three per entry (its key, count and valid score), two per
+    index slot (the block's copy of the index) and the list length."""
+    return 4 * (3 * max_cells * grasps_per_cell + 3 * max_cells + 2 * index_slots(max_cells) + 1)
 
 
 def cluster_world_tiled(max_cells: int, grasps_per_cell: int) -> wp.Kernel:
@@ -925,6 +949,9 @@ def cluster_world_tiled(max_cells: int, grasps_per_cell: int) -> wp.Kernel:
             valid: wp.array2d[wp.int32],
             cell_valid: wp.array2d[wp.int32],
             cell_score: wp.array2d[wp.float32],
+            cell_prefix: wp.array2d[wp.int32],
+            num_valid: wp.array[wp.int32],
+            score_sum: wp.array[wp.float32],
         ): ...
 
         @wp.kernel(enable_backward=False, module="unique")
@@ -945,11 +972,14 @@ def cluster_world_tiled(max_cells: int, grasps_per_cell: int) -> wp.Kernel:
             valid: wp.array2d[wp.int32],
             cell_valid: wp.array2d[wp.int32],
             cell_score: wp.array2d[wp.float32],
+            cell_prefix: wp.array2d[wp.int32],
+            num_valid: wp.array[wp.int32],
+            score_sum: wp.array[wp.float32],
         ):
             w, lane = wp.tid()
             cluster_world(w, lane, cell_keys, hash_keys, hash_entry, cell_count, quat, score, observations, grid,
                           cluster_cos_half, symmetric, min_count, min_observations, mean_score, valid, cell_valid,
-                          cell_score)
+                          cell_score, cell_prefix, num_valid, score_sum)
 
         _CLUSTER_WORLD_TILED[shape] = cluster_world_kernel
     return _CLUSTER_WORLD_TILED[shape]
