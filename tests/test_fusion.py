@@ -364,7 +364,7 @@ def test_bad_config_is_rejected_with_the_field_names():
     assert GraspFusion(1, DEVICE).cluster_kernel == "block"
 
 
-@pytest.mark.parametrize("cluster_kernel,stages", [("block", {"world"}),
+@pytest.mark.parametrize("cluster_kernel,stages", [("block", {"world", "totals"}),
                                                    ("launches", {"cells", "union", "count", "mark", "totals"})])
 def test_bench_tool_writes_timings_and_the_stages(tmp_path, cluster_kernel, stages):
     import json
@@ -386,7 +386,7 @@ def test_bench_tool_writes_timings_and_the_stages(tmp_path, cluster_kernel, stag
     assert run.returncode == 0, run.stderr[-3000:]
     result = json.loads((tmp_path / "bench_fusion_8x16.json").read_text())
     assert set(result["ms_cluster_stages"]) == stages
-    assert set(result["ms_insert_stages"]) == {"world"}
+    assert set(result["ms_insert_stages"]) == {"keys", "assign", "merge"}
     assert all(v >= 0.0 for v in result["ms_cluster_stages"].values())
     assert result["ms_insert"] > 0 and result["ms_cluster"] > 0 and result["mean_stored_per_world"] > 0
     assert result["bytes_per_world"] < 2**20  # the bound: at most 1 MB per world

@@ -42,10 +42,6 @@ CLUSTER_BLOCK_DIM = 128
 """Threads per world in the ``block`` cluster pass (on the CPU one lane, or this many as fibers with
 ``warp.config.enable_cpu_blocks``)."""
 
-INSERT_BLOCK_DIM = 64
-"""Threads per world in the fused insert (:func:`~gamma_newton.perception.fusion_kernels.insert_world`):
-one per new grasp of a batch of 64, a grasp-strided loop for larger batches."""
-
 
 class GraspFusion:
     """Fused grasp sets of N worlds.
@@ -128,7 +124,6 @@ class GraspFusion:
         self.max_cells, self.grasps_per_cell = int(max_cells), int(grasps_per_cell)
         self.capacity = self.max_cells * self.grasps_per_cell
         self.angle_threshold = math.radians(angle_threshold_deg)
-        self._merge_cos_half = math.cos(0.5 * self.angle_threshold)  # the kernels compare |dot| with it
         self.cluster_angle = cluster_angle_factor * self.angle_threshold
         self.cluster_min_count = int(cluster_min_count)
         self.min_observations = int(min_observations)
@@ -146,15 +141,14 @@ class GraspFusion:
         self._cell_keys = wp.full((n, c), -1, dtype=wp.int32, device=device)
         self._num_cells = z(n, wp.int32)  # entries taken, in order of the voxels' first grasp
         # The key -> entry index: a power of two >= 2 C slots keeps every lookup short (fusion_kernels).
-        h = fk.index_slots(c)
+        h = 1 << max(2 * c - 1, 1).bit_length()
         self._hash_keys = wp.full((n, h), -1, dtype=wp.int32, device=device)
         self._hash_entry = z((n, h), wp.int32)
         self._cell_count = z((n, c), wp.int32)
         self._cell_valid = z((n, c), wp.int32)
         self._cell_score = z((n, c), wp.float32)
         self._cell_prefix = z((n, c), wp.int32)
-        # The launch chain's forward neighbour entries (the block pass looks them up in shared memory).
-        self._neighbours = z((n, c if self.cluster_kernel == "launches" else 0, fk.NUM_FORWARD), wp.int32)
+        self._neighbours = z((n, c, fk.NUM_FORWARD), wp.int32)  # the cluster pass's forward neighbour entries
         self._position = z((n, s), wp.vec3)
         self._quat = wp.full((n, s), wp.quat_identity(), dtype=wp.quat, device=device)
         self._score = z((n, s), wp.float32)
@@ -176,9 +170,8 @@ class GraspFusion:
         self._distance = z(n, wp.float32)
         self._seed = wp.array(np.array([seed], dtype=np.int32), dtype=wp.int32, device=device)
         self._no_mask = z(0, wp.int32)
-        # The fused insert's scratch per new grasp (sized by the first batch): its voxel key (-1: not
-        # inserted), its voxel's table entry, and the first grasp of the batch in a voxel new to the table.
-        self._grasp_key = self._grasp_entry = self._grasp_first = z((n, 0), wp.int32)
+        self._grasp_entry = z((n, 0), wp.int32)  # per new grasp, its voxel's table entry (sized by the first insert)
+        self._grasp_key = z((n, 0), wp.int32)  # per new grasp, its voxel key (-1: not inserted)
 
         t = wp.to_torch
         self.position: torch.Tensor = t(self._position)
@@ -261,26 +254,30 @@ class GraspFusion:
             self._num_cells.zero_()
         m = grasps.score.shape[1]
         self._stage(None)
-        if not self.enabled:
-            wp.launch(fk.append_grasps, dim=n,
-                      inputs=[grasps.position, grasps.quat, grasps.score, self._center, self.voxel_size, self.grid_size],
-                      outputs=[self._position, self._quat, self._score, self._observations, self._valid, self._num_stored,
-                               self._dropped_nonfinite, self._dropped_outside, self._dropped_overflow],
+        if self._grasp_entry.shape != (n, m):  # the first batch of this size (allocated once, not per step)
+            self._grasp_entry = wp.zeros((n, m), dtype=wp.int32, device=self.device)
+            self._grasp_key = wp.zeros((n, m), dtype=wp.int32, device=self.device)
+        wp.launch(fk.grasp_keys, dim=(n, m),
+                  inputs=[grasps.position, grasps.quat, grasps.score, self._center, self.voxel_size, self.grid_size,
+                          int(self.enabled), self._hash_keys, self._hash_entry],
+                  outputs=[self._dropped_nonfinite, self._dropped_outside, self._grasp_key, self._grasp_entry],
+                  device=self.device)
+        self._stage("keys")
+        wp.launch(fk.insert_grasps, dim=n,
+                  inputs=[grasps.position, grasps.quat, grasps.score, self._grasp_key, int(self.enabled)],
+                  outputs=[self._hash_keys, self._hash_entry, self._num_cells, self._cell_keys, self._cell_count,
+                           self._position, self._quat, self._score, self._observations, self._valid, self._num_stored,
+                           self._dropped_overflow, self._grasp_entry],
+                  device=self.device)
+        self._stage("assign")
+        if self.enabled:
+            wp.launch(fk.merge_grasps, dim=(n, m),
+                      inputs=[grasps.position, grasps.quat, grasps.score, self._grasp_entry, self.angle_threshold,
+                              self.symmetric],
+                      outputs=[self._cell_count, self._position, self._quat, self._score, self._observations, self._valid,
+                               self._num_stored, self._dropped_overflow],
                       device=self.device)
-            self._stage("append")
-        else:
-            if self._grasp_entry.shape != (n, m):  # the first batch of this size (allocated once, not per step)
-                self._grasp_key, self._grasp_entry, self._grasp_first = (
-                    wp.zeros((n, m), dtype=wp.int32, device=self.device) for _ in range(3))
-            wp.launch_tiled(fk.insert_world, dim=n,
-                            inputs=[grasps.position, grasps.quat, grasps.score, self._center, self.voxel_size,
-                                    self.grid_size, self._merge_cos_half, self.symmetric],
-                            outputs=[self._hash_keys, self._hash_entry, self._num_cells, self._cell_keys,
-                                     self._cell_count, self._position, self._quat, self._score, self._observations,
-                                     self._valid, self._num_stored, self._dropped_nonfinite, self._dropped_outside,
-                                     self._dropped_overflow, self._grasp_key, self._grasp_entry, self._grasp_first],
-                            block_dim=INSERT_BLOCK_DIM, device=self.device)
-            self._stage("world")
+            self._stage("merge")
         if not verify:
             return
         if self.enabled:
@@ -298,10 +295,11 @@ class GraspFusion:
                             inputs=[self._cell_keys, self._hash_keys, self._hash_entry, self._cell_count, self._quat,
                                     self._score, self._observations, self.grid_size, cos_half, self.symmetric,
                                     self.cluster_min_count, self.min_observations, self._mean_score],
-                            outputs=[self._valid, self._cell_valid, self._cell_score, self._cell_prefix, self._num_valid,
-                                     self._score_sum],
+                            outputs=[self._neighbours, self._valid, self._cell_valid, self._cell_score],
                             block_dim=CLUSTER_BLOCK_DIM, device=self.device)
-            self._stage("world")  # the totals too
+            self._stage("world")
+            self._totals()
+            self._stage("totals")
             return
         wp.launch(fk.cluster_cells, dim=(n, c),
                   inputs=[self._cell_keys, self._hash_keys, self._hash_entry, self._cell_count, self._quat,

@@ -25,7 +25,6 @@ import warp as wp
 
 __all__ = [
     "advance_seed",
-    "append_grasps",
     "cell_totals_tiled",
     "cluster_cells",
     "clear_cells",
@@ -34,10 +33,10 @@ __all__ = [
     "cluster_mark",
     "cluster_union",
     "cluster_world_tiled",
+    "grasp_keys",
     "gripper_distance",
-    "index_slots",
     "init_distance",
-    "insert_world",
+    "insert_grasps",
     "reset_worlds",
     "sample_grasps",
     "stored_totals",
@@ -124,6 +123,32 @@ def find_cell(hash_keys: wp.array2d[wp.int32], hash_entry: wp.array2d[wp.int32],
 
 
 @wp.func
+def find_or_add_cell(
+    hash_keys: wp.array2d[wp.int32],
+    hash_entry: wp.array2d[wp.int32],
+    cell_keys: wp.array2d[wp.int32],
+    cell_count: wp.array2d[wp.int32],
+    num_cells: wp.array[wp.int32],
+    w: int,
+    key: int,
+) -> int:
+    """Entry of ``key``, the next free one (empty) if the key is new; -1 when all C are taken.
+    One thread per world calls it (no other thread writes the world's table meanwhile)."""
+    h = probe_slot(hash_keys, w, key)
+    if hash_keys[w, h] == key:
+        return hash_entry[w, h]
+    e = num_cells[w]
+    if e >= cell_keys.shape[1]:
+        return -1
+    hash_keys[w, h] = key
+    hash_entry[w, h] = e
+    cell_keys[w, e] = key
+    cell_count[w, e] = 0
+    num_cells[w] = e + 1
+    return e
+
+
+@wp.func
 def reward_score(score: float, observations: int, mean_score: int) -> float:
     """The score r_go and D_gg read: the fused score (the paper), or with ``mean_score`` that score
     per merged prediction, which stays on the predictor's scale however often a grasp is seen."""
@@ -138,99 +163,109 @@ def finite_grasp(p: wp.vec3, q: wp.quat, s: float) -> bool:
             and wp.isfinite(q[1]) and wp.isfinite(q[2]) and wp.isfinite(q[3]) and wp.isfinite(s))
 
 
-@wp.func
-def accepted_key(
-    p: wp.vec3,
-    q: wp.quat,
-    s: float,
-    center: wp.vec3,
-    voxel: float,
-    grid: int,
-    w: int,
-    dropped_nonfinite: wp.array[wp.int32],
-    dropped_outside: wp.array[wp.int32],
-) -> int:
-    """Voxel key of a new grasp, or -1 when it is not inserted: skipped when its score is finite and
-    <= 0 (an empty slot), counted in ``dropped_nonfinite`` when any value is not finite or its
-    quaternion has no length, and in ``dropped_outside`` when it lies outside the grid."""
-    if wp.isfinite(s) and s <= 0.0:
-        return -1
-    if not finite_grasp(p, q, s) or wp.length(q) < 1.0e-6:
-        wp.atomic_add(dropped_nonfinite, w, 1)
-        return -1
-    key = voxel_key(p, center, voxel, grid)
-    if key < 0:
-        wp.atomic_add(dropped_outside, w, 1)
-    return key
-
-
 @wp.kernel(enable_backward=False)
-def append_grasps(
+def grasp_keys(
     new_position: wp.array2d[wp.vec3],
     new_quat: wp.array2d[wp.quat],
     new_score: wp.array2d[wp.float32],
     center: wp.array[wp.vec3],
     voxel: float,
     grid: int,
+    fuse: int,
+    hash_keys: wp.array2d[wp.int32],
+    hash_entry: wp.array2d[wp.int32],
+    dropped_nonfinite: wp.array[wp.int32],
+    dropped_outside: wp.array[wp.int32],
+    grasp_key: wp.array2d[wp.int32],
+    grasp_entry: wp.array2d[wp.int32],
+):
+    """First step of an insert, one thread per new grasp: its voxel key (``grasp_key``, -1 for a
+    grasp that is not inserted) and, with ``fuse``, the table entry its voxel already has
+    (``grasp_entry``, -1 if none yet). Launch dim (N, M).
+
+    A grasp is skipped when its score is finite and <= 0 (an empty slot), counted in
+    ``dropped_nonfinite`` when any value is not finite or its quaternion has no length, and in
+    ``dropped_outside`` when it lies outside the grid."""
+    w, m = wp.tid()
+    grasp_key[w, m] = -1
+    grasp_entry[w, m] = -1
+    p = new_position[w, m]
+    q = new_quat[w, m]
+    s = new_score[w, m]
+    if wp.isfinite(s) and s <= 0.0:
+        return
+    if not finite_grasp(p, q, s) or wp.length(q) < 1.0e-6:
+        wp.atomic_add(dropped_nonfinite, w, 1)
+        return
+    key = voxel_key(p, center[w], voxel, grid)
+    if key < 0:
+        wp.atomic_add(dropped_outside, w, 1)
+        return
+    grasp_key[w, m] = key
+    if fuse != 0:
+        grasp_entry[w, m] = find_cell(hash_keys, hash_entry, w, key)  # nothing writes the index in this launch
+
+
+@wp.kernel(enable_backward=False)
+def insert_grasps(
+    new_position: wp.array2d[wp.vec3],
+    new_quat: wp.array2d[wp.quat],
+    new_score: wp.array2d[wp.float32],
+    grasp_key: wp.array2d[wp.int32],
+    fuse: int,
+    hash_keys: wp.array2d[wp.int32],
+    hash_entry: wp.array2d[wp.int32],
+    num_cells: wp.array[wp.int32],
+    cell_keys: wp.array2d[wp.int32],
+    cell_count: wp.array2d[wp.int32],
     position: wp.array2d[wp.vec3],
     quat: wp.array2d[wp.quat],
     score: wp.array2d[wp.float32],
     observations: wp.array2d[wp.int32],
     valid: wp.array2d[wp.int32],
     num_stored: wp.array[wp.int32],
-    dropped_nonfinite: wp.array[wp.int32],
-    dropped_outside: wp.array[wp.int32],
     dropped_overflow: wp.array[wp.int32],
+    grasp_entry: wp.array2d[wp.int32],
 ):
-    """Fusion off ("GAMMA without fusion"): world w's accepted grasps (:func:`accepted_key`) appended
-    to its flat slot list in batch order, all valid, by one thread per world (the list was emptied
-    before); ``dropped_overflow`` counts those beyond its S slots. Launch dim: worlds (N)."""
+    """Second step of an insert: world w's accepted grasps (:func:`grasp_keys`) in batch order, by
+    one thread per world, which only has to allocate the entries of voxels new to the table (in
+    batch order, so the table's layout is the sequential one) and count ``dropped_overflow`` when
+    the table is full. With ``fuse``, :func:`merge_grasps` then fuses each grasp into its entry;
+    without, the grasp is appended to the flat list here. Launch dim: worlds (N)."""
     w = wp.tid()
-    for m in range(new_score.shape[1]):
-        p = new_position[w, m]
-        q = new_quat[w, m]
-        s = new_score[w, m]
-        if accepted_key(p, q, s, center[w], voxel, grid, w, dropped_nonfinite, dropped_outside) < 0:
+    for m in range(grasp_key.shape[1]):
+        key = grasp_key[w, m]
+        if key < 0:
             continue
-        slot = num_stored[w]
-        if slot >= position.shape[1]:
+        if fuse == 0:
+            slot = num_stored[w]
+            if slot >= position.shape[1]:
+                dropped_overflow[w] = dropped_overflow[w] + 1
+                continue
+            q = new_quat[w, m]
+            position[w, slot] = new_position[w, m]
+            quat[w, slot] = q / wp.length(q)
+            score[w, slot] = new_score[w, m]
+            observations[w, slot] = 1
+            valid[w, slot] = 1
+            num_stored[w] = slot + 1
+            continue
+        if grasp_entry[w, m] >= 0:
+            continue  # the voxel had its entry before this batch
+        e = find_or_add_cell(hash_keys, hash_entry, cell_keys, cell_count, num_cells, w, key)
+        if e < 0:
             dropped_overflow[w] = dropped_overflow[w] + 1
             continue
-        position[w, slot] = p
-        quat[w, slot] = q / wp.length(q)
-        score[w, slot] = s
-        observations[w, slot] = 1
-        valid[w, slot] = 1
-        num_stored[w] = slot + 1
+        grasp_entry[w, m] = e
 
 
-@wp.func
-def closeness(a: wp.quat, b: wp.quat, symmetric: int) -> float:
-    """|a . b| of unit quaternions (with ``symmetric``, the larger of it and |a . (b * FLIP_X)|):
-    cos of half the angle of :func:`rotation_angle`, larger for closer rotations; comparing it with
-    ``cos(threshold / 2)`` stands for comparing the angle with the threshold, without the arccosine."""
-    d = wp.abs(wp.dot(a, b))
-    if symmetric != 0:
-        d = wp.max(d, wp.abs(wp.dot(a, b * FLIP_X)))
-    return d
-
-
-@wp.func_native("WP_TILE_SYNC();")
-def block_sync():
-    """Barrier of the block's lanes (CUDA: ``__syncthreads``, which also orders their global memory
-    accesses; CPU: where cooperative lanes switch)."""
-    ...
-
-
-@wp.func
-def merge_voxel(
-    w: int,
-    first: int,
+@wp.kernel(enable_backward=False)
+def merge_grasps(
     new_position: wp.array2d[wp.vec3],
     new_quat: wp.array2d[wp.quat],
     new_score: wp.array2d[wp.float32],
     grasp_entry: wp.array2d[wp.int32],
-    merge_cos_half: float,
+    angle_threshold: float,
     symmetric: int,
     cell_count: wp.array2d[wp.int32],
     position: wp.array2d[wp.vec3],
@@ -241,23 +276,26 @@ def merge_voxel(
     num_stored: wp.array[wp.int32],
     dropped_overflow: wp.array[wp.int32],
 ):
-    """If new grasp ``first`` is the first of the batch in its voxel entry, fuse all of that entry's
-    new grasps in batch order (so voxels proceed side by side while each sees its grasps in the order
-    of a sequential insert: a voxel's result depends only on its own grasps).
+    """Second half of a fused insert: the grasps of each voxel entry, in batch order. Launch dim
+    (N, M): the thread of a voxel's first new grasp handles all of that voxel's, so voxels proceed
+    side by side while each sees its grasps in the same order as a sequential insert (a voxel's
+    result depends only on its own grasps).
 
-    The fused grasp of the cell with the smallest rotation angle below the merge threshold (given as
-    ``cos(threshold / 2)``, see :func:`closeness`) absorbs a new grasp, w = s_new / (s_fused + s_new),
-    p = (1 - w) p_fused + w p_new, q = slerp(q_fused, q_new, w), s = s_fused + s_new; then, while
-    another grasp of the cell lies within the threshold of the result, the closest one absorbs the
-    result the same way (the result's slot is freed; the cell's last slot moves into it). Without a
-    match the grasp is appended to its cell, or counted in ``dropped_overflow`` when the cell is
-    full. ``observations`` counts the predictions merged into each fused grasp (summed by every merge)."""
+    The fused grasp of the cell with the smallest rotation angle below ``angle_threshold`` [rad]
+    absorbs a new grasp, w = s_new / (s_fused + s_new), p = (1 - w) p_fused + w p_new,
+    q = slerp(q_fused, q_new, w), s = s_fused + s_new; then, while another grasp of the cell lies
+    within the threshold of the result, the closest one absorbs the result the same way (the result's
+    slot is freed; the cell's last slot moves into it). Without a match the grasp is appended to its
+    cell, or counted in ``dropped_overflow`` when the cell is full. ``observations`` counts the
+    predictions merged into each fused grasp (summed by every merge).
+    """
+    w, first = wp.tid()
     e = grasp_entry[w, first]
     if e < 0:
         return
     for m in range(first):
         if grasp_entry[w, m] == e:
-            return  # an earlier grasp's lane handles this voxel
+            return  # an earlier grasp's thread handles this voxel
     grasps_per_cell = position.shape[1] // cell_count.shape[1]
     base = e * grasps_per_cell
     for m in range(first, new_score.shape[1]):
@@ -268,11 +306,11 @@ def merge_voxel(
         s = new_score[w, m]
         n = cell_count[w, e]
         cur = int(-1)
-        best = merge_cos_half
+        best = angle_threshold
         for k in range(n):
-            d = closeness(quat[w, base + k], q, symmetric)
-            if d > best:
-                best = d
+            a = rotation_angle(quat[w, base + k], q, symmetric)
+            if a < best:
+                best = a
                 cur = k
         if cur < 0:
             if n >= grasps_per_cell:
@@ -292,23 +330,22 @@ def merge_voxel(
             sf = score[w, base + cur]
             weight = s / (sf + s)
             position[w, base + cur] = (1.0 - weight) * position[w, base + cur] + weight * p
-            merged = merge_quat(quat[w, base + cur], q, weight, symmetric)
-            quat[w, base + cur] = merged
+            quat[w, base + cur] = merge_quat(quat[w, base + cur], q, weight, symmetric)
             score[w, base + cur] = sf + s
             observations[w, base + cur] = observations[w, base + cur] + seen
             n = cell_count[w, e]
             other = int(-1)
-            best = merge_cos_half
+            best = angle_threshold
             for k in range(n):
                 if k != cur:
-                    d = closeness(quat[w, base + k], merged, symmetric)
-                    if d > best:
-                        best = d
+                    a = rotation_angle(quat[w, base + k], quat[w, base + cur], symmetric)
+                    if a < best:
+                        best = a
                         other = k
             if other < 0:
                 break
             p = position[w, base + cur]
-            q = merged
+            q = quat[w, base + cur]
             s = score[w, base + cur]
             seen = observations[w, base + cur]
             last = n - 1
@@ -324,120 +361,6 @@ def merge_voxel(
             cell_count[w, e] = last
             wp.atomic_add(num_stored, w, -1)
             cur = other
-
-
-@wp.func
-def add_key(hash_keys: wp.array2d[wp.int32], hash_entry: wp.array2d[wp.int32], w: int, key: int, e: int):
-    """Index ``key`` (absent, and no other lane adds it) as entry e: linear probing from its start,
-    taking the first free slot by compare-and-swap, so lanes adding other keys meanwhile are safe."""
-    num_slots = hash_keys.shape[1]
-    h = hash_start(key, num_slots)
-    for _t in range(num_slots):
-        if wp.atomic_cas(hash_keys, w, h, -1, key) == -1:
-            hash_entry[w, h] = e
-            return
-        h = (h + 1) % num_slots
-
-
-@wp.kernel(enable_backward=False)
-def insert_world(
-    new_position: wp.array2d[wp.vec3],
-    new_quat: wp.array2d[wp.quat],
-    new_score: wp.array2d[wp.float32],
-    center: wp.array[wp.vec3],
-    voxel: float,
-    grid: int,
-    merge_cos_half: float,
-    symmetric: int,
-    hash_keys: wp.array2d[wp.int32],
-    hash_entry: wp.array2d[wp.int32],
-    num_cells: wp.array[wp.int32],
-    cell_keys: wp.array2d[wp.int32],
-    cell_count: wp.array2d[wp.int32],
-    position: wp.array2d[wp.vec3],
-    quat: wp.array2d[wp.quat],
-    score: wp.array2d[wp.float32],
-    observations: wp.array2d[wp.int32],
-    valid: wp.array2d[wp.int32],
-    num_stored: wp.array[wp.int32],
-    dropped_nonfinite: wp.array[wp.int32],
-    dropped_outside: wp.array[wp.int32],
-    dropped_overflow: wp.array[wp.int32],
-    grasp_key: wp.array2d[wp.int32],
-    grasp_entry: wp.array2d[wp.int32],
-    grasp_first: wp.array2d[wp.int32],
-):
-    """A fused insert of world w's batch of M new grasps by one block (launch with
-    ``wp.launch_tiled(dim=N, block_dim=...)``), its lanes striding over the grasps in five steps
-    between barriers; the result is that of inserting the grasps one after another:
-
-    1. each grasp's voxel key (``grasp_key``, -1 if not inserted, :func:`accepted_key`) and the
-       entry its voxel already has (``grasp_entry``, -1 if none);
-    2. for grasps of voxels new to the table, the first grasp of the batch in the same voxel
-       (``grasp_first``; -1 for the others);
-    3. each such first grasp takes entry ``num_cells + r``, r the number of first grasps before it
-       (so entries go to new voxels in batch order, as sequentially), and adds its key to the index;
-       past the C entries it gets none;
-    4. the other grasps of new voxels take their first grasp's entry; grasps left without one are
-       counted in ``dropped_overflow``; ``num_cells`` grows;
-    5. every entry's new grasps are fused by the lane of its first one (:func:`merge_voxel`).
-
-    (Three launches, a thread per world allocating the new voxels' entries, took 0.16 of their
-    0.56 ms on an H100 with 4096 worlds x 64 grasps; docs/BENCHMARKS.md.)"""
-    w, lane = wp.tid()
-    num_new = new_score.shape[1]
-    lanes = wp.block_dim()
-    for m in range(lane, num_new, lanes):
-        key = accepted_key(new_position[w, m], new_quat[w, m], new_score[w, m], center[w], voxel, grid, w,
-                           dropped_nonfinite, dropped_outside)
-        grasp_key[w, m] = key
-        entry = int(-1)
-        if key >= 0:
-            entry = find_cell(hash_keys, hash_entry, w, key)  # the index changes only in step 3
-        grasp_entry[w, m] = entry
-    block_sync()
-    for m in range(lane, num_new, lanes):
-        key = grasp_key[w, m]
-        first = int(-1)
-        if key >= 0 and grasp_entry[w, m] < 0:
-            first = m
-            for j in range(m):
-                if grasp_key[w, j] == key:
-                    first = j
-                    break
-        grasp_first[w, m] = first
-    block_sync()
-    taken = num_cells[w]
-    for m in range(lane, num_new, lanes):
-        if grasp_first[w, m] == m:
-            e = taken
-            for j in range(m):
-                if grasp_first[w, j] == j:
-                    e += 1
-            if e < cell_keys.shape[1]:
-                key = grasp_key[w, m]
-                cell_keys[w, e] = key
-                cell_count[w, e] = 0
-                add_key(hash_keys, hash_entry, w, key, e)
-                grasp_entry[w, m] = e
-    block_sync()
-    for m in range(lane, num_new, lanes):
-        first = grasp_first[w, m]
-        if first >= 0:
-            if first != m:
-                grasp_entry[w, m] = grasp_entry[w, first]
-            if grasp_entry[w, m] < 0:
-                wp.atomic_add(dropped_overflow, w, 1)
-    if lane == 0:
-        added = int(0)
-        for m in range(num_new):
-            if grasp_first[w, m] == m:
-                added += 1
-        num_cells[w] = wp.min(taken + added, cell_keys.shape[1])
-    block_sync()
-    for m in range(lane, num_new, lanes):
-        merge_voxel(w, m, new_position, new_quat, new_score, grasp_entry, merge_cos_half, symmetric, cell_count,
-                    position, quat, score, observations, valid, num_stored, dropped_overflow)
 
 
 @wp.func
@@ -665,12 +588,11 @@ def cluster_mark(
 
 # One block per world runs the whole cluster pass with the union-find in shared memory (CUDA) or,
 # on the CPU (blocks one after another, lanes as fibers that switch at barriers), in static arrays:
-# the same code either way, so the CPU tests against the numpy reference test it too. ``@C@``,
-# ``@K@`` and ``@H@`` (index slots) are filled in per table size.
+# the same code either way, so the CPU tests against the numpy reference test it too. ``@C@`` and
+# ``@K@`` are filled in per table size.
 _CLUSTER_WORLD_SNIPPET = r"""
     const int C = @C@;
     const int K = @K@;
-    const int H = @H@;
     const int S = C * K;
     const int F = 13;  // forward neighbours per voxel (NUM_FORWARD)
 #if defined(__CUDA_ARCH__)
@@ -679,10 +601,6 @@ _CLUSTER_WORLD_SNIPPET = r"""
     __shared__ int size_s[S];
     __shared__ int occupied_s[S];
     __shared__ int count_s[C];
-    __shared__ int key_s[C];
-    __shared__ float entry_score_s[C];
-    __shared__ int hash_key_s[H];
-    __shared__ int hash_entry_s[H];
     __shared__ int num_occupied_s;
 #else
     // CPU: one block after another, its lanes as cooperative fibers that switch only at barriers
@@ -692,25 +610,17 @@ _CLUSTER_WORLD_SNIPPET = r"""
     static int size_s[S];
     static int occupied_s[S];
     static int count_s[C];
-    static int key_s[C];
-    static float entry_score_s[C];
-    static int hash_key_s[H];
-    static int hash_entry_s[H];
     static int num_occupied_s;
 #endif
     const int* keys = (const int*)((const char*)cell_keys.data + w * cell_keys.strides[0]);
     const int* counts = (const int*)((const char*)cell_count.data + w * cell_count.strides[0]);
-    const int* hkeys = (const int*)((const char*)hash_keys.data + w * hash_keys.strides[0]);
-    const int* hentries = (const int*)((const char*)hash_entry.data + w * hash_entry.strides[0]);
+    const int* nbrs = (const int*)((const char*)neighbours.data + w * neighbours.strides[0]);
     const wp::quatf* q = (const wp::quatf*)((const char*)quat.data + w * quat.strides[0]);
     const float* sc = (const float*)((const char*)score.data + w * score.strides[0]);
     const int* obs = (const int*)((const char*)observations.data + w * observations.strides[0]);
     int* valid_row = (int*)((char*)valid.data + w * valid.strides[0]);
     int* cvalid = (int*)((char*)cell_valid.data + w * cell_valid.strides[0]);
     float* cscore = (float*)((char*)cell_score.data + w * cell_score.strides[0]);
-    int* prefix_row = (int*)((char*)cell_prefix.data + w * cell_prefix.strides[0]);
-    int* num_valid_row = (int*)((char*)num_valid.data + w * num_valid.strides[0]);
-    float* score_sum_row = (float*)((char*)score_sum.data + w * score_sum.strides[0]);
     volatile int* par = parent_s;
 
     auto sync = [&]() { WP_TILE_SYNC(); };
@@ -732,16 +642,6 @@ _CLUSTER_WORLD_SNIPPET = r"""
         return old;
 #endif
     };
-    // One 16-byte load per quaternion (a Warp quat's 4 floats are 16-byte aligned in an array),
-    // through the read-only cache: the pair tests read each neighbour's quaternions from many lanes.
-    auto load_quat = [&](int slot) -> wp::quatf {
-#if defined(__CUDA_ARCH__)
-        const float4 v = __ldg(reinterpret_cast<const float4*>(q) + slot);
-        return wp::quatf(v.x, v.y, v.z, v.w);
-#else
-        return q[slot];
-#endif
-    };
     // rotation_within(): |a.b| (and, symmetric, |a.(b * FLIP_X)| with b * FLIP_X = (b.w, b.z, -b.y, -b.x))
     // above cos(angle / 2), in rotation_within's order of operations.
     auto within = [&](const wp::quatf& a, const wp::quatf& b) -> bool {
@@ -753,30 +653,6 @@ _CLUSTER_WORLD_SNIPPET = r"""
             d = d > f ? d : f;
         }
         return d > cluster_cos_half;
-    };
-    // find_cell() on the block's copy of the index: the entry of a voxel key, or -1.
-    auto entry_of = [&](int key) -> int {
-        int h = (int)(((unsigned int)key * 2654435761u) % (unsigned int)H);
-        for (int t = 0; t < H; ++t) {
-            const int k = hash_key_s[h];
-            if (k == key) return hash_entry_s[h];
-            if (k < 0) return -1;
-            h = h + 1 == H ? 0 : h + 1;
-        }
-        return -1;
-    };
-    // The entry of forward neighbour t (forward_offset()) of the voxel with key ``key``, or -1.
-    auto forward_entry = [&](int key, int t) -> int {
-        const int i0 = key / (grid * grid);
-        const int j0 = (key / grid) % grid;
-        const int k0 = key % grid;
-        int di = 0, dj = 0, dk = 0;
-        if (t == 0) { dk = 1; }
-        else if (t < 4) { dj = 1; dk = t - 2; }
-        else { di = 1; dj = (t - 4) / 3 - 1; dk = (t - 4) % 3 - 1; }
-        const int i1 = i0 + di, j1 = j0 + dj, k1 = k0 + dk;
-        if (i1 < 0 || j1 < 0 || k1 < 0 || i1 >= grid || j1 >= grid || k1 >= grid) return -1;
-        return entry_of((i1 * grid + j1) * grid + k1);
     };
     // Root of x, halving the path on the way. Safe among concurrent unions: only roots change
     // through the compare-and-swap, a non-root stays one, and a grandparent is in x's set.
@@ -806,12 +682,7 @@ _CLUSTER_WORLD_SNIPPET = r"""
 
     sync();  // with a grid-stride loop the block's previous world may still be read
     if (lane == 0) num_occupied_s = 0;
-    for (int e = lane; e < C; e += B) {
-        const int key = keys[e];
-        key_s[e] = key;
-        count_s[e] = key >= 0 ? counts[e] : 0;
-    }
-    for (int h = lane; h < H; h += B) { hash_key_s[h] = hkeys[h]; hash_entry_s[h] = hentries[h]; }
+    for (int e = lane; e < C; e += B) count_s[e] = keys[e] >= 0 ? counts[e] : 0;
     for (int i = lane; i < S; i += B) { parent_s[i] = i; size_s[i] = 0; }
     sync();
     // Each voxel's own grasps, joined by the one lane that owns them (plain writes), and the list
@@ -823,9 +694,9 @@ _CLUSTER_WORLD_SNIPPET = r"""
         const int start = fetch_add(&num_occupied_s, n);
         for (int a = 0; a < n; ++a) occupied_s[start + a] = base + a;
         for (int a = 1; a < n; ++a) {
-            const wp::quatf qa = load_quat(base + a);
+            const wp::quatf qa = q[base + a];
             for (int b = 0; b < a; ++b) {
-                if (within(qa, load_quat(base + b))) {
+                if (within(qa, q[base + b])) {
                     const int ra = find(base + a);
                     const int rb = find(base + b);
                     if (ra != rb) parent_s[ra > rb ? ra : rb] = ra < rb ? ra : rb;
@@ -834,17 +705,16 @@ _CLUSTER_WORLD_SNIPPET = r"""
         }
     }
     sync();
-    // Pairs across voxels: one work item per (occupied slot, forward neighbour), each neighbour's
-    // entry looked up in the block's copy of the index.
+    // Pairs across voxels: one work item per (occupied slot, forward neighbour).
     const int num_items = num_occupied_s * F;
     for (int i = lane; i < num_items; i += B) {
         const int slot = occupied_s[i / F];
-        const int e2 = forward_entry(key_s[slot / K], i % F);
+        const int e2 = nbrs[(slot / K) * F + i % F];
         if (e2 < 0) continue;
         const int n2 = count_s[e2];
-        const wp::quatf qa = load_quat(slot);
+        const wp::quatf qa = q[slot];
         for (int b = 0; b < n2; ++b) {
-            if (within(qa, load_quat(e2 * K + b))) unite(slot, e2 * K + b);
+            if (within(qa, q[e2 * K + b])) unite(slot, e2 * K + b);
         }
     }
     sync();
@@ -866,81 +736,51 @@ _CLUSTER_WORLD_SNIPPET = r"""
         }
         cvalid[e] = count;
         cscore[e] = total;
-        key_s[e] = count;  // the keys are no longer needed: the totals below read the counts there
-        entry_score_s[e] = total;
     }
-    sync();
-    // The world's totals and the entries' exclusive prefix of valid counts (what sample() indexes
-    // by), summed in entry order by one lane: a fixed order, so deterministic.
-    if (lane == 0) {
-        int run = 0;
-        float total = 0.0f;
-        for (int e = 0; e < C; ++e) {
-            const int count = key_s[e];
-            key_s[e] = run;
-            run += count;
-            total += entry_score_s[e];
-        }
-        num_valid_row[0] = run;
-        score_sum_row[0] = total;
-    }
-    sync();
-    for (int e = lane; e < C; e += B) prefix_row[e] = key_s[e];
 """
 
 # Shared memory of one world's block [bytes] above which :func:`cluster_world_tiled` is not used:
 # CUDA's static limit per block.
 CLUSTER_BLOCK_SHARED_LIMIT = 48 * 1024
 
-_CLUSTER_WORLD_TILED: dict[tuple[int, int, int], wp.Kernel] = {}
-
-
-def index_slots(max_cells: int) -> int:
-    """H, the slots of a world's key -> entry index: the power of two >= 2 C, so that a lookup, also
-    of an absent key, ends after a few probes."""
-    return 1 << max(2 * max_cells - 1, 1).bit_length()
+_CLUSTER_WORLD_TILED: dict[tuple[int, int], wp.Kernel] = {}
 
 
 def cluster_block_shared_bytes(max_cells: int, grasps_per_cell: int) -> int:
     """Shared memory that :func:`cluster_world_tiled` needs per block [bytes]: three ints per slot
-    (parent, set size, occupied list), three per entry (its key, count and valid score), two per
-    index slot (the block's copy of the index) and the list length."""
-    return 4 * (3 * max_cells * grasps_per_cell + 3 * max_cells + 2 * index_slots(max_cells) + 1)
+    (parent, set size, occupied list), one per entry (its count) and the list length."""
+    return 4 * (3 * max_cells * grasps_per_cell + max_cells + 1)
 
 
 def cluster_world_tiled(max_cells: int, grasps_per_cell: int) -> wp.Kernel:
     """The whole cluster pass of a world in one block (what :func:`cluster_cells`,
-    :func:`cluster_union`, :func:`cluster_count` and :func:`cluster_mark` do in four launches), one
-    native function with the world's union-find, entry keys and counts, and key -> entry index in
-    shared memory: each voxel's own grasps joined without atomics, pairs of adjacent voxels (each
-    forward neighbour's entry looked up in the shared index) below the cluster angle joined by
-    compare-and-swap, every set counted, and the valid flags with the per-entry valid count and
-    score sum written.
+    :func:`cluster_union`, :func:`cluster_count` and :func:`cluster_mark` do in four launches):
+    the forward neighbour entries of every occupied entry, then in one native function with the
+    world's union-find in shared memory: each voxel's own grasps joined without atomics, pairs of
+    adjacent voxels below the cluster angle joined by compare-and-swap, every set counted, and the
+    valid flags with the per-entry valid count and score sum written.
 
     The launch chain keeps the union-find in global memory, where its reads and writes cost 5 of
     its 6 ms on an H100 (4096 worlds, docs/BENCHMARKS.md); a world's table fits in a block's
-    shared memory for the default size (:func:`cluster_block_shared_bytes`: 30 KiB for 256 x 8).
+    shared memory for the default size (:func:`cluster_block_shared_bytes`: 25 KiB for 256 x 8).
 
     Launch with ``wp.launch_tiled(dim=N, block_dim=...)``; one kernel per table size (the shared
-    arrays are sized at compile time). Outputs ``valid`` (N, S), ``cell_valid`` (N, C) and
-    ``cell_score`` (N, C), as the launch chain."""
-    shape = (int(max_cells), int(grasps_per_cell), index_slots(int(max_cells)))
+    arrays are sized at compile time). Outputs ``neighbours`` (N, C, 13), ``valid`` (N, S),
+    ``cell_valid`` (N, C) and ``cell_score`` (N, C), as the launch chain."""
+    shape = (int(max_cells), int(grasps_per_cell))
     if shape not in _CLUSTER_WORLD_TILED:
-        snippet = (_CLUSTER_WORLD_SNIPPET.replace("@C@", str(shape[0])).replace("@K@", str(shape[1]))
-                   .replace("@H@", str(shape[2])))
+        snippet = _CLUSTER_WORLD_SNIPPET.replace("@C@", str(shape[0])).replace("@K@", str(shape[1]))
 
         @wp.func_native(snippet)
         def cluster_world(
             w: int,
             lane: int,
             cell_keys: wp.array2d[wp.int32],
-            hash_keys: wp.array2d[wp.int32],
-            hash_entry: wp.array2d[wp.int32],
             cell_count: wp.array2d[wp.int32],
+            neighbours: wp.array3d[wp.int32],
             quat: wp.array2d[wp.quat],
             score: wp.array2d[wp.float32],
             observations: wp.array2d[wp.int32],
-            grid: int,
             cluster_cos_half: float,
             symmetric: int,
             min_count: int,
@@ -949,9 +789,6 @@ def cluster_world_tiled(max_cells: int, grasps_per_cell: int) -> wp.Kernel:
             valid: wp.array2d[wp.int32],
             cell_valid: wp.array2d[wp.int32],
             cell_score: wp.array2d[wp.float32],
-            cell_prefix: wp.array2d[wp.int32],
-            num_valid: wp.array[wp.int32],
-            score_sum: wp.array[wp.float32],
         ): ...
 
         @wp.kernel(enable_backward=False, module="unique")
@@ -969,17 +806,19 @@ def cluster_world_tiled(max_cells: int, grasps_per_cell: int) -> wp.Kernel:
             min_count: int,
             min_observations: int,
             mean_score: int,
+            neighbours: wp.array3d[wp.int32],
             valid: wp.array2d[wp.int32],
             cell_valid: wp.array2d[wp.int32],
             cell_score: wp.array2d[wp.float32],
-            cell_prefix: wp.array2d[wp.int32],
-            num_valid: wp.array[wp.int32],
-            score_sum: wp.array[wp.float32],
         ):
             w, lane = wp.tid()
-            cluster_world(w, lane, cell_keys, hash_keys, hash_entry, cell_count, quat, score, observations, grid,
-                          cluster_cos_half, symmetric, min_count, min_observations, mean_score, valid, cell_valid,
-                          cell_score, cell_prefix, num_valid, score_sum)
+            for e in range(lane, cell_keys.shape[1], wp.block_dim()):
+                key = cell_keys[w, e]
+                if key >= 0:
+                    write_forward_neighbours(hash_keys, hash_entry, w, e, key, grid, neighbours)
+            # The native function's first barrier comes before any lane reads these neighbours.
+            cluster_world(w, lane, cell_keys, cell_count, neighbours, quat, score, observations, cluster_cos_half,
+                          symmetric, min_count, min_observations, mean_score, valid, cell_valid, cell_score)
 
         _CLUSTER_WORLD_TILED[shape] = cluster_world_kernel
     return _CLUSTER_WORLD_TILED[shape]
