@@ -196,6 +196,37 @@ def test_share_cnn_encoders_hands_actor_cnns_to_critic():
     assert runner.alg.critic.cnns["depth"] is runner.alg.actor.cnns["depth"]
 
 
+def test_dedupe_optimizer_params_steps_a_shared_cnn_once():
+    """rsl-rl lists a shared encoder twice in its optimizer; Adam would step it twice per update."""
+    import warnings
+
+    from rsl_rl.runners import OnPolicyRunner
+
+    from gamma_newton.rl.train import dedupe_optimizer_params
+
+    cfg = runner_cfg()
+    cfg["algorithm"]["share_cnn_encoders"] = True
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # torch warns about the duplicates it is given
+        runner = OnPolicyRunner(FakeEnv(), cfg, log_dir=None, device="cpu")
+    shared = list(runner.alg.actor.cnns["depth"].parameters())
+    assert dedupe_optimizer_params(runner.alg.optimizer) == len(shared)
+    params = [p for g in runner.alg.optimizer.param_groups for p in g["params"]]
+    assert len({id(p) for p in params}) == len(params)
+    assert {id(p) for p in params} == {id(p) for m in (runner.alg.actor, runner.alg.critic) for p in m.parameters()}
+
+    # One Adam step moves a parameter by about lr at the first step, not 2 lr.
+    weight = shared[0]
+    before = weight.detach().clone()
+    for p in params:
+        p.grad = torch.ones_like(p)
+    runner.alg.optimizer.step()
+    lr = runner.alg.optimizer.param_groups[0]["lr"]
+    torch.testing.assert_close(weight.detach(), before - lr, rtol=0, atol=lr * 1e-3)
+    assert int(runner.alg.optimizer.state[weight]["step"]) == 1
+    assert dedupe_optimizer_params(runner.alg.optimizer) == 0
+
+
 # --- ONNX -------------------------------------------------------------------------------------------------------------
 
 

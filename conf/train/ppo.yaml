@@ -25,7 +25,7 @@ runner:
     entropy_coef: 0.005
     value_loss_coef: 1.0
     max_grad_norm: 1.0
-    share_cnn_encoders: false
+    share_cnn_encoders: false   # true: the critic reuses the actor's depth CNN (train.py lists it once in the optimizer)
   actor:
     class_name: gamma_newton.rl.models:GammaModel
     hidden_dims: [256, 128, 64]

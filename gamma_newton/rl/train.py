@@ -16,7 +16,7 @@ from pathlib import Path
 import torch
 from omegaconf import OmegaConf
 
-__all__ = ["load_checkpoint", "policy_metadata", "train"]
+__all__ = ["dedupe_optimizer_params", "load_checkpoint", "policy_metadata", "train"]
 
 CHECKPOINT_KEYS = ("actor_state_dict", "critic_state_dict", "optimizer_state_dict", "iter")
 
@@ -37,6 +37,28 @@ def load_checkpoint(path: str | Path, map_location: str = "cpu") -> dict:
     if missing:
         raise ValueError(f"checkpoint {path} lacks {missing}; expected an rsl-rl OnPolicyRunner checkpoint")
     return data
+
+
+def dedupe_optimizer_params(optimizer: torch.optim.Optimizer) -> int:
+    """Drop repeated parameters from ``optimizer``'s groups, in place; returns how many were dropped.
+
+    rsl-rl 5.5.1's PPO hands ``chain(actor.parameters(), critic.parameters())`` to its optimizer, so
+    with ``share_cnn_encoders: true`` the shared depth CNN is listed twice and torch's Adam steps it
+    twice per update (twice the step size, the step count doubled). Call this before the first step
+    and before loading an optimizer state, so that saving and loading see the same parameter list.
+    """
+    seen: set[int] = set()
+    dropped = 0
+    for group in optimizer.param_groups:
+        unique = []
+        for param in group["params"]:
+            if id(param) in seen:
+                dropped += 1
+            else:
+                seen.add(id(param))
+                unique.append(param)
+        group["params"] = unique
+    return dropped
 
 
 def policy_metadata(env) -> dict:
@@ -159,6 +181,7 @@ def train(cfg, log_dir: str | Path) -> Path:
         (log_dir / "policy_meta.json").write_text(json.dumps(policy_metadata(env), indent=2))
     runner_cfg = OmegaConf.to_container(cfg.train.runner, resolve=True)
     runner = OnPolicyRunner(env, runner_cfg, log_dir=str(log_dir), device=env.device)
+    dedupe_optimizer_params(runner.alg.optimizer)  # before a resumed optimizer state is loaded
     # Checkpoints carry the env's training state (the curriculum levels) in rsl-rl's ``infos``.
     save = runner.save
     runner.save = lambda path, infos=None: save(path, {**(infos or {}), **env.state_dict()})
