@@ -115,12 +115,12 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("cluster_kernel", ["block", "launches"])
+@pytest.mark.parametrize("cluster_kernel", ["block", "launches", "local"])
 @pytest.mark.parametrize("case", ["default", "small"])
 @pytest.mark.parametrize("kind", ["clean", "bad"])
 def test_fusion_matches_numpy_reference_on_random_streams(case, kind, cluster_kernel):
     """25 worlds = 25 independent streams per case; 100 streams over the four cases, for each of
-    the two cluster passes (on the CPU the block pass runs one lane per block; on CUDA, with
+    the three cluster passes (on the CPU the block pass runs one lane per block; on CUDA, with
     ``GAMMA_TEST_DEVICE=cuda:0``, its lanes race through the shared-memory union-find)."""
     _check_against_reference(case, kind, cluster_kernel)
 
@@ -135,7 +135,14 @@ def test_block_cluster_pass_with_cooperative_cpu_lanes_matches_reference(case, k
     _check_against_reference(case, kind, "block")
 
 
-def _check_against_reference(case, kind, cluster_kernel):
+@pytest.mark.parametrize("min_count", [1, 2])
+def test_local_cluster_pass_matches_reference_for_smaller_min_counts(min_count):
+    """The local pass's neighbour cap is min_count - 1: with 1 every grasp is valid, with 2 every
+    grasp with a neighbour (the default's 3 runs in the test above)."""
+    _check_against_reference("default", "clean", "local", min_count=min_count)
+
+
+def _check_against_reference(case, kind, cluster_kernel, min_count=3):
     n, m, steps = 25, 24, 6
     # A fixed seed per case. Python's hash() of strings is salted per process, so it gave new streams
     # on every run. About 1 stream in 3000 then put a merge decision on a knife edge: the float64
@@ -144,10 +151,11 @@ def _check_against_reference(case, kind, cluster_kernel):
     centers = rng.uniform(-1, 1, (n, 3))
     streams = [_stream(rng, steps, m, centers[w], kind) for w in range(n)]
     params = CASES[case]
-    fusion = _fusion(n, centers, cluster_kernel=cluster_kernel, **params)
+    fusion = _fusion(n, centers, cluster_kernel=cluster_kernel, cluster_min_count=min_count, **params)
     assert fusion.cluster_kernel == cluster_kernel
     refs = [FusionReference(centers[w].astype(np.float32), max_cells=params["max_cells"],
-                            per_cell=params["grasps_per_cell"], min_observations=params.get("min_observations", 1))
+                            per_cell=params["grasps_per_cell"], min_count=min_count,
+                            min_observations=params.get("min_observations", 1))
             for w in range(n)]
     for t in range(steps):
         arrays = tuple(np.stack([streams[w][t][i] for w in range(n)]) for i in range(3))
@@ -160,7 +168,9 @@ def _check_against_reference(case, kind, cluster_kernel):
     assert sum(r.merges for r in refs) > 50
     assert sum(r.repeated_merges for r in refs) > 0
     invalid = sum(int(((r.valid == 0) & (r.score > 0)).sum()) for r in refs)
-    assert invalid > 0 and sum(int(r.valid.sum()) for r in refs) > 0  # clusters removed and kept
+    assert (invalid > 0 or min_count == 1) and sum(int(r.valid.sum()) for r in refs) > 0  # clusters removed and kept
+    if min_count == 1:
+        assert invalid == 0
     if case == "small":
         assert sum(r.dropped["overflow"] for r in refs) > 0
         assert (fusion._num_cells.numpy() == params["max_cells"]).any()  # a full table: absent keys still miss
@@ -360,12 +370,15 @@ def test_bad_config_is_rejected_with_the_field_names():
         GraspFusion(1, DEVICE, cluster_kernel="fast")
     with pytest.raises(ValueError, match="shared memory for max_cells=4096"):
         GraspFusion(1, DEVICE, max_cells=4096, cluster_kernel="block")
+    with pytest.raises(ValueError, match="cluster_kernel='local' is exact only for cluster_min_count <= 3"):
+        GraspFusion(1, DEVICE, cluster_kernel="local", cluster_min_count=4)
     assert GraspFusion(1, DEVICE, max_cells=4096).cluster_kernel == "launches"  # auto: too large for a block
     assert GraspFusion(1, DEVICE).cluster_kernel == "block"
 
 
 @pytest.mark.parametrize("cluster_kernel,stages", [("block", {"world", "totals"}),
-                                                   ("launches", {"cells", "union", "count", "mark", "totals"})])
+                                                   ("launches", {"cells", "union", "count", "mark", "totals"}),
+                                                   ("local", {"neighbours", "links", "mark", "totals"})])
 def test_bench_tool_writes_timings_and_the_stages(tmp_path, cluster_kernel, stages):
     import json
     import os

@@ -30,6 +30,9 @@ __all__ = [
     "clear_cells",
     "cluster_block_shared_bytes",
     "cluster_count",
+    "cluster_local_links",
+    "cluster_local_mark",
+    "cluster_local_neighbours",
     "cluster_mark",
     "cluster_union",
     "cluster_world_tiled",
@@ -578,6 +581,158 @@ def cluster_mark(
         ok = int(0)
         if a < n:
             if cluster_size[w, uf_find(parent, w, slot)] >= min_count and observations[w, slot] >= min_observations:
+                ok = 1
+                count += 1
+                total += reward_score(score[w, slot], observations[w, slot], mean_score)
+        valid[w, slot] = ok
+    cell_valid[w, e] = count
+    cell_score[w, e] = total
+
+
+# The ``local`` cluster pass: no union-find. A grasp's cluster (connected component) holds at least
+# m grasps exactly when the grasps within m - 1 hops of it number at least m (breadth-first search
+# of a component of m or more reaches a new grasp at every hop until it has m). For the paper's
+# tau_count = 3 that reads: the grasp has two neighbours, or it has one and that one has two. So a
+# grasp needs only its neighbour count, capped at m - 1 (it stops testing pairs there), and, with
+# one neighbour, which one; every grasp's test is its own, without atomics. Exact for
+# cluster_min_count <= 3 (LOCAL_MAX_MIN_COUNT); larger counts take the union-find.
+LOCAL_MAX_MIN_COUNT = 3
+NUM_NEIGHBOURS = 26
+LINK_NONE = wp.constant(-1)  # no neighbour
+LINK_ENOUGH = wp.constant(-2)  # min_count - 1 neighbours or more
+
+
+@wp.kernel(enable_backward=False)
+def cluster_local_neighbours(
+    cell_keys: wp.array2d[wp.int32],
+    hash_keys: wp.array2d[wp.int32],
+    hash_entry: wp.array2d[wp.int32],
+    grid: int,
+    neighbours: wp.array3d[wp.int32],
+):
+    """``neighbours[w, e, t]``: the entry of occupied entry e's neighbour voxel t (0..25, the
+    offsets (di, dj, dk) in (-1, 0, 1)^3 but (0, 0, 0), in lexicographic order), or -1 where it is
+    not stored or off the grid. One hash lookup per entry and neighbour, not per grasp. Launch dim (N, C)."""
+    w, e = wp.tid()
+    key = cell_keys[w, e]
+    if key < 0:
+        return
+    i0 = key // (grid * grid)
+    j0 = (key // grid) % grid
+    k0 = key % grid
+    t = int(0)
+    for u in range(27):
+        if u == 13:
+            continue
+        i1 = i0 + u // 9 - 1
+        j1 = j0 + (u // 3) % 3 - 1
+        k1 = k0 + u % 3 - 1
+        e2 = int(-1)
+        if i1 >= 0 and j1 >= 0 and k1 >= 0 and i1 < grid and j1 < grid and k1 < grid:
+            e2 = find_cell(hash_keys, hash_entry, w, (i1 * grid + j1) * grid + k1)
+        neighbours[w, e, t] = e2
+        t += 1
+
+
+@wp.kernel(enable_backward=False)
+def cluster_local_links(
+    cell_keys: wp.array2d[wp.int32],
+    cell_count: wp.array2d[wp.int32],
+    neighbours: wp.array3d[wp.int32],
+    quat: wp.array2d[wp.quat],
+    cluster_cos_half: float,
+    symmetric: int,
+    min_count: int,
+    link: wp.array2d[wp.int32],
+):
+    """Per grasp slot: its neighbours (grasps of its own or an adjacent voxel below the cluster
+    angle, given as ``cos(angle / 2)``) counted up to ``min_count - 1``. ``link[w, slot]`` is
+    ``LINK_ENOUGH`` at that cap, the neighbour's slot with exactly one (below the cap), else
+    ``LINK_NONE``; empty slots are not written. Launch dim (N, S)."""
+    w, slot = wp.tid()
+    grasps_per_cell = quat.shape[1] // cell_keys.shape[1]
+    e = slot // grasps_per_cell
+    a = slot - e * grasps_per_cell
+    if cell_keys[w, e] < 0:
+        return
+    n = cell_count[w, e]
+    if a >= n:
+        return
+    cap = min_count - 1
+    found = int(0)
+    partner = int(-1)
+    qa = quat[w, slot]
+    base = e * grasps_per_cell
+    # Every pair is tested with the same argument order as in the union-find passes (the later slot
+    # of a voxel first; across voxels the smaller key's grasp first), so that both grasps of a pair
+    # see the same float32 result and every pass finds the same edges.
+    for b in range(n):
+        if found < cap and b != a:
+            hit = bool(False)
+            if b < a:
+                hit = rotation_within(qa, quat[w, base + b], cluster_cos_half, symmetric)
+            else:
+                hit = rotation_within(quat[w, base + b], qa, cluster_cos_half, symmetric)
+            if hit:
+                found += 1
+                partner = base + b
+    for t in range(NUM_NEIGHBOURS):
+        if found >= cap:
+            break
+        e2 = neighbours[w, e, t]
+        if e2 < 0:
+            continue
+        base2 = e2 * grasps_per_cell
+        forward = t >= NUM_NEIGHBOURS // 2  # offsets after (0, 0, 0): the neighbour's key is larger
+        for b in range(cell_count[w, e2]):
+            if found < cap:
+                hit = bool(False)
+                if forward:
+                    hit = rotation_within(qa, quat[w, base2 + b], cluster_cos_half, symmetric)
+                else:
+                    hit = rotation_within(quat[w, base2 + b], qa, cluster_cos_half, symmetric)
+                if hit:
+                    found += 1
+                    partner = base2 + b
+    code = LINK_NONE
+    if found >= cap:
+        code = LINK_ENOUGH
+    elif found == 1:
+        code = partner
+    link[w, slot] = code
+
+
+@wp.kernel(enable_backward=False)
+def cluster_local_mark(
+    cell_keys: wp.array2d[wp.int32],
+    cell_count: wp.array2d[wp.int32],
+    link: wp.array2d[wp.int32],
+    score: wp.array2d[wp.float32],
+    observations: wp.array2d[wp.int32],
+    min_observations: int,
+    mean_score: int,
+    valid: wp.array2d[wp.int32],
+    cell_valid: wp.array2d[wp.int32],
+    cell_score: wp.array2d[wp.float32],
+):
+    """The ``local`` pass's valid flags, as :func:`cluster_mark`: a grasp's cluster is large enough
+    when it reached the cap itself or its one neighbour did (min_count <= 3). Launch dim (N, C)."""
+    w, e = wp.tid()
+    grasps_per_cell = link.shape[1] // cell_keys.shape[1]
+    n = int(0)
+    if cell_keys[w, e] >= 0:
+        n = cell_count[w, e]
+    count = int(0)
+    total = float(0.0)
+    for a in range(grasps_per_cell):
+        slot = e * grasps_per_cell + a
+        ok = int(0)
+        if a < n:
+            code = link[w, slot]
+            large = code == LINK_ENOUGH
+            if code >= 0:
+                large = link[w, code] == LINK_ENOUGH
+            if large and observations[w, slot] >= min_observations:
                 ok = 1
                 count += 1
                 total += reward_score(score[w, slot], observations[w, slot], mean_score)
