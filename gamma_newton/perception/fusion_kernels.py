@@ -648,11 +648,17 @@ def cluster_local_links(
     """Per grasp slot: its neighbours (grasps of its own or an adjacent voxel below the cluster
     angle, given as ``cos(angle / 2)``) counted up to ``min_count - 1``. ``link[w, slot]`` is
     ``LINK_ENOUGH`` at that cap, the neighbour's slot with exactly one (below the cap), else
-    ``LINK_NONE``; empty slots are not written. Launch dim (N, S)."""
-    w, slot = wp.tid()
-    grasps_per_cell = quat.shape[1] // cell_keys.shape[1]
-    e = slot // grasps_per_cell
-    a = slot - e * grasps_per_cell
+    ``LINK_NONE``; empty slots are not written. Launch dim (N, S).
+
+    Thread t takes grasp ``a = t // C`` of entry ``e = t % C`` (not slot t): the first C threads
+    take every voxel's first grasp, the next C every second one, and so on, so that the threads of
+    a warp are mostly all busy (voxels hold about 3 of their 8 slots) or all done at once."""
+    w, t = wp.tid()
+    num_entries = cell_keys.shape[1]
+    grasps_per_cell = quat.shape[1] // num_entries
+    a = t // num_entries
+    e = t - a * num_entries
+    slot = e * grasps_per_cell + a
     if cell_keys[w, e] < 0:
         return
     n = cell_count[w, e]
