@@ -431,6 +431,19 @@ def forward_offset(t: int) -> wp.vec3i:
 
 
 @wp.func
+def neighbour_entry(
+    hash_keys: wp.array2d[wp.int32], hash_entry: wp.array2d[wp.int32], w: int, key: int, grid: int, d: wp.vec3i
+) -> int:
+    """Entry of the voxel at offset d from voxel ``key`` in world w, or -1 where it is not stored or off the grid."""
+    i1 = key // (grid * grid) + d[0]
+    j1 = (key // grid) % grid + d[1]
+    k1 = key % grid + d[2]
+    if i1 < 0 or j1 < 0 or k1 < 0 or i1 >= grid or j1 >= grid or k1 >= grid:
+        return -1
+    return find_cell(hash_keys, hash_entry, w, (i1 * grid + j1) * grid + k1)
+
+
+@wp.func
 def write_forward_neighbours(
     hash_keys: wp.array2d[wp.int32],
     hash_entry: wp.array2d[wp.int32],
@@ -442,18 +455,8 @@ def write_forward_neighbours(
 ):
     """``neighbours[w, e, t]``: the entry of voxel ``key``'s forward neighbour t (0..12), or -1 where
     it is not stored or off the grid (one hash lookup per neighbour and entry, not per grasp)."""
-    i0 = key // (grid * grid)
-    j0 = (key // grid) % grid
-    k0 = key % grid
     for t in range(NUM_FORWARD):
-        d = forward_offset(t)
-        i1 = i0 + d[0]
-        j1 = j0 + d[1]
-        k1 = k0 + d[2]
-        e2 = int(-1)
-        if i1 >= 0 and j1 >= 0 and k1 >= 0 and i1 < grid and j1 < grid and k1 < grid:
-            e2 = find_cell(hash_keys, hash_entry, w, (i1 * grid + j1) * grid + k1)
-        neighbours[w, e, t] = e2
+        neighbours[w, e, t] = neighbour_entry(hash_keys, hash_entry, w, key, grid, forward_offset(t))
 
 
 @wp.kernel(enable_backward=False)
@@ -617,21 +620,10 @@ def cluster_local_neighbours(
     key = cell_keys[w, e]
     if key < 0:
         return
-    i0 = key // (grid * grid)
-    j0 = (key // grid) % grid
-    k0 = key % grid
-    t = int(0)
-    for u in range(27):
-        if u == 13:
-            continue
-        i1 = i0 + u // 9 - 1
-        j1 = j0 + (u // 3) % 3 - 1
-        k1 = k0 + u % 3 - 1
-        e2 = int(-1)
-        if i1 >= 0 and j1 >= 0 and k1 >= 0 and i1 < grid and j1 < grid and k1 < grid:
-            e2 = find_cell(hash_keys, hash_entry, w, (i1 * grid + j1) * grid + k1)
-        neighbours[w, e, t] = e2
-        t += 1
+    for t in range(NUM_NEIGHBOURS):
+        u = t + t // 13  # 0..12, then 14..26: (0, 0, 0) left out
+        d = wp.vec3i(u // 9 - 1, (u // 3) % 3 - 1, u % 3 - 1)
+        neighbours[w, e, t] = neighbour_entry(hash_keys, hash_entry, w, key, grid, d)
 
 
 @wp.kernel(enable_backward=False)
