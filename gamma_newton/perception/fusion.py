@@ -40,9 +40,10 @@ memory; ``local``, no union-find: each grasp counts its neighbours up to ``clust
 and stops there (exact for ``cluster_min_count <= 3``, the paper's setting; docs/FUSION.md);
 ``auto``, ``block`` where the table fits."""
 
-CLUSTER_BLOCK_DIM = 128
+CLUSTER_BLOCK_DIM = 256
 """Threads per world in the ``block`` cluster pass (on the CPU one lane, or this many as fibers with
-``warp.config.enable_cpu_blocks``)."""
+``warp.config.enable_cpu_blocks``). 256 rather than 128: 0.71 against 0.94 ms per pass for 4096
+worlds on one H100, with the same CUDA reference tests passing (docs/BENCHMARKS.md, 2026-12-21)."""
 
 
 class GraspFusion:
