@@ -403,3 +403,45 @@ def test_bench_tool_writes_timings_and_the_stages(tmp_path, cluster_kernel, stag
     assert all(v >= 0.0 for v in result["ms_cluster_stages"].values())
     assert result["ms_insert"] > 0 and result["ms_cluster"] > 0 and result["mean_stored_per_world"] > 0
     assert result["bytes_per_world"] < 2**20  # the issue's bound: at most 1 MB per world
+
+
+@pytest.mark.parametrize("kw", [{"cluster_kernel": "block"}, {"cluster_kernel": "launches"},
+                                {"cluster_kernel": "local"}, {"enabled": False}])
+def test_cuda_kernels_name_the_stages_an_insert_and_cluster_pass_run(kw):
+    """The kernels the bench reports registers and occupancy for are those the stage timings name:
+    a kernel renamed or added without its entry would report a kernel that does not run."""
+    from gamma_newton.utils.cuda_kernels import kernel_report
+
+    n, m = 2, 8
+    rng = np.random.default_rng(3)
+    fusion = _fusion(n, np.zeros((n, 3)), **kw)
+    fusion.stage_ms = {}
+    arrays = tuple(np.stack([_stream(rng, 1, m, np.zeros(3), "clean")[0][i] for _ in range(n)]) for i in range(3))
+    fusion.insert(_batch(arrays, n, m))
+    kernels = fusion.cuda_kernels()
+    assert all(isinstance(k, wp.Kernel) and block > 0 for k, block in kernels.values())
+    if kw.get("enabled", True):
+        assert set(fusion.stage_ms) == set(kernels)
+    else:
+        assert set(fusion.stage_ms) <= set(kernels)
+    report = kernel_report(kernels, DEVICE)
+    if not wp.get_device(DEVICE).is_cuda:
+        assert report == {}
+        return
+    assert set(report) == set(kernels)
+    assert all(r["registers"] > 0 and r["blocks_per_sm"] >= 1 for r in report.values())
+    if "world" in report:  # the block pass's union-find lives in shared memory
+        assert report["world"]["shared_bytes"] >= fusion.max_cells * fusion.grasps_per_cell * 4
+
+
+def test_estimated_blocks_per_sm_takes_the_tightest_limit():
+    """Registers (allocated per warp in units of 256 of the 64 Ki), threads (2048), shared memory
+    (228 KiB, 1 KiB reserved per block) and blocks (32) per multiprocessor."""
+    from gamma_newton.utils.cuda_kernels import estimated_blocks_per_sm
+
+    assert estimated_blocks_per_sm(32, 256, 0) == 8  # threads and registers both allow 8
+    assert estimated_blocks_per_sm(128, 256, 0) == 2  # 4096 registers per warp: 16 warps
+    assert estimated_blocks_per_sm(255, 256, 0) == 1
+    assert estimated_blocks_per_sm(33, 256, 0) == 6  # 33 registers round up to 40 per thread per warp
+    assert estimated_blocks_per_sm(32, 256, 40 * 1024) == 5  # shared memory: 228 / 41 KiB
+    assert estimated_blocks_per_sm(16, 32, 0) == 32  # the block limit

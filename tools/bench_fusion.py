@@ -8,7 +8,8 @@ outliers in the RoI and empty slots. Episodes restart (all worlds reset) every 2
 paper's prediction rate over a 20 s episode. Times ``insert`` (merge/add), the cluster pass,
 ``sample`` (128 per world) and D_gg separately, each synchronised (``profile=true`` also times each
 stage of the insert and of the cluster pass); prints them and writes
-``DIR/bench_fusion.json`` with the ms per call, bytes per world and the table occupancy.
+``DIR/bench_fusion.json`` with the ms per call, bytes per world and the table occupancy, and on
+CUDA each kernel's registers, shared memory and blocks per multiprocessor (``cuda_kernels``).
 """
 
 from __future__ import annotations
@@ -69,6 +70,7 @@ def main(cfg: DictConfig) -> None:
     from gamma_newton.utils.runs import resolve_device
     from gamma_newton.perception.fusion import GraspFusion
     from gamma_newton.perception.grasps import GraspBatch
+    from gamma_newton.utils.cuda_kernels import kernel_report
 
     out = run_dir(cfg.out)
     device = resolve_device(cfg.device)
@@ -120,6 +122,10 @@ def main(cfg: DictConfig) -> None:
         # the cluster pass over that last table.
         insert_stages = stage_medians("insert", insert)
         stages = stage_medians("cluster pass", lambda _: fusion.verify_clusters())
+    kernels = kernel_report(fusion.cuda_kernels(), device)
+    for label, k in kernels.items():
+        print(f"kernel {label}: {k['registers']} registers, {k['local_bytes']} B local, {k['shared_bytes']} B shared, "
+              f"{k['block_dim']} threads x {k['blocks_per_sm']} blocks per SM ({k['blocks_per_sm_source']})")
     sample_ms = _timed(lambda _: fusion.sample(), steps, device)
     dgg_ms = _timed(lambda _: fusion.gripper_distance(gripper), steps, device)
     result = {
@@ -131,7 +137,8 @@ def main(cfg: DictConfig) -> None:
         "bytes_per_world": fusion.bytes_per_world, "mb_total": fusion.bytes_per_world * n / 2**20,
         "mean_stored_per_world": sum(stored) / len(stored), "mean_valid_per_world": sum(valid) / len(valid),
         "dropped_overflow": int(fusion.dropped_overflow.sum()), "dropped_outside": int(fusion.dropped_outside.sum()),
-        "ms_cluster_stages": stages, "ms_insert_stages": insert_stages, "steps": steps, "insert_ms_all": insert_ms, "cluster_ms_all": cluster_ms,
+        "ms_cluster_stages": stages, "ms_insert_stages": insert_stages,
+        "cuda_kernels": kernels, "steps": steps, "insert_ms_all": insert_ms, "cluster_ms_all": cluster_ms,
         "config": OmegaConf.to_container(cfg, resolve=True),
     }
     path = out / f"bench_fusion_{n}x{m}.json"

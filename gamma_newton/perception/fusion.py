@@ -348,6 +348,27 @@ class GraspFusion:
         self._totals()
         self._stage("totals")
 
+    def cuda_kernels(self) -> dict[str, tuple[wp.Kernel, int]]:
+        """The kernels an insert and a cluster pass launch in this configuration, by stage name,
+        each with the threads per block it is launched with (for
+        :func:`gamma_newton.utils.cuda_kernels.kernel_report`; ``wp.launch`` uses 256)."""
+        kernels = {"keys": (fk.grasp_keys, 256), "assign": (fk.insert_grasps, 256)}
+        if self.enabled:
+            kernels["merge"] = (fk.merge_grasps, 256)
+        else:
+            kernels["totals"] = (fk.stored_totals, 256)
+            return kernels
+        if self.cluster_kernel == "local":
+            kernels.update(neighbours=(fk.cluster_local_neighbours, 256), links=(fk.cluster_local_links, 256),
+                           mark=(fk.cluster_local_mark, 256))
+        elif self.cluster_kernel == "block":
+            kernels["world"] = (fk.cluster_world_tiled(self.max_cells, self.grasps_per_cell), CLUSTER_BLOCK_DIM)
+        else:
+            kernels.update(cells=(fk.cluster_cells, 256), union=(fk.cluster_union, 256), count=(fk.cluster_count, 256),
+                           mark=(fk.cluster_mark, 256))
+        kernels["totals"] = (fk.cell_totals_tiled(self.max_cells), 64)
+        return kernels
+
     def _stage(self, name: str | None) -> None:
         """With :attr:`stage_ms` set (benches only: it synchronises), add the time since the last mark
         to stage ``name`` (None: start the clock)."""
