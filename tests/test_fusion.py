@@ -402,6 +402,7 @@ def test_bench_tool_writes_timings_and_the_stages(tmp_path, cluster_kernel, stag
     assert set(result["ms_insert_stages"]) == {"keys", "assign", "merge"}
     assert all(v >= 0.0 for v in result["ms_cluster_stages"].values())
     assert result["ms_insert"] > 0 and result["ms_cluster"] > 0 and result["mean_stored_per_world"] > 0
+    assert result["ms_insert_plus_cluster_pipelined"] > 0
     assert result["bytes_per_world"] < 2**20  # the bound: at most 1 MB per world
 
 

@@ -6,7 +6,8 @@ Every world gets ``grasps_per_env`` new grasps per insert, drawn like a predicto
 a handful of true grasps near the target (position noise 1.2 cm, rotation noise 20 deg) plus 20 %
 outliers in the RoI and empty slots. Episodes restart (all worlds reset) every 20 inserts, the
 paper's prediction rate over a 20 s episode. Times ``insert`` (merge/add), the cluster pass,
-``sample`` (128 per world) and D_gg separately, each synchronised (``profile=true`` also times each
+``sample`` (128 per world) and D_gg separately, each synchronised, and the insert with its cluster
+pass back to back over the same steps, synchronised once (``profile=true`` also times each
 stage of the insert and of the cluster pass); prints them and writes
 ``DIR/bench_fusion.json`` with the ms per call, bytes per world and the table occupancy, and on
 CUDA each kernel's registers, shared memory and blocks per multiprocessor (``cuda_kernels``).
@@ -106,6 +107,12 @@ def main(cfg: DictConfig) -> None:
         cluster_ms.append(_timed(lambda _: fusion.verify_clusters(), 1, device))
         stored.append(float(fusion.num_stored.float().mean()))
         valid.append(float(fusion.num_valid.float().mean()))
+    # The same inserts and cluster passes back to back, synchronised only at the end, as a training
+    # loop runs them: the device time per step, without the launch and synchronisation latency
+    # that each synchronised call above also pays (``sample``, a few microseconds of device work, takes
+    # 0.06 ms so on an H100).
+    pipelined_ms = _timed(lambda i: (insert(i), fusion.verify_clusters()), steps, device)
+
     def stage_medians(label: str, run) -> dict[str, float]:
         """Median ms per stage of ``run(i)`` over ``steps`` calls, each stage synchronised."""
         fusion.stage_ms = {}
@@ -133,6 +140,7 @@ def main(cfg: DictConfig) -> None:
         "gpu": torch.cuda.get_device_name() if device.startswith("cuda") else None,
         "ms_insert": med(insert_ms), "ms_cluster": med(cluster_ms),
         "ms_insert_plus_cluster": med([a + b for a, b in zip(insert_ms, cluster_ms)]),
+        "ms_insert_plus_cluster_pipelined": pipelined_ms,
         "ms_sample": sample_ms, "ms_gripper_distance": dgg_ms,
         "bytes_per_world": fusion.bytes_per_world, "mb_total": fusion.bytes_per_world * n / 2**20,
         "mean_stored_per_world": sum(stored) / len(stored), "mean_valid_per_world": sum(valid) / len(valid),
@@ -144,7 +152,8 @@ def main(cfg: DictConfig) -> None:
     path = out / f"bench_fusion_{n}x{m}.json"
     path.write_text(json.dumps(result, indent=2))
     print(f"fusion on {result['gpu'] or device}: {n} worlds x {m} grasps | insert {result['ms_insert']:.3f} ms | "
-          f"cluster {result['ms_cluster']:.3f} ms | insert+cluster {result['ms_insert_plus_cluster']:.3f} ms | "
+          f"cluster {result['ms_cluster']:.3f} ms | insert+cluster {result['ms_insert_plus_cluster']:.3f} ms "
+          f"({pipelined_ms:.3f} ms back to back) | "
           f"sample {sample_ms:.3f} ms | D_gg {dgg_ms:.3f} ms | {result['bytes_per_world'] / 1024:.1f} KiB per world "
           f"({result['mb_total']:.0f} MiB total) | {result['mean_stored_per_world']:.0f} stored, "
           f"{result['mean_valid_per_world']:.0f} valid per world | overflow {result['dropped_overflow']}")
