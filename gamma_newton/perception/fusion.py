@@ -45,6 +45,10 @@ CLUSTER_BLOCK_DIM = 256
 ``warp.config.enable_cpu_blocks``). 256 rather than 128: 0.71 against 0.94 ms per pass for 4096
 worlds on one H100, with the same CUDA reference tests passing (docs/BENCHMARKS.md, 2026-12-21)."""
 
+INSERT_BLOCK_DIM = 64
+"""Threads per world in the fused insert (:func:`~gamma_newton.perception.fusion_kernels.insert_world`):
+one per new grasp of a batch of 64, a grasp-strided loop for larger batches."""
+
 
 class GraspFusion:
     """Fused grasp sets of N worlds.
@@ -131,6 +135,7 @@ class GraspFusion:
         self.capacity = self.max_cells * self.grasps_per_cell
         self.angle_threshold = math.radians(angle_threshold_deg)
         self.cluster_angle = cluster_angle_factor * self.angle_threshold
+        self._merge_cos_half = math.cos(0.5 * self.angle_threshold)  # the insert compares |dot| with it
         self.cluster_min_count = int(cluster_min_count)
         self.min_observations = int(min_observations)
         self.symmetric = int(bool(symmetric_gripper))
@@ -179,8 +184,9 @@ class GraspFusion:
         self._distance = z(n, wp.float32)
         self._seed = wp.array(np.array([seed], dtype=np.int32), dtype=wp.int32, device=device)
         self._no_mask = z(0, wp.int32)
-        self._grasp_entry = z((n, 0), wp.int32)  # per new grasp, its voxel's table entry (sized by the first insert)
-        self._grasp_key = z((n, 0), wp.int32)  # per new grasp, its voxel key (-1: not inserted)
+        # The fused insert's scratch per new grasp (sized by the first batch): its voxel key (-1: not
+        # inserted), its voxel's table entry, and the first grasp of the batch in a voxel new to the table.
+        self._grasp_key = self._grasp_entry = self._grasp_first = z((n, 0), wp.int32)
 
         t = wp.to_torch
         self.position: torch.Tensor = t(self._position)
@@ -263,30 +269,26 @@ class GraspFusion:
             self._num_cells.zero_()
         m = grasps.score.shape[1]
         self._stage(None)
-        if self._grasp_entry.shape != (n, m):  # the first batch of this size (allocated once, not per step)
-            self._grasp_entry = wp.zeros((n, m), dtype=wp.int32, device=self.device)
-            self._grasp_key = wp.zeros((n, m), dtype=wp.int32, device=self.device)
-        wp.launch(fk.grasp_keys, dim=(n, m),
-                  inputs=[grasps.position, grasps.quat, grasps.score, self._center, self.voxel_size, self.grid_size,
-                          int(self.enabled), self._hash_keys, self._hash_entry],
-                  outputs=[self._dropped_nonfinite, self._dropped_outside, self._grasp_key, self._grasp_entry],
-                  device=self.device)
-        self._stage("keys")
-        wp.launch(fk.insert_grasps, dim=n,
-                  inputs=[grasps.position, grasps.quat, grasps.score, self._grasp_key, int(self.enabled)],
-                  outputs=[self._hash_keys, self._hash_entry, self._num_cells, self._cell_keys, self._cell_count,
-                           self._position, self._quat, self._score, self._observations, self._valid, self._num_stored,
-                           self._dropped_overflow, self._grasp_entry],
-                  device=self.device)
-        self._stage("assign")
-        if self.enabled:
-            wp.launch(fk.merge_grasps, dim=(n, m),
-                      inputs=[grasps.position, grasps.quat, grasps.score, self._grasp_entry, self.angle_threshold,
-                              self.symmetric],
-                      outputs=[self._cell_count, self._position, self._quat, self._score, self._observations, self._valid,
-                               self._num_stored, self._dropped_overflow],
+        if not self.enabled:
+            wp.launch(fk.append_grasps, dim=n,
+                      inputs=[grasps.position, grasps.quat, grasps.score, self._center, self.voxel_size, self.grid_size],
+                      outputs=[self._position, self._quat, self._score, self._observations, self._valid, self._num_stored,
+                               self._dropped_nonfinite, self._dropped_outside, self._dropped_overflow],
                       device=self.device)
-            self._stage("merge")
+            self._stage("append")
+        else:
+            if self._grasp_entry.shape != (n, m):  # the first batch of this size (allocated once, not per step)
+                self._grasp_key, self._grasp_entry, self._grasp_first = (
+                    wp.zeros((n, m), dtype=wp.int32, device=self.device) for _ in range(3))
+            wp.launch_tiled(fk.insert_world, dim=n,
+                            inputs=[grasps.position, grasps.quat, grasps.score, self._center, self.voxel_size,
+                                    self.grid_size, self._merge_cos_half, self.symmetric],
+                            outputs=[self._hash_keys, self._hash_entry, self._num_cells, self._cell_keys,
+                                     self._cell_count, self._position, self._quat, self._score, self._observations,
+                                     self._valid, self._num_stored, self._dropped_nonfinite, self._dropped_outside,
+                                     self._dropped_overflow, self._grasp_key, self._grasp_entry, self._grasp_first],
+                            block_dim=INSERT_BLOCK_DIM, device=self.device)
+            self._stage("world")
         if not verify:
             return
         if self.enabled:

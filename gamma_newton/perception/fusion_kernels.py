@@ -126,32 +126,6 @@ def find_cell(hash_keys: wp.array2d[wp.int32], hash_entry: wp.array2d[wp.int32],
 
 
 @wp.func
-def find_or_add_cell(
-    hash_keys: wp.array2d[wp.int32],
-    hash_entry: wp.array2d[wp.int32],
-    cell_keys: wp.array2d[wp.int32],
-    cell_count: wp.array2d[wp.int32],
-    num_cells: wp.array[wp.int32],
-    w: int,
-    key: int,
-) -> int:
-    """Entry of ``key``, the next free one (empty) if the key is new; -1 when all C are taken.
-    One thread per world calls it (no other thread writes the world's table meanwhile)."""
-    h = probe_slot(hash_keys, w, key)
-    if hash_keys[w, h] == key:
-        return hash_entry[w, h]
-    e = num_cells[w]
-    if e >= cell_keys.shape[1]:
-        return -1
-    hash_keys[w, h] = key
-    hash_entry[w, h] = e
-    cell_keys[w, e] = key
-    cell_count[w, e] = 0
-    num_cells[w] = e + 1
-    return e
-
-
-@wp.func
 def reward_score(score: float, observations: int, mean_score: int) -> float:
     """The score r_go and D_gg read: the fused score (the paper), or with ``mean_score`` that score
     per merged prediction, which stays on the predictor's scale however often a grasp is seen."""
@@ -166,109 +140,99 @@ def finite_grasp(p: wp.vec3, q: wp.quat, s: float) -> bool:
             and wp.isfinite(q[1]) and wp.isfinite(q[2]) and wp.isfinite(q[3]) and wp.isfinite(s))
 
 
+@wp.func
+def accepted_key(
+    p: wp.vec3,
+    q: wp.quat,
+    s: float,
+    center: wp.vec3,
+    voxel: float,
+    grid: int,
+    w: int,
+    dropped_nonfinite: wp.array[wp.int32],
+    dropped_outside: wp.array[wp.int32],
+) -> int:
+    """Voxel key of a new grasp, or -1 when it is not inserted: skipped when its score is finite and
+    <= 0 (an empty slot), counted in ``dropped_nonfinite`` when any value is not finite or its
+    quaternion has no length, and in ``dropped_outside`` when it lies outside the grid."""
+    if wp.isfinite(s) and s <= 0.0:
+        return -1
+    if not finite_grasp(p, q, s) or wp.length(q) < 1.0e-6:
+        wp.atomic_add(dropped_nonfinite, w, 1)
+        return -1
+    key = voxel_key(p, center, voxel, grid)
+    if key < 0:
+        wp.atomic_add(dropped_outside, w, 1)
+    return key
+
+
 @wp.kernel(enable_backward=False)
-def grasp_keys(
+def append_grasps(
     new_position: wp.array2d[wp.vec3],
     new_quat: wp.array2d[wp.quat],
     new_score: wp.array2d[wp.float32],
     center: wp.array[wp.vec3],
     voxel: float,
     grid: int,
-    fuse: int,
-    hash_keys: wp.array2d[wp.int32],
-    hash_entry: wp.array2d[wp.int32],
-    dropped_nonfinite: wp.array[wp.int32],
-    dropped_outside: wp.array[wp.int32],
-    grasp_key: wp.array2d[wp.int32],
-    grasp_entry: wp.array2d[wp.int32],
-):
-    """First step of an insert, one thread per new grasp: its voxel key (``grasp_key``, -1 for a
-    grasp that is not inserted) and, with ``fuse``, the table entry its voxel already has
-    (``grasp_entry``, -1 if none yet). Launch dim (N, M).
-
-    A grasp is skipped when its score is finite and <= 0 (an empty slot), counted in
-    ``dropped_nonfinite`` when any value is not finite or its quaternion has no length, and in
-    ``dropped_outside`` when it lies outside the grid."""
-    w, m = wp.tid()
-    grasp_key[w, m] = -1
-    grasp_entry[w, m] = -1
-    p = new_position[w, m]
-    q = new_quat[w, m]
-    s = new_score[w, m]
-    if wp.isfinite(s) and s <= 0.0:
-        return
-    if not finite_grasp(p, q, s) or wp.length(q) < 1.0e-6:
-        wp.atomic_add(dropped_nonfinite, w, 1)
-        return
-    key = voxel_key(p, center[w], voxel, grid)
-    if key < 0:
-        wp.atomic_add(dropped_outside, w, 1)
-        return
-    grasp_key[w, m] = key
-    if fuse != 0:
-        grasp_entry[w, m] = find_cell(hash_keys, hash_entry, w, key)  # nothing writes the index in this launch
-
-
-@wp.kernel(enable_backward=False)
-def insert_grasps(
-    new_position: wp.array2d[wp.vec3],
-    new_quat: wp.array2d[wp.quat],
-    new_score: wp.array2d[wp.float32],
-    grasp_key: wp.array2d[wp.int32],
-    fuse: int,
-    hash_keys: wp.array2d[wp.int32],
-    hash_entry: wp.array2d[wp.int32],
-    num_cells: wp.array[wp.int32],
-    cell_keys: wp.array2d[wp.int32],
-    cell_count: wp.array2d[wp.int32],
     position: wp.array2d[wp.vec3],
     quat: wp.array2d[wp.quat],
     score: wp.array2d[wp.float32],
     observations: wp.array2d[wp.int32],
     valid: wp.array2d[wp.int32],
     num_stored: wp.array[wp.int32],
+    dropped_nonfinite: wp.array[wp.int32],
+    dropped_outside: wp.array[wp.int32],
     dropped_overflow: wp.array[wp.int32],
-    grasp_entry: wp.array2d[wp.int32],
 ):
-    """Second step of an insert: world w's accepted grasps (:func:`grasp_keys`) in batch order, by
-    one thread per world, which only has to allocate the entries of voxels new to the table (in
-    batch order, so the table's layout is the sequential one) and count ``dropped_overflow`` when
-    the table is full. With ``fuse``, :func:`merge_grasps` then fuses each grasp into its entry;
-    without, the grasp is appended to the flat list here. Launch dim: worlds (N)."""
+    """Fusion off ("GAMMA without fusion"): world w's accepted grasps (:func:`accepted_key`) appended
+    to its flat slot list in batch order, all valid, by one thread per world (the list was emptied
+    before); ``dropped_overflow`` counts those beyond its S slots. Launch dim: worlds (N)."""
     w = wp.tid()
-    for m in range(grasp_key.shape[1]):
-        key = grasp_key[w, m]
-        if key < 0:
+    for m in range(new_score.shape[1]):
+        p = new_position[w, m]
+        q = new_quat[w, m]
+        s = new_score[w, m]
+        if accepted_key(p, q, s, center[w], voxel, grid, w, dropped_nonfinite, dropped_outside) < 0:
             continue
-        if fuse == 0:
-            slot = num_stored[w]
-            if slot >= position.shape[1]:
-                dropped_overflow[w] = dropped_overflow[w] + 1
-                continue
-            q = new_quat[w, m]
-            position[w, slot] = new_position[w, m]
-            quat[w, slot] = q / wp.length(q)
-            score[w, slot] = new_score[w, m]
-            observations[w, slot] = 1
-            valid[w, slot] = 1
-            num_stored[w] = slot + 1
-            continue
-        if grasp_entry[w, m] >= 0:
-            continue  # the voxel had its entry before this batch
-        e = find_or_add_cell(hash_keys, hash_entry, cell_keys, cell_count, num_cells, w, key)
-        if e < 0:
+        slot = num_stored[w]
+        if slot >= position.shape[1]:
             dropped_overflow[w] = dropped_overflow[w] + 1
             continue
-        grasp_entry[w, m] = e
+        position[w, slot] = p
+        quat[w, slot] = q / wp.length(q)
+        score[w, slot] = s
+        observations[w, slot] = 1
+        valid[w, slot] = 1
+        num_stored[w] = slot + 1
 
 
-@wp.kernel(enable_backward=False)
-def merge_grasps(
+@wp.func
+def closeness(a: wp.quat, b: wp.quat, symmetric: int) -> float:
+    """|a . b| of unit quaternions (with ``symmetric``, the larger of it and |a . (b * FLIP_X)|):
+    cos of half the angle of :func:`rotation_angle`, larger for closer rotations; comparing it with
+    ``cos(threshold / 2)`` stands for comparing the angle with the threshold, without the arccosine."""
+    d = wp.abs(wp.dot(a, b))
+    if symmetric != 0:
+        d = wp.max(d, wp.abs(wp.dot(a, b * FLIP_X)))
+    return d
+
+
+@wp.func_native("WP_TILE_SYNC();")
+def block_sync():
+    """Barrier of the block's lanes (CUDA: ``__syncthreads``, which also orders their global memory
+    accesses; CPU: where cooperative lanes switch)."""
+    ...
+
+
+@wp.func
+def merge_voxel(
+    w: int,
+    first: int,
     new_position: wp.array2d[wp.vec3],
     new_quat: wp.array2d[wp.quat],
     new_score: wp.array2d[wp.float32],
     grasp_entry: wp.array2d[wp.int32],
-    angle_threshold: float,
+    merge_cos_half: float,
     symmetric: int,
     cell_count: wp.array2d[wp.int32],
     position: wp.array2d[wp.vec3],
@@ -279,26 +243,23 @@ def merge_grasps(
     num_stored: wp.array[wp.int32],
     dropped_overflow: wp.array[wp.int32],
 ):
-    """Second half of a fused insert: the grasps of each voxel entry, in batch order. Launch dim
-    (N, M): the thread of a voxel's first new grasp handles all of that voxel's, so voxels proceed
-    side by side while each sees its grasps in the same order as a sequential insert (a voxel's
-    result depends only on its own grasps).
+    """If new grasp ``first`` is the first of the batch in its voxel entry, fuse all of that entry's
+    new grasps in batch order (so voxels proceed side by side while each sees its grasps in the order
+    of a sequential insert: a voxel's result depends only on its own grasps).
 
-    The fused grasp of the cell with the smallest rotation angle below ``angle_threshold`` [rad]
-    absorbs a new grasp, w = s_new / (s_fused + s_new), p = (1 - w) p_fused + w p_new,
-    q = slerp(q_fused, q_new, w), s = s_fused + s_new; then, while another grasp of the cell lies
-    within the threshold of the result, the closest one absorbs the result the same way (the result's
-    slot is freed; the cell's last slot moves into it). Without a match the grasp is appended to its
-    cell, or counted in ``dropped_overflow`` when the cell is full. ``observations`` counts the
-    predictions merged into each fused grasp (summed by every merge).
-    """
-    w, first = wp.tid()
+    The fused grasp of the cell with the smallest rotation angle below the merge threshold (given as
+    ``cos(threshold / 2)``, see :func:`closeness`) absorbs a new grasp, w = s_new / (s_fused + s_new),
+    p = (1 - w) p_fused + w p_new, q = slerp(q_fused, q_new, w), s = s_fused + s_new; then, while
+    another grasp of the cell lies within the threshold of the result, the closest one absorbs the
+    result the same way (the result's slot is freed; the cell's last slot moves into it). Without a
+    match the grasp is appended to its cell, or counted in ``dropped_overflow`` when the cell is
+    full. ``observations`` counts the predictions merged into each fused grasp (summed by every merge)."""
     e = grasp_entry[w, first]
     if e < 0:
         return
     for m in range(first):
         if grasp_entry[w, m] == e:
-            return  # an earlier grasp's thread handles this voxel
+            return  # an earlier grasp's lane handles this voxel
     grasps_per_cell = position.shape[1] // cell_count.shape[1]
     base = e * grasps_per_cell
     for m in range(first, new_score.shape[1]):
@@ -309,11 +270,11 @@ def merge_grasps(
         s = new_score[w, m]
         n = cell_count[w, e]
         cur = int(-1)
-        best = angle_threshold
+        best = merge_cos_half
         for k in range(n):
-            a = rotation_angle(quat[w, base + k], q, symmetric)
-            if a < best:
-                best = a
+            d = closeness(quat[w, base + k], q, symmetric)
+            if d > best:
+                best = d
                 cur = k
         if cur < 0:
             if n >= grasps_per_cell:
@@ -333,22 +294,23 @@ def merge_grasps(
             sf = score[w, base + cur]
             weight = s / (sf + s)
             position[w, base + cur] = (1.0 - weight) * position[w, base + cur] + weight * p
-            quat[w, base + cur] = merge_quat(quat[w, base + cur], q, weight, symmetric)
+            merged = merge_quat(quat[w, base + cur], q, weight, symmetric)
+            quat[w, base + cur] = merged
             score[w, base + cur] = sf + s
             observations[w, base + cur] = observations[w, base + cur] + seen
             n = cell_count[w, e]
             other = int(-1)
-            best = angle_threshold
+            best = merge_cos_half
             for k in range(n):
                 if k != cur:
-                    a = rotation_angle(quat[w, base + k], quat[w, base + cur], symmetric)
-                    if a < best:
-                        best = a
+                    d = closeness(quat[w, base + k], merged, symmetric)
+                    if d > best:
+                        best = d
                         other = k
             if other < 0:
                 break
             p = position[w, base + cur]
-            q = quat[w, base + cur]
+            q = merged
             s = score[w, base + cur]
             seen = observations[w, base + cur]
             last = n - 1
@@ -364,6 +326,120 @@ def merge_grasps(
             cell_count[w, e] = last
             wp.atomic_add(num_stored, w, -1)
             cur = other
+
+
+@wp.func
+def add_key(hash_keys: wp.array2d[wp.int32], hash_entry: wp.array2d[wp.int32], w: int, key: int, e: int):
+    """Index ``key`` (absent, and no other lane adds it) as entry e: linear probing from its start,
+    taking the first free slot by compare-and-swap, so lanes adding other keys meanwhile are safe."""
+    num_slots = hash_keys.shape[1]
+    h = hash_start(key, num_slots)
+    for _t in range(num_slots):
+        if wp.atomic_cas(hash_keys, w, h, -1, key) == -1:
+            hash_entry[w, h] = e
+            return
+        h = (h + 1) % num_slots
+
+
+@wp.kernel(enable_backward=False)
+def insert_world(
+    new_position: wp.array2d[wp.vec3],
+    new_quat: wp.array2d[wp.quat],
+    new_score: wp.array2d[wp.float32],
+    center: wp.array[wp.vec3],
+    voxel: float,
+    grid: int,
+    merge_cos_half: float,
+    symmetric: int,
+    hash_keys: wp.array2d[wp.int32],
+    hash_entry: wp.array2d[wp.int32],
+    num_cells: wp.array[wp.int32],
+    cell_keys: wp.array2d[wp.int32],
+    cell_count: wp.array2d[wp.int32],
+    position: wp.array2d[wp.vec3],
+    quat: wp.array2d[wp.quat],
+    score: wp.array2d[wp.float32],
+    observations: wp.array2d[wp.int32],
+    valid: wp.array2d[wp.int32],
+    num_stored: wp.array[wp.int32],
+    dropped_nonfinite: wp.array[wp.int32],
+    dropped_outside: wp.array[wp.int32],
+    dropped_overflow: wp.array[wp.int32],
+    grasp_key: wp.array2d[wp.int32],
+    grasp_entry: wp.array2d[wp.int32],
+    grasp_first: wp.array2d[wp.int32],
+):
+    """A fused insert of world w's batch of M new grasps by one block (launch with
+    ``wp.launch_tiled(dim=N, block_dim=...)``), its lanes striding over the grasps in five steps
+    between barriers; the result is that of inserting the grasps one after another:
+
+    1. each grasp's voxel key (``grasp_key``, -1 if not inserted, :func:`accepted_key`) and the
+       entry its voxel already has (``grasp_entry``, -1 if none);
+    2. for grasps of voxels new to the table, the first grasp of the batch in the same voxel
+       (``grasp_first``; -1 for the others);
+    3. each such first grasp takes entry ``num_cells + r``, r the number of first grasps before it
+       (so entries go to new voxels in batch order, as sequentially), and adds its key to the index;
+       past the C entries it gets none;
+    4. the other grasps of new voxels take their first grasp's entry; grasps left without one are
+       counted in ``dropped_overflow``; ``num_cells`` grows;
+    5. every entry's new grasps are fused by the lane of its first one (:func:`merge_voxel`).
+
+    (Three launches, a thread per world allocating the new voxels' entries, took 0.16 of their
+    0.56 ms on an H100 with 4096 worlds x 64 grasps; docs/BENCHMARKS.md.)"""
+    w, lane = wp.tid()
+    num_new = new_score.shape[1]
+    lanes = wp.block_dim()
+    for m in range(lane, num_new, lanes):
+        key = accepted_key(new_position[w, m], new_quat[w, m], new_score[w, m], center[w], voxel, grid, w,
+                           dropped_nonfinite, dropped_outside)
+        grasp_key[w, m] = key
+        entry = int(-1)
+        if key >= 0:
+            entry = find_cell(hash_keys, hash_entry, w, key)  # the index changes only in step 3
+        grasp_entry[w, m] = entry
+    block_sync()
+    for m in range(lane, num_new, lanes):
+        key = grasp_key[w, m]
+        first = int(-1)
+        if key >= 0 and grasp_entry[w, m] < 0:
+            first = m
+            for j in range(m):
+                if grasp_key[w, j] == key:
+                    first = j
+                    break
+        grasp_first[w, m] = first
+    block_sync()
+    taken = num_cells[w]
+    for m in range(lane, num_new, lanes):
+        if grasp_first[w, m] == m:
+            e = taken
+            for j in range(m):
+                if grasp_first[w, j] == j:
+                    e += 1
+            if e < cell_keys.shape[1]:
+                key = grasp_key[w, m]
+                cell_keys[w, e] = key
+                cell_count[w, e] = 0
+                add_key(hash_keys, hash_entry, w, key, e)
+                grasp_entry[w, m] = e
+    block_sync()
+    for m in range(lane, num_new, lanes):
+        first = grasp_first[w, m]
+        if first >= 0:
+            if first != m:
+                grasp_entry[w, m] = grasp_entry[w, first]
+            if grasp_entry[w, m] < 0:
+                wp.atomic_add(dropped_overflow, w, 1)
+    if lane == 0:
+        added = int(0)
+        for m in range(num_new):
+            if grasp_first[w, m] == m:
+                added += 1
+        num_cells[w] = wp.min(taken + added, cell_keys.shape[1])
+    block_sync()
+    for m in range(lane, num_new, lanes):
+        merge_voxel(w, m, new_position, new_quat, new_score, grasp_entry, merge_cos_half, symmetric, cell_count,
+                    position, quat, score, observations, valid, num_stored, dropped_overflow)
 
 
 @wp.func
