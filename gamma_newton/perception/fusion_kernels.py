@@ -981,7 +981,7 @@ def cluster_block_shared_bytes(max_cells: int, grasps_per_cell: int) -> int:
     return 4 * (3 * max_cells * grasps_per_cell + max_cells + 1)
 
 
-def cluster_world_tiled(max_cells: int, grasps_per_cell: int) -> wp.Kernel:
+def cluster_world_tiled(max_cells: int, grasps_per_cell: int, block_dim: int = 0, min_blocks: int = 0) -> wp.Kernel:
     """The whole cluster pass of a world in one block (what :func:`cluster_cells`,
     :func:`cluster_union`, :func:`cluster_count` and :func:`cluster_mark` do in four launches):
     the forward neighbour entries of every occupied entry, then in one native function with the
@@ -995,9 +995,16 @@ def cluster_world_tiled(max_cells: int, grasps_per_cell: int) -> wp.Kernel:
 
     Launch with ``wp.launch_tiled(dim=N, block_dim=...)``; one kernel per table size (the shared
     arrays are sized at compile time). Outputs ``neighbours`` (N, C, 13), ``valid`` (N, S),
-    ``cell_valid`` (N, C) and ``cell_score`` (N, C), as the launch chain."""
-    shape = (int(max_cells), int(grasps_per_cell))
+    ``cell_valid`` (N, C) and ``cell_score`` (N, C), as the launch chain.
+
+    With ``min_blocks`` > 0 the CUDA kernel is compiled with ``__launch_bounds__(block_dim,
+    min_blocks)``: the compiler keeps its registers per thread low enough for ``min_blocks``
+    blocks of ``block_dim`` threads per multiprocessor (launch it with that ``block_dim``)."""
+    shape = (int(max_cells), int(grasps_per_cell), int(block_dim), int(min_blocks))
     if shape not in _CLUSTER_WORLD_TILED:
+        if shape[3] > 0 and shape[2] <= 0:
+            raise ValueError("cluster_world_tiled: min_blocks needs the block_dim it is launched with")
+        bounds = (shape[2], shape[3]) if shape[3] > 0 else None
         snippet = _CLUSTER_WORLD_SNIPPET.replace("@C@", str(shape[0])).replace("@K@", str(shape[1]))
 
         @wp.func_native(snippet)
@@ -1020,7 +1027,7 @@ def cluster_world_tiled(max_cells: int, grasps_per_cell: int) -> wp.Kernel:
             cell_score: wp.array2d[wp.float32],
         ): ...
 
-        @wp.kernel(enable_backward=False, module="unique")
+        @wp.kernel(enable_backward=False, module="unique", launch_bounds=bounds)
         def cluster_world_kernel(
             cell_keys: wp.array2d[wp.int32],
             hash_keys: wp.array2d[wp.int32],
