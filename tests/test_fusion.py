@@ -399,7 +399,7 @@ def test_bench_tool_writes_timings_and_the_stages(tmp_path, cluster_kernel, stag
     assert run.returncode == 0, run.stderr[-3000:]
     result = json.loads((tmp_path / "bench_fusion_8x16.json").read_text())
     assert set(result["ms_cluster_stages"]) == stages
-    assert set(result["ms_insert_stages"]) == {"world"}
+    assert set(result["ms_insert_stages"]) == {"insert"}
     assert all(v >= 0.0 for v in result["ms_cluster_stages"].values())
     assert result["ms_insert"] > 0 and result["ms_cluster"] > 0 and result["mean_stored_per_world"] > 0
     assert result["ms_insert_plus_cluster_pipelined"] > 0

@@ -293,7 +293,7 @@ class GraspFusion:
                                      self._valid, self._num_stored, self._dropped_nonfinite, self._dropped_outside,
                                      self._dropped_overflow, self._grasp_key, self._grasp_entry, self._grasp_first],
                             block_dim=INSERT_BLOCK_DIM, device=self.device)
-            self._stage("world")
+            self._stage("insert")
         if not verify:
             return
         if self.enabled:
@@ -359,17 +359,15 @@ class GraspFusion:
         """The kernels an insert and a cluster pass launch in this configuration, by stage name,
         each with the threads per block it is launched with (for
         :func:`gamma_newton.utils.cuda_kernels.kernel_report`; ``wp.launch`` uses 256)."""
-        kernels = {"keys": (fk.grasp_keys, 256), "assign": (fk.insert_grasps, 256)}
-        if self.enabled:
-            kernels["merge"] = (fk.merge_grasps, 256)
-        else:
-            kernels["totals"] = (fk.stored_totals, 256)
-            return kernels
+        if not self.enabled:
+            return {"append": (fk.append_grasps, 256), "totals": (fk.stored_totals, 256)}
+        kernels = {"insert": (fk.insert_world, INSERT_BLOCK_DIM)}
         if self.cluster_kernel == "local":
             kernels.update(neighbours=(fk.cluster_local_neighbours, 256), links=(fk.cluster_local_links, 256),
                            mark=(fk.cluster_local_mark, 256))
         elif self.cluster_kernel == "block":
-            kernels["world"] = (fk.cluster_world_tiled(self.max_cells, self.grasps_per_cell), CLUSTER_BLOCK_DIM)
+            kernels["world"] = (fk.cluster_world_tiled(self.max_cells, self.grasps_per_cell, CLUSTER_BLOCK_DIM,
+                                                       CLUSTER_MIN_BLOCKS), CLUSTER_BLOCK_DIM)
         else:
             kernels.update(cells=(fk.cluster_cells, 256), union=(fk.cluster_union, 256), count=(fk.cluster_count, 256),
                            mark=(fk.cluster_mark, 256))
