@@ -45,14 +45,8 @@ CLUSTER_BLOCK_DIM = 256
 ``warp.config.enable_cpu_blocks``). 256 rather than 128: 0.71 against 0.94 ms per pass for 4096
 worlds on one H100, with the same CUDA reference tests passing (docs/BENCHMARKS.md, 2026-12-21)."""
 
-CLUSTER_MIN_BLOCKS = 0
-"""Blocks of the ``block`` cluster pass that one CUDA multiprocessor must be able to hold at once
-(``__launch_bounds__``' second value, which caps the registers per thread); 0 leaves the register
-count to the compiler."""
-
-INSERT_BLOCK_DIM = 64
-"""Threads per world in the fused insert (:func:`~gamma_newton.perception.fusion_kernels.insert_world`):
-one per new grasp of a batch of 64, a grasp-strided loop for larger batches."""
+INSERT_BLOCK_DIM = fk.INSERT_BLOCK_DIM
+"""Threads per world in the fused insert (:data:`~gamma_newton.perception.fusion_kernels.INSERT_BLOCK_DIM`)."""
 
 
 class GraspFusion:
@@ -325,7 +319,7 @@ class GraspFusion:
             self._stage("totals")
             return
         if self.cluster_kernel == "block":
-            wp.launch_tiled(fk.cluster_world_tiled(c, self.grasps_per_cell, CLUSTER_BLOCK_DIM, CLUSTER_MIN_BLOCKS), dim=n,
+            wp.launch_tiled(fk.cluster_world_tiled(c, self.grasps_per_cell), dim=n,
                             inputs=[self._cell_keys, self._hash_keys, self._hash_entry, self._cell_count, self._quat,
                                     self._score, self._observations, self.grid_size, cos_half, self.symmetric,
                                     self.cluster_min_count, self.min_observations, self._mean_score],
@@ -366,8 +360,7 @@ class GraspFusion:
             kernels.update(neighbours=(fk.cluster_local_neighbours, 256), links=(fk.cluster_local_links, 256),
                            mark=(fk.cluster_local_mark, 256))
         elif self.cluster_kernel == "block":
-            kernels["world"] = (fk.cluster_world_tiled(self.max_cells, self.grasps_per_cell, CLUSTER_BLOCK_DIM,
-                                                       CLUSTER_MIN_BLOCKS), CLUSTER_BLOCK_DIM)
+            kernels["world"] = (fk.cluster_world_tiled(self.max_cells, self.grasps_per_cell), CLUSTER_BLOCK_DIM)
         else:
             kernels.update(cells=(fk.cluster_cells, 256), union=(fk.cluster_union, 256), count=(fk.cluster_count, 256),
                            mark=(fk.cluster_mark, 256))

@@ -341,7 +341,18 @@ def add_key(hash_keys: wp.array2d[wp.int32], hash_entry: wp.array2d[wp.int32], w
         h = (h + 1) % num_slots
 
 
-@wp.kernel(enable_backward=False)
+INSERT_BLOCK_DIM = 64
+"""Threads per world in the fused insert (:func:`insert_world`): one per new grasp of a batch of 64,
+a grasp-strided loop for larger batches."""
+
+INSERT_MIN_BLOCKS = 16
+"""Blocks of :func:`insert_world` one CUDA multiprocessor must hold at once (its
+``__launch_bounds__``): 64 registers per thread in place of the compiler's 96, so 16 blocks of 64
+threads per multiprocessor instead of 10 (0.41 against 0.46 ms per insert, 4096 worlds x 64 grasps,
+one H200; docs/BENCHMARKS.md, 2026-12-21)."""
+
+
+@wp.kernel(enable_backward=False, launch_bounds=(INSERT_BLOCK_DIM, INSERT_MIN_BLOCKS))
 def insert_world(
     new_position: wp.array2d[wp.vec3],
     new_quat: wp.array2d[wp.quat],
@@ -981,7 +992,7 @@ def cluster_block_shared_bytes(max_cells: int, grasps_per_cell: int) -> int:
     return 4 * (3 * max_cells * grasps_per_cell + max_cells + 1)
 
 
-def cluster_world_tiled(max_cells: int, grasps_per_cell: int, block_dim: int = 0, min_blocks: int = 0) -> wp.Kernel:
+def cluster_world_tiled(max_cells: int, grasps_per_cell: int) -> wp.Kernel:
     """The whole cluster pass of a world in one block (what :func:`cluster_cells`,
     :func:`cluster_union`, :func:`cluster_count` and :func:`cluster_mark` do in four launches):
     the forward neighbour entries of every occupied entry, then in one native function with the
@@ -995,16 +1006,9 @@ def cluster_world_tiled(max_cells: int, grasps_per_cell: int, block_dim: int = 0
 
     Launch with ``wp.launch_tiled(dim=N, block_dim=...)``; one kernel per table size (the shared
     arrays are sized at compile time). Outputs ``neighbours`` (N, C, 13), ``valid`` (N, S),
-    ``cell_valid`` (N, C) and ``cell_score`` (N, C), as the launch chain.
-
-    With ``min_blocks`` > 0 the CUDA kernel is compiled with ``__launch_bounds__(block_dim,
-    min_blocks)``: the compiler keeps its registers per thread low enough for ``min_blocks``
-    blocks of ``block_dim`` threads per multiprocessor (launch it with that ``block_dim``)."""
-    shape = (int(max_cells), int(grasps_per_cell), int(block_dim), int(min_blocks))
+    ``cell_valid`` (N, C) and ``cell_score`` (N, C), as the launch chain."""
+    shape = (int(max_cells), int(grasps_per_cell))
     if shape not in _CLUSTER_WORLD_TILED:
-        if shape[3] > 0 and shape[2] <= 0:
-            raise ValueError("cluster_world_tiled: min_blocks needs the block_dim it is launched with")
-        bounds = (shape[2], shape[3]) if shape[3] > 0 else None
         snippet = _CLUSTER_WORLD_SNIPPET.replace("@C@", str(shape[0])).replace("@K@", str(shape[1]))
 
         @wp.func_native(snippet)
@@ -1027,7 +1031,7 @@ def cluster_world_tiled(max_cells: int, grasps_per_cell: int, block_dim: int = 0
             cell_score: wp.array2d[wp.float32],
         ): ...
 
-        @wp.kernel(enable_backward=False, module="unique", launch_bounds=bounds)
+        @wp.kernel(enable_backward=False, module="unique")
         def cluster_world_kernel(
             cell_keys: wp.array2d[wp.int32],
             hash_keys: wp.array2d[wp.int32],
