@@ -964,10 +964,12 @@ _CLUSTER_WORLD_SNIPPET = r"""
         const int n = count_s[e];
         int count = 0;
         float total = 0.0f;
-        for (int a = 0; a < K; ++a) {
+        // Only the entry's n grasps: a free slot's flag is 0 already (the insert and the reset clear
+        // every slot they free), so its write is saved.
+        for (int a = 0; a < n; ++a) {
             const int slot = e * K + a;
             int ok = 0;
-            if (a < n && size_s[find(slot)] >= min_count && obs[slot] >= min_observations) {
+            if (size_s[find(slot)] >= min_count && obs[slot] >= min_observations) {
                 ok = 1;
                 count += 1;
                 total += mean_score != 0 ? sc[slot] / (float)(obs[slot] > 1 ? obs[slot] : 1) : sc[slot];
