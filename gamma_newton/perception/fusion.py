@@ -44,6 +44,7 @@ CLUSTER_BLOCK_DIM = 256
 """Threads per world in the ``block`` cluster pass (on the CPU one lane, or this many as fibers with
 ``warp.config.enable_cpu_blocks``). 256 rather than 128: 0.71 against 0.94 ms per pass for 4096
 worlds on one H100, with the same CUDA reference tests passing (docs/BENCHMARKS.md, 2026-12-21)."""
+assert CLUSTER_BLOCK_DIM % 32 == 0, "the block pass deals its pair tests out within whole warps"
 
 INSERT_BLOCK_DIM = fk.INSERT_BLOCK_DIM
 """Threads per world in the fused insert (:data:`~gamma_newton.perception.fusion_kernels.INSERT_BLOCK_DIM`)."""

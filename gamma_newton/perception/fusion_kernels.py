@@ -945,8 +945,47 @@ _CLUSTER_WORLD_SNIPPET = r"""
         }
     }
     sync();
-    // Pairs across voxels: one work item per (occupied slot, forward neighbour).
+    // Pairs across voxels: one work item per (occupied slot, forward neighbour), holding the pair
+    // tests of that slot with the neighbour's grasps.
     const int num_items = num_occupied_s * F;
+#if defined(__CUDA_ARCH__)
+    // A warp takes 32 consecutive items at a time and deals their pair tests out evenly over its
+    // lanes (a scan of the tests per item, then each lane finds the item of its test by a binary
+    // search over the scan): lanes no longer wait on items without a neighbour while others test
+    // eight grasps (the pass had 13 of 32 lanes active on average; Nsight Compute, H100). The loop
+    // bounds are the same across a warp, so every lane takes part in every shuffle.
+    const unsigned all_lanes = 0xffffffffu;
+    const int lane_in_warp = lane & 31;
+    for (int first = lane - lane_in_warp; first < num_items; first += B) {
+        const int i = first + lane_in_warp;
+        int slot = 0, other_base = 0, tests = 0;
+        if (i < num_items) {
+            slot = occupied_s[i / F];
+            const int e2 = nbrs[(slot / K) * F + i % F];
+            if (e2 >= 0) { other_base = e2 * K; tests = count_s[e2]; }
+        }
+        int inclusive = tests;
+        for (int d = 1; d < 32; d <<= 1) {
+            const int v = __shfl_up_sync(all_lanes, inclusive, d);
+            if (lane_in_warp >= d) inclusive += v;
+        }
+        const int total = __shfl_sync(all_lanes, inclusive, 31);
+        for (int round = 0; round < total; round += 32) {
+            const int t = round + lane_in_warp;
+            int owner = 0;  // the first lane whose inclusive count exceeds t
+            for (int step = 16; step >= 1; step >>= 1) {
+                if (__shfl_sync(all_lanes, inclusive, owner + step - 1) <= t) owner += step;
+            }
+            const int a = __shfl_sync(all_lanes, slot, owner);
+            const int base2 = __shfl_sync(all_lanes, other_base, owner);
+            const int before = __shfl_sync(all_lanes, inclusive - tests, owner);
+            if (t < total) {
+                const int b = base2 + (t - before);
+                if (within(q[a], q[b])) unite(a, b);
+            }
+        }
+    }
+#else
     for (int i = lane; i < num_items; i += B) {
         const int slot = occupied_s[i / F];
         const int e2 = nbrs[(slot / K) * F + i % F];
@@ -957,6 +996,7 @@ _CLUSTER_WORLD_SNIPPET = r"""
             if (within(qa, q[e2 * K + b])) unite(slot, e2 * K + b);
         }
     }
+#endif
     sync();
     for (int i = lane; i < num_occupied_s; i += B) fetch_add(&size_s[find(occupied_s[i])], 1);
     sync();
