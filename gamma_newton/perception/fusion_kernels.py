@@ -1094,10 +1094,14 @@ def cluster_world_tiled(max_cells: int, grasps_per_cell: int) -> wp.Kernel:
             cell_score: wp.array2d[wp.float32],
         ):
             w, lane = wp.tid()
-            for e in range(lane, cell_keys.shape[1], wp.block_dim()):
+            # One lookup per (entry, forward neighbour) item, so that all lanes share the lookups of
+            # the taken entries (one lane per entry left the lanes past the taken ones idle).
+            for item in range(lane, cell_keys.shape[1] * NUM_FORWARD, wp.block_dim()):
+                e = item // NUM_FORWARD
                 key = cell_keys[w, e]
                 if key >= 0:
-                    write_forward_neighbours(hash_keys, hash_entry, w, e, key, grid, neighbours)
+                    t = item - e * NUM_FORWARD
+                    neighbours[w, e, t] = neighbour_entry(hash_keys, hash_entry, w, key, grid, forward_offset(t))
             # The native function's first barrier comes before any lane reads these neighbours.
             cluster_world(w, lane, cell_keys, cell_count, neighbours, quat, score, observations, cluster_cos_half,
                           symmetric, min_count, min_observations, mean_score, valid, cell_valid, cell_score)
