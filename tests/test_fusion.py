@@ -446,3 +446,10 @@ def test_estimated_blocks_per_sm_takes_the_tightest_limit():
     assert estimated_blocks_per_sm(33, 256, 0) == 6  # 33 registers round up to 40 per thread per warp
     assert estimated_blocks_per_sm(32, 256, 40 * 1024) == 5  # shared memory: 228 / 41 KiB
     assert estimated_blocks_per_sm(16, 32, 0) == 32  # the block limit
+
+
+def test_fusion_kernels_exports_name_what_the_module_defines():
+    """``__all__`` lists only names the module has (a removed kernel left there breaks ``import *``)."""
+    from gamma_newton.perception import fusion_kernels as fk
+
+    assert [name for name in fk.__all__ if not hasattr(fk, name)] == []
