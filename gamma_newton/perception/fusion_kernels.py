@@ -53,13 +53,21 @@ FLIP_X = wp.constant(wp.quat(1.0, 0.0, 0.0, 0.0))
 
 
 @wp.func
-def rotation_angle(a: wp.quat, b: wp.quat, symmetric: int) -> float:
-    """Angle of the relative rotation of unit quaternions a and b [rad]; q and -q are equal and, with
-    ``symmetric``, so are b and b turned half about its x axis."""
+def closeness(a: wp.quat, b: wp.quat, symmetric: int) -> float:
+    """|a . b| of unit quaternions (with ``symmetric``, the larger of it and |a . (b * FLIP_X)|):
+    cos of half the angle of :func:`rotation_angle`, larger for closer rotations; comparing it with
+    ``cos(threshold / 2)`` stands for comparing the angle with the threshold, without the arccosine."""
     d = wp.abs(wp.dot(a, b))
     if symmetric != 0:
         d = wp.max(d, wp.abs(wp.dot(a, b * FLIP_X)))
-    return 2.0 * wp.acos(wp.min(d, 1.0))
+    return d
+
+
+@wp.func
+def rotation_angle(a: wp.quat, b: wp.quat, symmetric: int) -> float:
+    """Angle of the relative rotation of unit quaternions a and b [rad]; q and -q are equal and, with
+    ``symmetric``, so are b and b turned half about its x axis."""
+    return 2.0 * wp.acos(wp.min(closeness(a, b, symmetric), 1.0))
 
 
 @wp.func
@@ -204,17 +212,6 @@ def append_grasps(
         observations[w, slot] = 1
         valid[w, slot] = 1
         num_stored[w] = slot + 1
-
-
-@wp.func
-def closeness(a: wp.quat, b: wp.quat, symmetric: int) -> float:
-    """|a . b| of unit quaternions (with ``symmetric``, the larger of it and |a . (b * FLIP_X)|):
-    cos of half the angle of :func:`rotation_angle`, larger for closer rotations; comparing it with
-    ``cos(threshold / 2)`` stands for comparing the angle with the threshold, without the arccosine."""
-    d = wp.abs(wp.dot(a, b))
-    if symmetric != 0:
-        d = wp.max(d, wp.abs(wp.dot(a, b * FLIP_X)))
-    return d
 
 
 @wp.func_native("WP_TILE_SYNC();")
@@ -495,10 +492,7 @@ def uf_union(parent: wp.array2d[wp.int32], w: int, a: int, b: int):
 @wp.func
 def rotation_within(a: wp.quat, b: wp.quat, cos_half: float, symmetric: int) -> bool:
     """``rotation_angle(a, b) < angle`` for ``cos_half = cos(angle / 2)``, without the arccosine."""
-    d = wp.abs(wp.dot(a, b))
-    if symmetric != 0:
-        d = wp.max(d, wp.abs(wp.dot(a, b * FLIP_X)))
-    return d > cos_half
+    return closeness(a, b, symmetric) > cos_half
 
 
 # The 13 "forward" neighbour offsets (di, dj, dk) of a voxel: lexicographically after (0, 0, 0),
