@@ -103,7 +103,7 @@ def test_gripper_distance_hand_value():
 
 
 def test_bad_reward_config_names_the_problem():
-    with pytest.raises(ValueError, match=r"unknown reward term 'sucess'.*known terms: failed_call, force, o2g, reach, slack, success"):
+    with pytest.raises(ValueError, match=r"unknown reward term 'sucess'.*known terms: failed_call, force, grasp_success, o2g, reach, slack, success"):
         make_reward({"sucess": {"weight": 10.0}})
     with pytest.raises(ValueError, match=r"'success' has no parameter 'radus'; its parameters: radius"):
         make_reward({"success": {"weight": 10.0, "params": {"radus": 0.1}}})
@@ -113,3 +113,57 @@ def test_bad_reward_config_names_the_problem():
         make_reward({"force": {"weight": 1.0, "wieght": 2.0}})
     with pytest.raises(ValueError, match="reward.terms is empty"):
         make_reward({})
+
+
+def test_paper_o2g_config_pins_the_papers_terms():
+    """reward=o2g is the paper's form: o2g without scale or horizon, +10 within 15 cm, -1e-2 slack,
+    -1e-4 force (failed_call aside, documented in the YAML), beta1 0.3, beta2 0.2."""
+    import os
+
+    from hydra import compose, initialize_config_dir
+
+    from gamma_newton.config import register_configs
+
+    register_configs()
+    conf = os.path.join(os.path.dirname(__file__), "..", "conf")
+    with initialize_config_dir(config_dir=os.path.abspath(conf), version_base=None):
+        cfg = compose("train", overrides=["reward=o2g"])
+    terms = cfg.reward.terms
+    assert terms.o2g.weight == 1.0 and not terms.o2g.get("params")
+    assert terms.success.weight == 10.0 and terms.success.params.radius == 0.15
+    assert terms.slack.weight == -0.01 and terms.force.weight == -1e-4
+    assert "grasp_success" not in terms
+    assert cfg.fusion.dgg_beta_position == 0.3 and cfg.fusion.dgg_beta_angle == 0.2
+    total, parts = make_reward(terms)(_ctx())
+    s0 = 1 / (1 + math.exp(0.5))
+    np.testing.assert_allclose(parts["o2g"].numpy(), [(1 - s0) * 1.5 + s0 * 0.3, 0.0, 0.0], rtol=1e-6)
+
+
+def test_o2g_scale_and_sigma_horizon_hand_values():
+    halves = o2g_parts(_ctx(), gg_scale=100.0, sigma_horizon=50)
+    sigma = [1 / (1 + math.exp(0.5 - t / 50)) for t in (0, 50, 100)]
+    np.testing.assert_allclose(halves["r_go"].numpy(), [(1 - sigma[0]) * 1.5, 0.0, 0.0], rtol=1e-6)
+    np.testing.assert_allclose(halves["r_gg"].numpy(), [sigma[0] * 100 * 0.3, 0.0, 0.0], rtol=1e-5)
+    reward = make_reward({"o2g": {"weight": 1.0, "params": {"gg_scale": 100.0, "sigma_horizon": 50}}})
+    _, parts = reward(_ctx())
+    np.testing.assert_allclose(parts["o2g"].numpy(), (halves["r_go"] + halves["r_gg"]).numpy(), rtol=1e-6)
+    with pytest.raises(ValueError, match="sigma_horizon must be >= 1"):
+        make_reward({"o2g": {"weight": 1.0, "params": {"sigma_horizon": 0}}})
+
+
+def test_grasp_success_pays_only_calls_on_a_fused_grasp():
+    """Called and matched: 1; called, not matched: 0; matched without a call: 0; no fusion: 0."""
+    asked = []
+
+    def fused_match(distance, angle):
+        asked.append((distance, angle))
+        return torch.tensor([True, False, True])
+
+    reward = make_reward({"grasp_success": {"weight": 10.0, "params": {"distance": 0.08, "angle_deg": 15.0}}})
+    _, parts = reward(_ctx(fused_match=fused_match))
+    np.testing.assert_allclose(parts["grasp_success"].numpy(), [10.0, 0.0, 0.0])
+    assert asked == [(0.08, pytest.approx(math.radians(15.0)))]
+    _, parts = reward(_ctx())
+    np.testing.assert_allclose(parts["grasp_success"].numpy(), [0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="angle_deg in"):
+        make_reward({"grasp_success": {"weight": 1.0, "params": {"angle_deg": 0.0}}})

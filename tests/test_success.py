@@ -1,4 +1,5 @@
-"""The GraspSR kernel: hand-made poses at the tolerance boundaries and a numpy reference."""
+"""The pose-set error kernels behind GraspSR, the fused-grasp success and the grasp-call diagnosis:
+hand-made poses at the tolerance boundaries and a float64 numpy reference on random inputs."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import math
 import numpy as np
 import warp as wp
 
-from gamma_newton.mdp.success_kernels import grasp_matches_ground_truth
+from gamma_newton.perception.match_kernels import fused_grasp_errors, ground_truth_errors, init_errors
 
 from conftest import TEST_DEVICE as DEVICE  # noqa: E402
 from fusion_reference import quat_mul, rotation_angle  # noqa: E402
@@ -23,24 +24,50 @@ def _rotate(q, v):
     return v + 2.0 * np.cross(u, np.cross(u, v) + w * v)
 
 
-def _run(gt_p, gt_q, type_start, slot_type, target, obj_pose, grip, mask, dist=0.10, angle_deg=10.0):
+def _errors(n):
+    errors = [wp.zeros(n, dtype=wp.float32, device=DEVICE) for _ in range(4)]
+    wp.launch(init_errors, dim=n, inputs=errors, device=DEVICE)
+    return errors
+
+
+def _gt_errors(gt_p, gt_q, type_start, slot_type, target, obj_pose, grip, mask, dist=0.10, angle_deg=10.0):
+    """(4, N) min_distance, angle_within, min_angle, distance_within of the ground-truth kernel."""
     n = len(grip)
     k = slot_type.shape[1]
     object_body = np.arange(n * k, dtype=np.int32).reshape(n, k)
     body_q = np.tile(np.array([0, 0, 0, 0, 0, 0, 1], np.float32), (n * k, 1))
     for w in range(n):
         body_q[object_body[w, target[w]]] = obj_pose[w]
-    out = wp.zeros(n, dtype=wp.float32, device=DEVICE)
-    f = lambda a, t: wp.array(np.asarray(a, dtype=np.float32 if t not in (wp.int32, wp.bool) else None), dtype=t, device=DEVICE)  # noqa: E731
-    wp.launch(grasp_matches_ground_truth, dim=n,
-              inputs=[f(gt_p, wp.vec3), f(gt_q, wp.quat), wp.array(np.asarray(type_start, np.int32), dtype=wp.int32, device=DEVICE),
-                      wp.array(slot_type.astype(np.int32), dtype=wp.int32, device=DEVICE),
-                      wp.array(np.asarray(target, np.int32), dtype=wp.int32, device=DEVICE),
-                      wp.array(object_body, dtype=wp.int32, device=DEVICE), wp.array(body_q, dtype=wp.transform, device=DEVICE),
-                      wp.array(np.asarray(grip, np.float32), dtype=wp.transform, device=DEVICE),
-                      wp.array(np.asarray(mask, bool), dtype=wp.bool, device=DEVICE), dist, math.radians(angle_deg), 1],
-              outputs=[out], device=DEVICE)
-    return out.numpy()
+    errors = _errors(n)
+    i32 = lambda a: wp.array(np.asarray(a, np.int32), dtype=wp.int32, device=DEVICE)  # noqa: E731
+    wp.launch(ground_truth_errors, dim=n,
+              inputs=[wp.array(np.asarray(gt_p, np.float32), dtype=wp.vec3, device=DEVICE),
+                      wp.array(np.asarray(gt_q, np.float32), dtype=wp.quat, device=DEVICE), i32(type_start),
+                      i32(slot_type), i32(target), i32(object_body), wp.array(body_q, dtype=wp.transform, device=DEVICE),
+                      wp.array(np.asarray(grip, np.float32), dtype=wp.transform, device=DEVICE), i32(mask), dist,
+                      math.radians(angle_deg), 1],
+              outputs=errors, device=DEVICE)
+    return np.stack([e.numpy() for e in errors])
+
+
+def _run(*args, dist=0.10, angle_deg=10.0):
+    """GraspSR per world: a ground-truth grasp within ``dist`` and ``angle_deg`` of the gripper."""
+    return (_gt_errors(*args, dist=dist, angle_deg=angle_deg)[1] <= math.radians(angle_deg)).astype(float)
+
+
+def _reference_errors(grip, poses, dist, angle):
+    """float64 reference of the four errors of one gripper pose against poses [(p, q), ...]."""
+    inf = math.inf
+    out = [inf, inf, inf, inf]
+    for p, q in poses:
+        d = float(np.linalg.norm(grip[:3] - p))
+        a = rotation_angle(grip[3:], q, True)
+        out[0], out[2] = min(out[0], d), min(out[2], a)
+        if d <= dist:
+            out[1] = min(out[1], a)
+        if a <= angle:
+            out[3] = min(out[3], d)
+    return out
 
 
 def test_boundaries_and_sign():
@@ -60,6 +87,9 @@ def test_boundaries_and_sign():
         poses.append(np.concatenate([obj_pose[:3] + d * offset, sign * q]))
     n = len(poses)
     got = _run(gt_p, gt_q, [0, 1], np.zeros((n, 1), int), np.zeros(n, int), np.tile(obj_pose, (n, 1)), poses, np.ones(n))
+    # an empty mask means every world
+    np.testing.assert_array_equal(_run(gt_p, gt_q, [0, 1], np.zeros((n, 1), int), np.zeros(n, int),
+                                       np.tile(obj_pose, (n, 1)), poses, np.zeros(0)), got)
     np.testing.assert_array_equal(got, [1, 0, 1, 0, 1, 1, 0])
 
 
@@ -85,20 +115,19 @@ def test_matches_numpy_reference_and_respects_mask():
         grip.append(np.concatenate([p, q]))
     grip = np.array(grip)
     mask = rng.random(n) < 0.8
-    got = _run(gt_p, gt_q, type_start, slot_type, target, obj_pose, grip, mask)
-    expected = np.zeros(n)
+    got = _gt_errors(gt_p, gt_q, type_start, slot_type, target, obj_pose, grip, mask)
+    expected = np.full((4, n), np.inf)
     for w in range(n):
         if not mask[w]:
             continue
         t = slot_type[w, target[w]]
-        for g in range(type_start[t], type_start[t + 1]):
-            p = obj_pose[w, :3] + _rotate(obj_q[w], gt_p[g])
-            q = quat_mul(obj_q[w], gt_q[g])
-            if np.linalg.norm(grip[w, :3] - p) <= 0.10 and rotation_angle(grip[w, 3:], q, True) <= math.radians(10):
-                expected[w] = 1
-                break
-    np.testing.assert_array_equal(got, expected)
-    assert 0 < expected.sum() < mask.sum()  # both outcomes occur
+        poses = [(obj_pose[w, :3] + _rotate(obj_q[w], gt_p[g]), quat_mul(obj_q[w], gt_q[g]))
+                 for g in range(type_start[t], type_start[t + 1])]
+        expected[:, w] = _reference_errors(grip[w], poses, 0.10, math.radians(10))
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-3)  # float32 acos near 1: ~5e-4 rad
+    hit = expected[1] <= math.radians(10)
+    assert 0 < hit.sum() < mask.sum()  # both outcomes occur
+    assert np.isfinite(expected[3]).any() and np.isinf(expected[1]).any()  # the conditional errors both ways
 
 
 def test_gaze_success_boundaries():
@@ -119,3 +148,39 @@ def test_gaze_success_boundaries():
     pose = torch.tensor(np.array([c[0] for c in cases]), dtype=torch.float64)
     target = torch.tensor(np.array([c[1] for c in cases]), dtype=torch.float64)
     np.testing.assert_array_equal(gaze_success(pose, target, 0.15, 10.0).numpy(), expected)
+
+
+def test_fused_grasp_errors_match_numpy_reference_on_random_sets():
+    """Random fused sets (valid flags mixed) and grippers near one of their grasps; masked worlds read +inf."""
+    rng = np.random.default_rng(1)
+    n, slots = 24, 40
+    pos = rng.uniform(-0.1, 0.1, (n, slots, 3))
+    quat = rng.normal(size=(n, slots, 4))
+    quat /= np.linalg.norm(quat, axis=-1, keepdims=True)
+    valid = (rng.random((n, slots)) < 0.5).astype(np.int32)
+    valid[0] = 0  # a world without valid grasps
+    grip = []
+    for w in range(n):
+        s = rng.integers(slots)
+        q = quat_mul(quat[w, s], _axis_angle(rng.normal(size=3), abs(rng.normal(0, math.radians(12)))))
+        grip.append(np.concatenate([pos[w, s] + rng.normal(0, 0.05, 3), q]))
+    grip = np.array(grip)
+    mask = (rng.random(n) < 0.8).astype(np.int32)
+    errors = _errors(n)
+    wp.launch(fused_grasp_errors, dim=(n, slots),
+              inputs=[wp.array(grip.astype(np.float32), dtype=wp.transform, device=DEVICE),
+                      wp.array(pos.astype(np.float32), dtype=wp.vec3, device=DEVICE),
+                      wp.array(quat.astype(np.float32), dtype=wp.quat, device=DEVICE),
+                      wp.array(valid, dtype=wp.int32, device=DEVICE), wp.array(mask, dtype=wp.int32, device=DEVICE),
+                      0.10, math.radians(10.0), 1],
+              outputs=errors, device=DEVICE)
+    got = np.stack([e.numpy() for e in errors])
+    expected = np.full((4, n), np.inf)
+    for w in range(n):
+        if mask[w]:
+            poses = [(pos[w, s], quat[w, s]) for s in range(slots) if valid[w, s]]
+            expected[:, w] = _reference_errors(grip[w], poses, 0.10, math.radians(10.0))
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-3)  # float32 acos near 1: ~5e-4 rad
+    assert np.isinf(got[:, 0]).all()
+    hit = got[1] <= math.radians(10.0)
+    assert 0 < hit.sum() < mask.sum()

@@ -54,7 +54,7 @@ def main(cfg: DictConfig) -> None:
     from gamma_newton.utils.runs import resolve_device
     from gamma_newton.eval.episodes import load_episode_set
     from gamma_newton.eval.policies import load_policy_checkpoint, make_policy, task_config
-    from gamma_newton.eval.runner import RESULTS_TABLE_HEADER, results_row, run_episodes
+    from gamma_newton.eval.runner import RESULTS_TABLE_HEADER, grasp_call_diagnosis, results_row, run_episodes
     from gamma_newton.utils.git import commit_id
     from gamma_newton.utils.runs import run_dir
 
@@ -90,6 +90,8 @@ def main(cfg: DictConfig) -> None:
               "checkpoint": cfg.checkpoint, "first_episode": int(cfg.eval.first_episode), "seed": int(cfg.seed), "commit": commit, "device": env.device,
               "num_envs": env.num_envs, "one_world_per_episode": bool(one_world_per_episode), **timing, "blow_up_resets": env.sim.nan_reset_count(),
               "per_episode": {k: v.tolist() for k, v in results.items()}}
+    tol_d, tol_a = (float(v) for v in cfg.task.grasp_sr_tolerance)
+    record["grasp_call_diagnosis"] = grasp_call_diagnosis(results, tol_d, tol_a)
     if cfg.policy == "oracle":
         record["oracle_feasible_plans"] = float(policy.feasible.float().mean())
         record["oracle_misses"] = oracle_misses(results)
@@ -99,6 +101,13 @@ def main(cfg: DictConfig) -> None:
     row = results_row(record)
     (out / f"{stem}.md").write_text(RESULTS_TABLE_HEADER + "\n" + row + "\n")
     print(RESULTS_TABLE_HEADER + "\n" + row)
+    diagnosis = record["grasp_call_diagnosis"]
+    if diagnosis:
+        gt, fused = diagnosis["gt"], diagnosis["fused"]
+        print(f"grasp calls {diagnosis['calls']} (time-outs {diagnosis['time_outs']}): GraspSR misses {gt['misses']}; "
+              f"to the ground truth: distance {gt['min_distance_m']} m, angle {gt['angle_within_deg']} deg (quartiles); "
+              f"to the valid fused grasps: distance {fused['min_distance_m']} m, angle {fused['angle_within_deg']} deg, "
+              f"matched {fused['matched']}, none valid {fused['no_valid_fused_grasp']}")
     if "oracle_ik_cuda_graph" in record:
         print(f"oracle arm IK on {env.device}: {record['oracle_ik_cuda_graph']}")
     if not timing["complete"]:

@@ -28,11 +28,18 @@ from gamma_newton.mdp.observations import (gaze_success, grasp_features, matrix_
                                            quat_rotate, reach_features, uniform_quaternions)
 from gamma_newton.mdp.rewards import RewardContext, make_reward
 from gamma_newton.mdp.stats import EpisodeStats
-from gamma_newton.mdp.success_kernels import grasp_matches_ground_truth
 from gamma_newton.perception.build import make_predictor, make_roi
-from gamma_newton.perception.fusion import REWARD_SCORES, GraspFusion
+from gamma_newton.perception.fusion import ERROR_NAMES, REWARD_SCORES, GraspFusion
+from gamma_newton.perception.match_kernels import ground_truth_errors, init_errors
 
-__all__ = ["GammaEnv"]
+__all__ = ["DIAGNOSIS", "GammaEnv"]
+
+DIAGNOSIS = tuple(f"{pre}_{name}" for pre in ("gt", "fused") for name in ERROR_NAMES)
+"""The grasp-call diagnosis in ``extras["episode_end"]``: the gripper's errors at the call against the
+target's ground-truth grasps (``gt_``) and the valid fused grasps (``fused_``), each
+``min_distance`` [m], ``angle_within`` (the smallest angle among grasps within GraspSR's distance)
+[rad], ``min_angle`` [rad] and ``distance_within`` (among grasps within GraspSR's angle) [m]; +inf
+where no grasp qualifies and at time-outs."""
 
 GRASP_OBSERVATIONS = ("fused", "reach")
 
@@ -98,7 +105,12 @@ class GammaEnv:
         self._gripper_wp = wp.from_torch(self._gripper, dtype=wp.transform)
         self._done_wp = wp.zeros(n, dtype=wp.bool, device=d)
         self._grasp_sr = torch.zeros(n, device=d)
-        self._grasp_sr_wp = wp.from_torch(self._grasp_sr)
+        self._call_mask = torch.zeros(n, dtype=torch.int32, device=d)
+        self._call_mask_wp = wp.from_torch(self._call_mask)
+        self._gt_errors_wp = tuple(wp.zeros(n, dtype=wp.float32, device=d) for _ in ERROR_NAMES)
+        self._gt_errors = dict(zip(ERROR_NAMES, (wp.to_torch(a) for a in self._gt_errors_wp)))
+        self._fused_errors_at: tuple[float, float] | None = None
+        """The tolerances the fused errors of this step were computed with (None: not yet)."""
         self.prev_actions = torch.zeros((n, self.num_actions), device=d)
         self.prev_score_sum = torch.zeros(n, device=d)
         self.prev_gripper_distance = torch.full((n,), math.inf, device=d)
@@ -120,7 +132,10 @@ class GammaEnv:
         self._lift_object_z = torch.zeros(n, device=d)
         at_call = ("success", "gaze_sr", "grasp_sr", "episode_steps", "top_level", "success_top_level")
         self._at_call = {k: torch.zeros(n, device=d) for k in at_call}
+        self._diagnosis = {k: torch.full((n,), math.inf, device=d) for k in DIAGNOSIS}
         self._lift_sr = torch.zeros(n, device=d)
+        self.diagnosis_keys = DIAGNOSIS
+        """Keys of the grasp-call diagnosis in ``extras["episode_end"]`` (the eval runner records them)."""
         self.curriculum_levels = self.sim.curriculum_levels
         self.stats = EpisodeStats(at_call + (("lift_sr",) if self.lift_test else ()), int(task.stats_window), d)
         self.extras: dict = {}
@@ -174,6 +189,13 @@ class GammaEnv:
         self.roi.update(sim.cameras.depth_view(self.camera), sim.cameras.transforms_view(self.camera), sim._p_goal)
         self.predictor.predict_env(sim, self.roi, self.grasp_batch, self.camera)
         self.fusion.insert(self.grasp_batch)
+
+    def _fused_match(self, distance: float, angle: float) -> torch.Tensor:
+        """(N,) bool: the gripper within ``distance`` [m] and ``angle`` [rad] of a valid fused grasp, in
+        the worlds that call the grasp this step (the reward's ``fused_match``)."""
+        errors = self.fusion.gripper_errors(self._gripper_wp, distance, angle, self._call_mask_wp)
+        self._fused_errors_at = (float(distance), float(angle))
+        return errors["angle_within"] <= angle
 
     def _gaze_success(self) -> torch.Tensor:
         cam = self.sim.cameras.camera_transforms(self.camera)
@@ -269,29 +291,42 @@ class GammaEnv:
         distance = self.fusion.gripper_distance(self._gripper_wp)
         ee_distance = self._ee_distance()
         grasp_called = actions[:, -1] > float(self.cfg.task.grasp_action_threshold)
+        calls = grasp_called & ~lifting
+        time_out = (sim.episode_length_buf >= self.max_episode_length) & ~lifting
+        at_call = (calls | time_out) & ~blown
+        # The grasp-pose tests below look at the worlds that call only.
+        self._call_mask.copy_(calls & ~blown)
+        self._fused_errors_at = None
         sim.update_contact_sensor()
         force = torch.linalg.norm(sim.robot_contact_force().sum(dim=1), dim=-1)
         ctx = RewardContext(episode_step=sim.episode_length_buf, max_episode_steps=self.max_episode_length,
                             score_sum=self.fusion.score_sum, prev_score_sum=self.prev_score_sum,
                             gripper_distance=distance, prev_gripper_distance=self.prev_gripper_distance,
                             grasp_called=grasp_called, ee_target_distance=ee_distance,
-                            prev_ee_target_distance=self.prev_ee_distance, contact_force=force)
+                            prev_ee_target_distance=self.prev_ee_distance, contact_force=force,
+                            fused_match=self._fused_match)
         reward, parts = self.reward(ctx)
         # A blown-up world's step is meaningless: no reward, the episode just ends; so is a lift test's.
         reward = torch.where(blown | lifting, torch.zeros_like(reward), reward)
 
-        calls = grasp_called & ~lifting
-        time_out = (sim.episode_length_buf >= self.max_episode_length) & ~lifting
-        at_call = (calls | time_out) & ~blown
         success = (calls & (ee_distance < float(self.cfg.task.success_radius))).float()
-        self._done_wp.assign(wp.from_torch(at_call))
-        tol_d, tol_a = self.cfg.task.grasp_sr_tolerance
+        tol_d, tol_a = float(self.cfg.task.grasp_sr_tolerance[0]), math.radians(float(self.cfg.task.grasp_sr_tolerance[1]))
         gt = self._gt
-        wp.launch(grasp_matches_ground_truth, dim=self.num_envs,
+        wp.launch(init_errors, dim=self.num_envs, inputs=list(self._gt_errors_wp), device=self.device)
+        wp.launch(ground_truth_errors, dim=self.num_envs,
                   inputs=[gt._position, gt._quat, gt._type_start, gt._slot_type, sim._target_slot, sim._obj_body_idx,
-                          sim.state_0.body_q, self._gripper_wp, self._done_wp, float(tol_d), math.radians(float(tol_a)),
+                          sim.state_0.body_q, self._gripper_wp, self._call_mask_wp, tol_d, tol_a,
                           int(self.fusion.symmetric)],
-                  outputs=[self._grasp_sr_wp], device=self.device)
+                  outputs=list(self._gt_errors_wp), device=self.device)
+        # GraspSR is measured at a grasp call only: a time-out fails it (the paper measures "when the
+        # grasp action is called").
+        self._grasp_sr = (self._gt_errors["angle_within"] <= tol_a).float()
+        if self._fused_errors_at != (tol_d, tol_a):
+            self.fusion.gripper_errors(self._gripper_wp, tol_d, tol_a, self._call_mask_wp)
+        for key in ERROR_NAMES:
+            self._diagnosis[f"gt_{key}"] = torch.where(at_call, self._gt_errors[key], self._diagnosis[f"gt_{key}"])
+            self._diagnosis[f"fused_{key}"] = torch.where(at_call, self.fusion.errors[key],
+                                                          self._diagnosis[f"fused_{key}"])
         level = sim.curriculum_level
         top = (level == self.curriculum_levels - 1).float()
         for key, value in (("success", success), ("gaze_sr", self._gaze_success()), ("grasp_sr", self._grasp_sr),
@@ -339,6 +374,7 @@ class GammaEnv:
         # blew up during the lift test keeps those of its call and fails the lift.
         no_call = blown & ~lifting
         episode_end = {k: torch.where(no_call, torch.zeros_like(v), v) for k, v in metrics.items()}
+        episode_end.update({k: torch.where(no_call, torch.full_like(v, math.inf), v) for k, v in self._diagnosis.items()})
         self.extras = {"time_outs": time_out & ~calls, "log": log,
                        "episode_end": {"done": ended, "blown_up": blown, **episode_end}}
         return self._obs, reward, ended.float(), self.extras

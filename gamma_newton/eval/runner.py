@@ -18,9 +18,11 @@ from tqdm import tqdm
 from gamma_newton.eval.episodes import EpisodeSet
 from gamma_newton.sim.scene import Episode
 
-__all__ = ["METRICS", "RESULTS_TABLE_HEADER", "EpisodeResults", "results_row", "run_episodes"]
+__all__ = ["METRICS", "RESULTS_TABLE_HEADER", "EpisodeResults", "grasp_call_diagnosis", "results_row", "run_episodes"]
 
 METRICS = ("gaze_sr", "grasp_sr", "lift_sr", "success", "episode_steps")
+"""Per-episode rates; ``extras["episode_end"]`` may also carry the env's grasp-call diagnosis
+(``gamma_newton.envs.gamma_env.DIAGNOSIS``), which is recorded beside them."""
 
 
 RESULTS_TABLE_HEADER = ("| robot | episodes | method | GazeSR | GraspSR | LiftSR | success | n | seed | commit |\n"
@@ -46,6 +48,48 @@ class EpisodeResults(dict):
         return out
 
 
+def _quartiles(values: np.ndarray) -> list[float] | None:
+    finite = values[np.isfinite(values)]
+    return [float(q) for q in np.percentile(finite, [25, 50, 75])] if finite.size else None
+
+
+def grasp_call_diagnosis(results: EpisodeResults, max_distance: float, max_angle_deg: float) -> dict:
+    """Where the grasp calls of an evaluation miss, from the env's per-call errors (``gt_*`` against
+    the target's ground-truth grasps, ``fused_*`` against the valid fused grasps at the call).
+
+    For each set: quartiles of ``min_distance`` [m] (the nearest grasp by position) and of
+    ``angle_within_deg`` (the best angle among grasps within ``max_distance``; calls with none there
+    are left out and counted in ``no_grasp_within_distance``). For the ground truth also the GraspSR
+    misses split by cause: ``angle_only`` (a grasp lies within the distance, none of them within the
+    angle), ``position_only`` (a grasp lies within the angle, farther than the distance), ``both``.
+    Misses are counted over the calls (time-outs are listed apart); empty when the results hold no
+    diagnosis (a policy without a GammaEnv)."""
+    if "gt_min_distance" not in results:
+        return {}
+    done = results["finished"] & (results["blown_up"] < 0.5)
+    called = done & np.isfinite(results["gt_min_distance"])
+    max_angle = np.radians(max_angle_deg)
+    out = {"calls": int(called.sum()), "time_outs": int((done & ~called).sum()),
+           "tolerance": [float(max_distance), float(max_angle_deg)]}
+    for pre in ("gt", "fused"):
+        dist, within = results[f"{pre}_min_distance"][called], results[f"{pre}_angle_within"][called]
+        entry = {"min_distance_m": _quartiles(dist), "angle_within_deg": _quartiles(np.degrees(within)),
+                 "no_grasp_within_distance": int((~np.isfinite(within)).sum()),
+                 "matched": int((within <= max_angle).sum())}
+        if pre == "fused":
+            entry["no_valid_fused_grasp"] = int((~np.isfinite(dist)).sum())
+        else:
+            hit = within <= max_angle
+            near = dist <= max_distance
+            aligned = results["gt_min_angle"][called] <= max_angle
+            miss = ~hit
+            entry["misses"] = {"total": int(miss.sum()), "angle_only": int((miss & near).sum()),
+                               "position_only": int((miss & ~near & aligned).sum()),
+                               "both": int((miss & ~near & ~aligned).sum())}
+        out[pre] = entry
+    return out
+
+
 def run_episodes(env, policy: Callable, episode_set: EpisodeSet, rounds: np.ndarray, *,
                  world_episodes: list[list[Episode]] | None = None, max_steps: int | None = None,
                  max_wall_s: float | None = None, sync_every: int = 25, progress: bool = True) -> tuple[EpisodeResults, dict]:
@@ -65,14 +109,16 @@ def run_episodes(env, policy: Callable, episode_set: EpisodeSet, rounds: np.ndar
     played = torch.zeros(n, dtype=torch.long, device=dev)
     episode_info = getattr(policy, "episode_info", None)
     info_keys = tuple(episode_info()) if episode_info is not None else ()
-    values = {k: torch.zeros((n, max_rounds + 1), device=dev) for k in (*METRICS, "blown_up", *info_keys)}  # last: discard
+    obs = env.get_observations()
+    diagnosis = tuple(getattr(env, "diagnosis_keys", ()))
+    values = {k: torch.zeros((n, max_rounds + 1), device=dev)
+              for k in (*METRICS, *diagnosis, "blown_up", *info_keys)}  # last column: discard
     finished = torch.zeros((n, max_rounds + 1), dtype=torch.bool, device=dev)
     total = int(rounds.sum())
     rows = torch.arange(n, device=dev)
     reset = getattr(policy, "reset", None)
     if reset is not None:
         reset(torch.ones(n, dtype=torch.bool, device=dev))
-    obs = env.get_observations()
     bar = tqdm(total=total, desc=f"{episode_set.name}", unit="ep", disable=not progress, dynamic_ncols=True)
     steps, seen = 0, 0
     t0 = time.perf_counter()
@@ -83,7 +129,7 @@ def run_episodes(env, policy: Callable, episode_set: EpisodeSet, rounds: np.ndar
             end = extras["episode_end"]
             counts = end["done"] & (played < rounds_t)
             column = torch.where(counts, played, torch.full_like(played, max_rounds))
-            for key in METRICS:
+            for key in (*METRICS, *diagnosis):
                 value = end.get(key)
                 if value is not None:
                     values[key][rows, column] = value.float()

@@ -14,7 +14,13 @@ Paper terms:
 - ``force``: the robot's contact-force magnitude [N] (weight -1e-4);
 - ``reach``: ReachMM's progress, the decrease of the end-effector-to-target distance [m].
 
+``o2g``'s parameters default to the paper's form; ``gg_scale`` and ``sigma_horizon`` (not in the
+paper) scale r_gg and set the policy steps over which sigma moves (t_max of the formula).
+
 Not in the paper:
+- ``grasp_success``: 1 when the grasp is called with the gripper within ``distance`` [m] and
+  ``angle_deg`` of a valid fused grasp (a position *and* orientation test, as GraspSR is; the
+  paper's ``success`` pays for any orientation within 15 cm of the target).
 - ``failed_call``: the discounted count of the policy steps left in the episode,
   sum_{k=0}^{t_max - t - 1} discount^k, when the grasp is called with the end-effector farther than
   ``radius`` from the target (0 otherwise). With the slack's weight (-1e-2) a missed call pays the
@@ -39,7 +45,7 @@ from typing import Callable
 import torch
 
 __all__ = ["REWARD_TERMS", "TERM_PARTS", "RewardContext", "Reward", "make_reward", "o2g_parts", "o2g_sigma",
-           "gripper_grasp_reward", "graspability_reward"]
+           "gripper_grasp_reward", "graspability_reward", "grasp_success"]
 
 
 @dataclass
@@ -66,10 +72,14 @@ class RewardContext:
     """The same one step earlier."""
     contact_force: torch.Tensor
     """Magnitude of the robot's summed contact force [N]."""
+    fused_match: Callable[[float, float], torch.Tensor] | None = None
+    """``fused_match(distance_m, angle_rad)`` -> (N,) bool: the gripper lies within both of a valid
+    fused grasp, in the worlds that call the grasp this step (False elsewhere). None: no fusion."""
 
 
 def o2g_sigma(episode_step: torch.Tensor, max_episode_steps: int) -> torch.Tensor:
-    """sigma = 1 / (1 + exp(0.5 - t / t_max)): the weight moves from r_go toward r_gg over an episode."""
+    """sigma = 1 / (1 + exp(0.5 - t / t_max)): the weight moves from r_go toward r_gg over an episode
+    (t and t_max in policy steps)."""
     return torch.sigmoid(episode_step.float() / float(max_episode_steps) - 0.5)
 
 
@@ -84,21 +94,29 @@ def gripper_grasp_reward(gripper_distance: torch.Tensor, prev_gripper_distance: 
     return torch.where(defined, prev_gripper_distance - gripper_distance, torch.zeros_like(gripper_distance))
 
 
-def o2g_parts(ctx: RewardContext) -> dict[str, torch.Tensor]:
-    """The two halves of the o2g reward, (N,) each: ``r_go`` = (1 - sigma) r_go and ``r_gg`` = sigma r_gg
-    (logged apart, to see which of them a policy earns)."""
-    sigma = o2g_sigma(ctx.episode_step, ctx.max_episode_steps)
+def o2g_parts(ctx: RewardContext, gg_scale: float = 1.0, sigma_horizon: int | None = None) -> dict[str, torch.Tensor]:
+    """The two halves of the o2g reward, (N,) each: ``r_go`` = (1 - sigma) r_go and ``r_gg`` =
+    sigma gg_scale r_gg (logged apart, to see which of them a policy earns). ``sigma_horizon`` is the
+    t_max of sigma [policy steps]; None = the episode's length, as in the paper."""
+    horizon = ctx.max_episode_steps if sigma_horizon is None else int(sigma_horizon)
+    sigma = o2g_sigma(ctx.episode_step, horizon)
     return {"r_go": (1.0 - sigma) * graspability_reward(ctx.score_sum, ctx.prev_score_sum),
-            "r_gg": sigma * gripper_grasp_reward(ctx.gripper_distance, ctx.prev_gripper_distance)}
+            "r_gg": sigma * float(gg_scale) * gripper_grasp_reward(ctx.gripper_distance, ctx.prev_gripper_distance)}
 
 
-def o2g(ctx: RewardContext) -> torch.Tensor:
-    parts = o2g_parts(ctx)
+def o2g(ctx: RewardContext, gg_scale: float = 1.0, sigma_horizon: int | None = None) -> torch.Tensor:
+    parts = o2g_parts(ctx, gg_scale, sigma_horizon)
     return parts["r_go"] + parts["r_gg"]
 
 
 def success(ctx: RewardContext, radius: float = 0.15) -> torch.Tensor:
     return (ctx.grasp_called & (ctx.ee_target_distance < radius)).float()
+
+
+def grasp_success(ctx: RewardContext, distance: float = 0.10, angle_deg: float = 10.0) -> torch.Tensor:
+    if ctx.fused_match is None:
+        return torch.zeros_like(ctx.score_sum)
+    return (ctx.grasp_called & ctx.fused_match(float(distance), math.radians(float(angle_deg)))).float()
 
 
 def failed_call(ctx: RewardContext, radius: float = 0.15, discount: float = 1.0) -> torch.Tensor:
@@ -124,6 +142,7 @@ def reach(ctx: RewardContext) -> torch.Tensor:
 REWARD_TERMS: dict[str, Callable[..., torch.Tensor]] = {
     "o2g": o2g,
     "success": success,
+    "grasp_success": grasp_success,
     "slack": slack,
     "failed_call": failed_call,
     "force": force,
@@ -134,6 +153,12 @@ REWARD_TERMS: dict[str, Callable[..., torch.Tensor]] = {
 PARAM_CHECKS: dict[str, Callable[..., str | None]] = {
     "failed_call": lambda radius=0.15, discount=1.0: (
         None if 0.0 < float(discount) <= 1.0 else f"discount must be in (0, 1] (the PPO gamma), got {discount}"),
+    "o2g": lambda gg_scale=1.0, sigma_horizon=None: (
+        f"sigma_horizon must be >= 1 policy step or null (the episode length), got {sigma_horizon}"
+        if sigma_horizon is not None and int(sigma_horizon) < 1 else None),
+    "grasp_success": lambda distance=0.10, angle_deg=10.0: (
+        None if float(distance) > 0 and 0 < float(angle_deg) <= 180
+        else f"distance must be > 0 m and angle_deg in (0, 180], got {distance}, {angle_deg}"),
 }
 """Range checks of a term's parameters, run by :func:`make_reward`: ``check(**params)`` returns the
 problem, or None."""

@@ -25,11 +25,14 @@ import torch
 import warp as wp
 
 from gamma_newton.perception import fusion_kernels as fk
+from gamma_newton.perception import match_kernels as mk
 from gamma_newton.perception.grasps import GraspBatch
 
 __all__ = ["REWARD_SCORES", "GraspFusion"]
 
 REWARD_SCORES = ("sum", "mean")
+ERROR_NAMES = ("min_distance", "angle_within", "min_angle", "distance_within")
+"""The errors of :meth:`GraspFusion.gripper_errors`, in ``match_kernels``' output order."""
 """What r_go and D_gg read of a fused grasp: its fused score (the paper) or that per merged prediction."""
 
 CLUSTER_KERNELS = ("auto", "block", "launches", "local")
@@ -182,6 +185,7 @@ class GraspFusion:
         self._sample_quat = z((n, self.num_samples), wp.quat)
         self._sample_score = z((n, self.num_samples), wp.float32)
         self._distance = z(n, wp.float32)
+        self._errors = tuple(z(n, wp.float32) for _ in range(4))
         self._seed = wp.array(np.array([seed], dtype=np.int32), dtype=wp.int32, device=device)
         self._no_mask = z(0, wp.int32)
         # The fused insert's scratch per new grasp (sized by the first batch): its voxel key (-1: not
@@ -221,6 +225,9 @@ class GraspFusion:
         """(N, num_samples); 0 where a world has no valid grasp."""
         self.distance: torch.Tensor = t(self._distance)
         """(N,) the latest :meth:`gripper_distance` D_gg; +inf where a world has no valid grasp."""
+        self.errors: dict[str, torch.Tensor] = dict(zip(ERROR_NAMES, (t(a) for a in self._errors)))
+        """(N,) each, the latest :meth:`gripper_errors` (see ``match_kernels``): ``min_distance`` [m],
+        ``angle_within`` [rad], ``min_angle`` [rad], ``distance_within`` [m]; +inf where none qualifies."""
         self.stage_ms: dict[str, list[float]] | None = None
         """Set to ``{}`` to record the time of each stage of the cluster pass [ms] per call (it then
         synchronises after every launch: for benches, never on the training path)."""
@@ -415,3 +422,17 @@ class GraspFusion:
                           self.beta_position, self.beta_angle, self.symmetric, self.grasps_per_cell, self._mean_score],
                   outputs=[self._distance], device=self.device)
         return self.distance
+
+    def gripper_errors(self, gripper_transforms: wp.array, max_distance: float, max_angle: float,
+                       world_mask: wp.array | None = None) -> dict[str, torch.Tensor]:
+        """Position and angle errors of gripper poses (N,) transform (grasp frame, world) against each
+        world's valid fused grasps, into :attr:`errors` (returned; overwritten by the next call).
+        ``max_distance`` [m] and ``max_angle`` [rad] are the tolerances of a match: a gripper matches a
+        valid fused grasp where ``errors["angle_within"] <= max_angle``. ``world_mask`` (N,) int32
+        limits the comparison to the worlds set there (the others read +inf)."""
+        mask = self._no_mask if world_mask is None else world_mask
+        wp.launch(mk.init_errors, dim=self.num_worlds, inputs=list(self._errors), device=self.device)
+        wp.launch(mk.fused_grasp_errors, dim=(self.num_worlds, self.capacity),
+                  inputs=[gripper_transforms, self._position, self._quat, self._valid, mask, float(max_distance),
+                          float(max_angle), self.symmetric], outputs=list(self._errors), device=self.device)
+        return self.errors

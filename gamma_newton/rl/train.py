@@ -124,13 +124,15 @@ def _one_line_progress(runner, env, deadline: float | None = None) -> None:
         # under torchrun every rank steps as many worlds: the line reports the job's total
         steps = runner.cfg["num_steps_per_env"] * env.num_envs * runner.gpu_world_size
         rate = steps / max(kw["collect_time"] + kw["learn_time"], 1e-9)
+        collect_rate = steps / max(kw["collect_time"], 1e-9)
         reward = sum(logger.rewbuffer) / len(logger.rewbuffer) if len(logger.rewbuffer) else float("nan")
         with contextlib.redirect_stdout(io.StringIO()):
             original(**kw)
         if main:
             level = (f" | level {mean('Curriculum/mean_level'):.2f} (top {mean('Curriculum/top_level_episodes'):.2f}, "
                      f"success {mean('Curriculum/success_top_level'):.3f})" if "Curriculum/mean_level" in extras else "")
-            print(f"it {kw['it'] + 1:5d}/{kw['total_it']} | {rate:9.0f} env-steps/s | reward {reward:8.3f} | "
+            print(f"it {kw['it'] + 1:5d}/{kw['total_it']} | {rate:9.0f} env-steps/s (collection {collect_rate:.0f}; "
+                  f"{kw['collect_time']:.2f} s + update {kw['learn_time']:.2f} s) | reward {reward:8.3f} | "
                   f"success {mean('Episode/success'):.3f} | GazeSR {mean('Episode/gaze_sr'):.3f} | "
                   f"GraspSR {mean('Episode/grasp_sr'):.3f} | fused {mean('Perception/valid_fused_grasps'):6.1f}{level}",
                   flush=True)

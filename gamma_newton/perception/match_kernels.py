@@ -1,0 +1,114 @@
+"""Warp kernels that compare one gripper pose per world with a set of grasp poses: the valid fused
+grasps of a world, or the ground-truth grasps of its target. No torch here.
+
+Both kernels fill, per world, four errors of the gripper against the set (m and rad; +inf where the
+set has no member that qualifies):
+
+- ``min_distance``: the distance to the nearest grasp by position;
+- ``angle_within``: the smallest rotation angle among the grasps within ``max_distance``;
+- ``min_angle``: the smallest rotation angle to any grasp;
+- ``distance_within``: the smallest distance among the grasps within ``max_angle``.
+
+A pose "matches" the set (GraspSR's test) when ``angle_within <= max_angle``. The other three tell
+a miss by position (an aligned grasp exists, too far), by angle (a near grasp exists, misaligned) or
+by both. The outputs must hold +inf before a launch (:func:`init_errors`).
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from gamma_newton.perception.fusion_kernels import rotation_angle
+
+__all__ = ["fused_grasp_errors", "ground_truth_errors", "init_errors"]
+
+
+@wp.kernel(enable_backward=False)
+def init_errors(min_distance: wp.array[wp.float32], angle_within: wp.array[wp.float32],
+                min_angle: wp.array[wp.float32], distance_within: wp.array[wp.float32]):
+    """Set the four error arrays (N,) to +inf. Launch dim: worlds."""
+    w = wp.tid()
+    min_distance[w] = wp.inf
+    angle_within[w] = wp.inf
+    min_angle[w] = wp.inf
+    distance_within[w] = wp.inf
+
+
+@wp.func
+def _record(w: int, d: float, a: float, max_distance: float, max_angle: float,
+            min_distance: wp.array[wp.float32], angle_within: wp.array[wp.float32],
+            min_angle: wp.array[wp.float32], distance_within: wp.array[wp.float32]):
+    wp.atomic_min(min_distance, w, d)
+    wp.atomic_min(min_angle, w, a)
+    if d <= max_distance:
+        wp.atomic_min(angle_within, w, a)
+    if a <= max_angle:
+        wp.atomic_min(distance_within, w, d)
+
+
+@wp.kernel(enable_backward=False)
+def fused_grasp_errors(
+    gripper: wp.array[wp.transform],
+    position: wp.array2d[wp.vec3],
+    quat: wp.array2d[wp.quat],
+    valid: wp.array2d[wp.int32],
+    world_mask: wp.array[wp.int32],
+    max_distance: float,
+    max_angle: float,
+    symmetric: int,
+    min_distance: wp.array[wp.float32],
+    angle_within: wp.array[wp.float32],
+    min_angle: wp.array[wp.float32],
+    distance_within: wp.array[wp.float32],
+):
+    """Errors of gripper w (grasp frame, world) against the valid fused grasps of world w (slots
+    (N, S), world frame). Only worlds with ``world_mask[w] != 0`` (an empty mask: all). Launch dim (N, S)."""
+    w, s = wp.tid()
+    if world_mask.shape[0] > 0:
+        if world_mask[w] == 0:
+            return
+    if valid[w, s] == 0:
+        return
+    tf = gripper[w]
+    d = wp.length(wp.transform_get_translation(tf) - position[w, s])
+    a = rotation_angle(wp.transform_get_rotation(tf), quat[w, s], symmetric)
+    _record(w, d, a, max_distance, max_angle, min_distance, angle_within, min_angle, distance_within)
+
+
+@wp.kernel(enable_backward=False)
+def ground_truth_errors(
+    gt_position: wp.array[wp.vec3],
+    gt_quat: wp.array[wp.quat],
+    type_start: wp.array[wp.int32],
+    slot_type: wp.array2d[wp.int32],
+    target_slot: wp.array[wp.int32],
+    object_body: wp.array2d[wp.int32],
+    body_q: wp.array[wp.transform],
+    gripper: wp.array[wp.transform],
+    world_mask: wp.array[wp.int32],
+    max_distance: float,
+    max_angle: float,
+    symmetric: int,
+    min_distance: wp.array[wp.float32],
+    angle_within: wp.array[wp.float32],
+    min_angle: wp.array[wp.float32],
+    distance_within: wp.array[wp.float32],
+):
+    """Errors of gripper w (grasp frame, world) against the ground-truth grasps of its target: the
+    object in slot ``target_slot[w]``, of type ``slot_type[w, slot]`` (grasps ``type_start[t] ..
+    type_start[t + 1]``, object frame), at ``body_q[object_body[w, slot]]``. Only worlds with
+    ``world_mask[w] != 0`` (an empty mask: all). Launch dim: worlds."""
+    w = wp.tid()
+    if world_mask.shape[0] > 0:
+        if world_mask[w] == 0:
+            return
+    slot = target_slot[w]
+    # Compare in the object frame: one transform of the gripper instead of one per grasp.
+    inv = wp.transform_inverse(body_q[object_body[w, slot]])
+    p_local = wp.transform_point(inv, wp.transform_get_translation(gripper[w]))
+    q_local = wp.transform_get_rotation(inv) * wp.transform_get_rotation(gripper[w])
+    t = slot_type[w, slot]
+    for g in range(type_start[t], type_start[t + 1]):
+        d = wp.length(gt_position[g] - p_local)
+        a = rotation_angle(gt_quat[g], q_local, symmetric)
+        _record(w, d, a, max_distance, max_angle, min_distance, angle_within, min_angle, distance_within)
