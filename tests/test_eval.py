@@ -168,6 +168,16 @@ def test_eval_tool_with_the_oracle_writes_json_and_row(tmp_path):
     row = (out / "eval_b1z1_non_cluttered_scripted_oracle_ik.md").read_text()
     assert "| b1z1 | non_cluttered | Scripted oracle (IK) |" in row and "GraspSR" in row
     assert record["first_episode"] == 0 and record["oracle_ik_cuda_graph"] == "off (eager)"  # CPU: no graphs
+    # The grasp-call diagnosis accounts for every call: its ground-truth matches are GraspSR's hits,
+    # and each miss has one cause.
+    diagnosis = record["grasp_call_diagnosis"]
+    assert diagnosis["calls"] + diagnosis["time_outs"] == 4
+    gt = diagnosis["gt"]
+    assert gt["matched"] == round(4 * record["grasp_sr"])
+    assert gt["misses"]["total"] == diagnosis["calls"] - gt["matched"]
+    assert gt["misses"]["total"] == sum(v for k, v in gt["misses"].items() if k != "total")
+    if gt["matched"]:
+        assert gt["angle_within_deg"][0] <= 10.0 and gt["min_distance_m"][0] <= 0.10
 
 
 @pytest.mark.slow

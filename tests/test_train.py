@@ -219,3 +219,47 @@ def test_train_under_torchrun_with_one_process(tmp_path):
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
     assert "built 4 worlds on cpu" in proc.stdout and "seed=3" in proc.stdout
     assert (tmp_path / "model_0.pt").is_file() and (tmp_path / "policy_meta.json").is_file()
+
+
+def test_grasp_sr_counts_at_a_grasp_call_and_never_at_a_time_out():
+    """Two worlds end their episode with the gripper exactly on a ground-truth grasp of the target
+    (the target is placed there after the physics step): world 0 calls the grasp, world 1 times out.
+    GraspSR is 1 for the call and 0 for the time-out; the call's diagnosis reads zero errors and the
+    time-out's reads +inf."""
+    import warp as wp
+
+    from gamma_newton.envs.gamma_env import GammaEnv
+    from gamma_newton.mdp.observations import quat_conjugate, quat_multiply, quat_rotate
+
+    cfg = compose(["device=cpu", "env.num_envs=2", "scene=non_cluttered", "env.settle_steps=0",
+                   "task.curriculum.enabled=false"], config_name="train")
+    env = GammaEnv(cfg)
+    sim, gt = env.sim, env._gt
+    slots = sim.target_slot.long()
+    bodies = wp.to_torch(sim._obj_body_idx)[torch.arange(2), slots].long()
+    types = wp.to_torch(gt._slot_type)[torch.arange(2), slots].long()
+    starts = wp.to_torch(gt._type_start).long()
+    gt_p, gt_q = wp.to_torch(gt._position), wp.to_torch(gt._quat)
+    step = sim.step
+
+    def step_then_place_target(*args, **kw):
+        step(*args, **kw)
+        body_q = wp.to_torch(sim.state_0.body_q)
+        env._update_gripper()
+        for w in range(2):
+            g = int(starts[types[w]])  # the target type's first ground-truth grasp, in the object frame
+            grip_p, grip_q = env._gripper[w, :3], env._gripper[w, 3:]
+            obj_q = quat_multiply(grip_q[None], quat_conjugate(gt_q[g][None]))[0]
+            body_q[bodies[w], 3:] = obj_q
+            body_q[bodies[w], :3] = grip_p - quat_rotate(obj_q[None], gt_p[g][None])[0]
+
+    sim.step = step_then_place_target
+    sim.episode_length_buf[:] = env.max_episode_length - 1  # this step ends both episodes
+    actions = torch.zeros((2, env.num_actions))
+    actions[0, -1], actions[1, -1] = 1.0, -1.0  # world 0 calls the grasp; world 1 does not
+    _, _, dones, extras = env.step(actions)
+    end = extras["episode_end"]
+    assert dones.tolist() == [1.0, 1.0] and extras["time_outs"].tolist() == [False, True]
+    assert end["grasp_sr"].tolist() == [1.0, 0.0]
+    assert end["gt_min_distance"][0] < 1e-3 and end["gt_angle_within"][0] < 2e-3
+    assert torch.isinf(end["gt_min_distance"][1]) and torch.isinf(end["fused_min_distance"][1])
