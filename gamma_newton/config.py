@@ -310,6 +310,9 @@ class FusionCfg:
     cluster_kernel: str = MISSING
     """How the cluster pass runs: auto, block (one block per world, union-find in shared memory) or
     launches (four launches, union-find in global memory); same results."""
+    predict_every: int | None = None
+    """Grasp prediction period [policy steps] under this fusion setting; null = ``task.grasp_every``.
+    "GAMMA without fusion" predicts every frame (1): it has only the current frame's grasps."""
 
 
 @dataclass

@@ -263,3 +263,20 @@ def test_grasp_sr_counts_at_a_grasp_call_and_never_at_a_time_out():
     assert end["grasp_sr"].tolist() == [1.0, 0.0]
     assert end["gt_min_distance"][0] < 1e-3 and end["gt_angle_within"][0] < 2e-3
     assert torch.isinf(end["gt_min_distance"][1]) and torch.isinf(end["fused_min_distance"][1])
+
+
+def test_gamma_without_fusion_predicts_every_frame_and_gamma_every_tenth():
+    """The paper's ablation uses each frame's own predictions (fusion=no_fusion: fusion.predict_every
+    1); GAMMA predicts every task.grasp_every (10) steps."""
+    from gamma_newton.envs.gamma_env import GammaEnv
+
+    for fusion, expected in (("no_fusion", [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]), ("gamma", [0, 10])):
+        cfg = compose(["device=cpu", "env.num_envs=2", "scene=non_cluttered", "env.settle_steps=0", f"fusion={fusion}"],
+                      config_name="train")
+        env = GammaEnv(cfg)
+        seen = []
+        perceive = env._perceive
+        env._perceive = lambda: (seen.append(env.common_step), perceive())
+        for _ in range(12):
+            env.step(torch.zeros((2, env.num_actions)) - 1.0)
+        assert seen == expected, fusion

@@ -2,3 +2,4 @@
 defaults:
   - gamma
 enabled: false
+predict_every: 1           # the paper's ablation "predicts grasp poses for every frame": each frame's own grasps

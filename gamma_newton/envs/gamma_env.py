@@ -4,7 +4,8 @@ rewards and terminations, all worlds at once on one device.
 One ``step(actions)``:
 
 1. physics and both depth cameras (:class:`MobileManipEnv`); worlds that blew up are reset there;
-2. every ``task.grasp_every`` steps: RoI of the gripper depth, grasp predictor, fusion insert;
+2. every ``task.grasp_every`` steps (``fusion.predict_every`` where set; 1 without fusion): RoI of
+   the gripper depth, grasp predictor, fusion insert;
 3. D_gg of the gripper pose, reward terms (``conf/reward/*.yaml``);
 4. episodes end at the grasp call (gripper action > ``task.grasp_action_threshold``) or at t_max;
    success, GazeSR and GraspSR are measured on the state at that moment, then the worlds reset;
@@ -75,9 +76,11 @@ class GammaEnv:
         self.num_actions = self.sim.num_actions
         self.max_episode_length = self.sim.max_episode_length
         task = cfg.task
-        self.grasp_every = int(task.grasp_every)
+        every = cfg.fusion.get("predict_every")
+        self.grasp_every = int(task.grasp_every if every is None else every)
         if self.grasp_every < 1:
-            raise ValueError(f"task.grasp_every must be >= 1, got {self.grasp_every}")
+            raise ValueError(f"the grasp prediction period must be >= 1 policy step (task.grasp_every, or "
+                             f"fusion.predict_every where set), got {self.grasp_every}")
         if task.grasp_frame not in ("base", "world"):
             raise ValueError(f"task.grasp_frame={task.grasp_frame!r}; available: base, world")
         self.use_fused = cfg.reward.grasp_observation == "fused"

@@ -83,7 +83,7 @@ def policy_metadata(env) -> dict:
                           "arm_action_scale": float(cfg.robot.arm_action_scale)},
         "arm_joints": list(cfg.robot.arm_joints),
         "policy_hz": 1.0 / env.sim.step_dt,
-        "grasp_every": int(cfg.task.grasp_every),
+        "grasp_every": int(env.grasp_every),
         "reward": cfg.reward.name,
         "fusion": bool(cfg.fusion.enabled),
     }
