@@ -417,7 +417,7 @@ class TaskCfg:
     grasp_action_threshold: float = MISSING
     """A gripper action above this calls the grasp and ends the episode."""
     success_radius: float = MISSING
-    """Success: the grasp is called with the end-effector this close to p_goal [m] (paper: 0.15)."""
+    """Success: the grasp is called with the end-effector this close to the target's current centre [m] (paper: 0.15)."""
     gaze_distance: float = MISSING
     """GazeSR: gripper camera within this distance of the target [m] (paper: 0.15)."""
     gaze_angle_deg: float = MISSING

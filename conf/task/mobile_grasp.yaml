@@ -6,7 +6,7 @@ grasp_frame: base          # S_grasp, goal and gripper pose in the robot's trunk
 reach_score: 0.1           # S_reach fallback score (paper)
 depth_scale: 4.0           # depth observations in units of 4 m
 grasp_action_threshold: 0.0  # gripper action > 0 calls the grasp
-success_radius: 0.15       # success: end-effector within 0.15 m of the target at the grasp call (paper)
+success_radius: 0.15       # success: end-effector within 0.15 m of the target's current centre at the grasp call (paper)
 gaze_distance: 0.15        # GazeSR (paper)
 gaze_angle_deg: 10.0
 grasp_sr_tolerance: [0.10, 10.0]   # GraspSR (paper)

@@ -185,7 +185,9 @@ class GammaEnv:
         self._gripper[:, 3:] = q
 
     def _ee_distance(self) -> torch.Tensor:
-        return torch.linalg.norm(self._gripper[:, :3] - self.sim.p_goal, dim=-1)
+        """(N,) end-effector (grasp point) to the target's current centre [m]: a pushed target moves
+        its goal with it (success, ReachMM's progress and ``failed_call`` read this)."""
+        return torch.linalg.norm(self._gripper[:, :3] - self.sim.target_centre(), dim=-1)
 
     def _perceive(self) -> None:
         sim = self.sim
@@ -202,8 +204,8 @@ class GammaEnv:
 
     def _gaze_success(self) -> torch.Tensor:
         cam = self.sim.cameras.camera_transforms(self.camera)
-        target = self.sim.object_poses()[torch.arange(self.num_envs, device=self.device), self.sim.target_slot.long(), :3]
-        return gaze_success(cam, target, float(self.cfg.task.gaze_distance), float(self.cfg.task.gaze_angle_deg))
+        return gaze_success(cam, self.sim.target_centre(), float(self.cfg.task.gaze_distance),
+                            float(self.cfg.task.gaze_angle_deg))
 
     def _observe(self) -> TensorDict:
         n = self.num_envs

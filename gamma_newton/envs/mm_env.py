@@ -16,7 +16,9 @@ import torch
 import warp as wp
 
 import newton
+from gamma_newton.assets import load_object_index
 from gamma_newton.config import Config
+from gamma_newton.mdp.observations import quat_rotate
 from gamma_newton.sensors.depth import DepthCameras
 from gamma_newton.sim import kernels
 from gamma_newton.sim.world import BuiltWorld, build_world
@@ -122,6 +124,11 @@ class MobileManipEnv:
         self.actions = t(self._actions)
         """(N, A) float32, written by :meth:`step`."""
         self.p_goal = t(self._p_goal)
+        index = load_object_index()
+        half_z = [[index[name].info.half_extents[2] for name in scene.object_names] for scene in self.world.scenes]
+        self._slot_centre_offset = torch.zeros((n, k, 3), device=d)
+        """(N, K, 3) each slot's bounding-box centre in its body frame [m] (half its height up z)."""
+        self._slot_centre_offset[..., 2] = torch.tensor(half_z, dtype=torch.float32, device=d)
         """(N, 3) target location [m] (world frame), part of the world state."""
         self.target_slot = t(self._target_slot)
         """(N,) int32 object slot of the target."""
@@ -369,6 +376,15 @@ class MobileManipEnv:
     def object_poses(self) -> torch.Tensor:
         """(N, K, 7) object body poses (xyz + quat xyzw), K = object slots per world."""
         return self.body_q[self._lay_t["obj_body"]]
+
+    def target_centre(self) -> torch.Tensor:
+        """(N, 3) the centre of each target's bounding box now [m] (world frame): p_goal moves with
+        the target when the robot pushes it. An object's body origin is its bottom face's centre, so
+        the centre sits half its height up the body's z axis."""
+        rows = torch.arange(self.num_envs, device=self.device)
+        slot = self.target_slot.long()
+        pose = self.object_poses()[rows, slot]
+        return pose[:, :3] + quat_rotate(pose[:, 3:], self._slot_centre_offset[rows, slot])
 
     def robot_contact_force(self) -> torch.Tensor:
         """(N, bodies per robot, 3) total contact force on each robot body from everything [N]."""
