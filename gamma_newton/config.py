@@ -570,6 +570,8 @@ class Config:
     reward: RewardCfg | None = None
     train: TrainCfg | None = None
     bench: BenchCfg | None = None
+    bench_train: Any = None
+    """``tools/bench_train.py``'s section (its ``BenchTrainCfg``, beside the tool), validated there."""
 
 
 def check_section(cfg, key: str, schema: type) -> None:

@@ -280,3 +280,25 @@ def test_gamma_without_fusion_predicts_every_frame_and_gamma_every_tenth():
         for _ in range(12):
             env.step(torch.zeros((2, env.num_actions)) - 1.0)
         assert seen == expected, fusion
+
+
+def test_bench_train_times_the_real_iteration_and_every_phase(tmp_path):
+    """tools/bench_train.py on the CPU: a timed iteration of OnPolicyRunner.learn and one with the
+    phase timer; every env phase and the policy are timed, and the rates are consistent."""
+    run = _run("tools/bench_train.py", "device=cpu", "env.num_envs=2", "bench_train.warmup=0", "bench_train.iterations=1",
+               "train.runner.num_steps_per_env=11", f"bench_train.out={tmp_path}")
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-3000:]
+    result = json.loads((tmp_path / "bench_train.json").read_text())
+    from gamma_newton.rl.bench import ENV_PHASES
+
+    phases = result["phase_ms_per_step"]
+    assert set(ENV_PHASES) | {"policy", "ppo_update"} == set(phases) and all(v > 0 for v in phases.values())
+    # The phase pass plays steps 11-21 after the timed iteration's 0-10: perception and fusion run at
+    # step 20 only (grasp_every 10), physics every step
+    assert result["phase_calls"]["perception"] == result["phase_calls"]["fusion"] == 1
+    assert result["phase_calls"]["physics"] == 11
+    assert result["steps_per_iteration"] == 22 and result["iterations"] == 1
+    assert 0 < result["env_steps_per_s"] < result["env_steps_per_s_collection"]
+    assert result["simulated_s_per_s"] == pytest.approx(result["env_steps_per_s"] * 0.02)
+    assert result["commit"] and result["gpu_memory"] is None  # CPU: no card
+    assert "collection + update" in run.stdout

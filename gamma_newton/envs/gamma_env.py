@@ -190,10 +190,12 @@ class GammaEnv:
         return torch.linalg.norm(self._gripper[:, :3] - self.sim.target_centre(), dim=-1)
 
     def _perceive(self) -> None:
-        sim = self.sim
-        self.roi.update(sim.cameras.depth_view(self.camera), sim.cameras.transforms_view(self.camera), sim._p_goal)
-        self.predictor.predict_env(sim, self.roi, self.grasp_batch, self.camera)
-        self.fusion.insert(self.grasp_batch)
+        sim, timer = self.sim, self.sim.timer
+        with timer.phase("perception"):
+            self.roi.update(sim.cameras.depth_view(self.camera), sim.cameras.transforms_view(self.camera), sim._p_goal)
+            self.predictor.predict_env(sim, self.roi, self.grasp_batch, self.camera)
+        with timer.phase("fusion"):
+            self.fusion.insert(self.grasp_batch)
 
     def _fused_match(self, distance: float, angle: float) -> torch.Tensor:
         """(N,) bool: the gripper within ``distance`` [m] and ``angle`` [rad] of a valid fused grasp, in
@@ -292,9 +294,11 @@ class GammaEnv:
             self._perceive()
         self.common_step += 1
 
-        self._update_gripper()
-        distance = self.fusion.gripper_distance(self._gripper_wp)
-        ee_distance = self._ee_distance()
+        timer = sim.timer
+        with timer.phase("d_gg"):
+            self._update_gripper()
+            distance = self.fusion.gripper_distance(self._gripper_wp)
+            ee_distance = self._ee_distance()
         grasp_called = actions[:, -1] > float(self.cfg.task.grasp_action_threshold)
         calls = grasp_called & ~lifting
         time_out = (sim.episode_length_buf >= self.max_episode_length) & ~lifting
@@ -302,6 +306,7 @@ class GammaEnv:
         # The grasp-pose tests below look at the worlds that call only.
         self._call_mask.copy_(calls & ~blown)
         self._fused_errors_at = None
+        timer.begin("rewards")
         sim.update_contact_sensor()
         force = torch.linalg.norm(sim.robot_contact_force().sum(dim=1), dim=-1)
         ctx = RewardContext(episode_step=sim.episode_length_buf, max_episode_steps=self.max_episode_length,
@@ -313,6 +318,8 @@ class GammaEnv:
         reward, parts = self.reward(ctx)
         # A blown-up world's step is meaningless: no reward, the episode just ends; so is a lift test's.
         reward = torch.where(blown | lifting, torch.zeros_like(reward), reward)
+        timer.end("rewards")
+        timer.begin("metrics")  # success, GazeSR, GraspSR, the diagnosis, stats and the curriculum
 
         success = (calls & (ee_distance < float(self.cfg.task.success_radius))).float()
         tol_d, tol_a = float(self.cfg.task.grasp_sr_tolerance[0]), math.radians(float(self.cfg.task.grasp_sr_tolerance[1]))
@@ -345,6 +352,7 @@ class GammaEnv:
         self.stats.record(done, metrics)
 
         ended = done | blown
+        timer.end("metrics")
         if self.curriculum_levels > 1:
             # A success moves the world one spawn level up, any other episode end one down; the new
             # level applies to the reset below. A blow-up has no outcome and keeps the level.
@@ -362,7 +370,8 @@ class GammaEnv:
         self.prev_gripper_distance = torch.where(ended, torch.full_like(distance, math.inf), distance)
         self.prev_ee_distance = self._ee_distance()
         self.prev_actions = torch.where(ended[:, None], torch.zeros_like(actions), actions)
-        self._obs = self._observe()
+        with timer.phase("observations"):
+            self._obs = self._observe()
         means = self.stats.means()
         log = {f"Episode/{k}": v for k, v in means.items() if k not in ("top_level", "success_top_level")}
         if self.curriculum_levels > 1:

@@ -23,6 +23,7 @@ from gamma_newton.sensors.depth import DepthCameras
 from gamma_newton.sim import kernels
 from gamma_newton.sim.world import BuiltWorld, build_world
 from gamma_newton.utils.runs import resolve_device
+from gamma_newton.utils.timing import PhaseTimer
 
 __all__ = ["MobileManipEnv", "resolve_num_envs"]
 
@@ -111,6 +112,8 @@ class MobileManipEnv:
         self._articulation_mask = wp.zeros(model.articulation_count, dtype=wp.bool, device=d)
         self._solver_world_mask = wp.zeros(n + 1, dtype=wp.bool, device=d)
 
+        self.timer = PhaseTimer(d)
+        """Phase times of :meth:`step` (``physics``, ``cameras``, ``resets``) when enabled (benches)."""
         self.state_0 = model.state()
         self.state_1 = model.state()
         self.control = model.control()
@@ -219,18 +222,20 @@ class MobileManipEnv:
             self.state_0, self.state_1 = self.state_1, self.state_0
 
     def _run_physics(self) -> None:
-        if self._graph_physics is not None:
-            wp.capture_launch(self._graph_physics)
-        else:
-            self._physics()
+        with self.timer.phase("physics"):
+            if self._graph_physics is not None:
+                wp.capture_launch(self._graph_physics)
+            else:
+                self._physics()
 
     def _render(self) -> None:
         if self.cameras is None or not self.render_cameras:
             return
-        if self._graph_cameras is not None:
-            wp.capture_launch(self._graph_cameras)
-        else:
-            self.cameras.render(self.state_0)
+        with self.timer.phase("cameras"):
+            if self._graph_cameras is not None:
+                wp.capture_launch(self._graph_cameras)
+            else:
+                self.cameras.render(self.state_0)
 
     def _capture(self) -> None:
         if not (self.device.startswith("cuda") and self.cfg.sim.cuda_graph):
@@ -315,6 +320,10 @@ class MobileManipEnv:
 
     def _reset_masked(self) -> None:
         """Reset the worlds flagged in ``reset_mask`` (device-side; no host sync)."""
+        with self.timer.phase("resets"):
+            self._reset_kernels()
+
+    def _reset_kernels(self) -> None:
         wp.launch(
             kernels.reset_worlds, dim=self.num_envs,
             inputs=[self._reset_mask, self._bank_size, self._base_q_idx, self._arm_q_idx, self._grip_q_idx,

@@ -16,7 +16,7 @@ from pathlib import Path
 import torch
 from omegaconf import OmegaConf
 
-__all__ = ["dedupe_optimizer_params", "load_checkpoint", "policy_metadata", "train"]
+__all__ = ["dedupe_optimizer_params", "load_checkpoint", "make_runner", "policy_metadata", "train"]
 
 CHECKPOINT_KEYS = ("actor_state_dict", "critic_state_dict", "optimizer_state_dict", "iter")
 
@@ -89,6 +89,20 @@ def policy_metadata(env) -> dict:
     }
 
 
+def make_runner(cfg, env, log_dir: str | Path | None):
+    """rsl-rl's OnPolicyRunner for ``env`` with ``cfg.train.runner``: the optimizer's shared
+    parameters listed once, and checkpoints that carry the env's training state (the curriculum)."""
+    from rsl_rl.runners import OnPolicyRunner
+
+    runner_cfg = OmegaConf.to_container(cfg.train.runner, resolve=True)
+    runner = OnPolicyRunner(env, runner_cfg, log_dir=None if log_dir is None else str(log_dir), device=env.device)
+    dedupe_optimizer_params(runner.alg.optimizer)  # before a resumed optimizer state is loaded
+    # Checkpoints carry the env's training state (the curriculum levels) in rsl-rl's ``infos``.
+    save = runner.save
+    runner.save = lambda path, infos=None: save(path, {**(infos or {}), **env.state_dict()})
+    return runner
+
+
 class _WallBudgetReached(Exception):
     """Raised after an iteration's update and log once ``train.max_wall_s`` has passed."""
 
@@ -149,7 +163,6 @@ def train(cfg, log_dir: str | Path) -> Path:
     seed ``seed + RANK`` (``gamma_newton.rl.distributed``); rank 0 alone prints and writes ``log_dir``.
     """
     import warp as wp
-    from rsl_rl.runners import OnPolicyRunner
 
     from gamma_newton.envs.gamma_env import GammaEnv
     from gamma_newton.rl.distributed import apply_rank, rank_info
@@ -181,12 +194,7 @@ def train(cfg, log_dir: str | Path) -> Path:
     if ranks.is_main:
         (log_dir / "train_config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
         (log_dir / "policy_meta.json").write_text(json.dumps(policy_metadata(env), indent=2))
-    runner_cfg = OmegaConf.to_container(cfg.train.runner, resolve=True)
-    runner = OnPolicyRunner(env, runner_cfg, log_dir=str(log_dir), device=env.device)
-    dedupe_optimizer_params(runner.alg.optimizer)  # before a resumed optimizer state is loaded
-    # Checkpoints carry the env's training state (the curriculum levels) in rsl-rl's ``infos``.
-    save = runner.save
-    runner.save = lambda path, infos=None: save(path, {**(infos or {}), **env.state_dict()})
+    runner = make_runner(cfg, env, log_dir)
     if checkpoint is not None:
         runner.alg.load(checkpoint, None, True)
         note = env.load_state_dict(checkpoint.get("infos") or {})
