@@ -195,6 +195,9 @@ class SimCfg:
     """Capture the physics substeps and rendering as CUDA graphs (CUDA only)."""
     nan_guard_max_speed: float = MISSING
     """A joint speed above this (or any non-finite value) counts as a blow-up [m/s or rad/s]."""
+    cuda_output: str | None = None
+    """Warp's CUDA binary format: null (Warp's choice) or ``cubin``, to load the kernel cache that
+    ``tools/precompile_kernels.py`` builds without a GPU (point ``WARP_CACHE_PATH`` at it)."""
 
 
 @dataclass

@@ -248,6 +248,8 @@ def test_bad_inputs_fail_with_clear_messages():
         _env(["env.num_envs=0"])
     with pytest.raises(FileNotFoundError, match="no_such_robot.usda"):
         _env(["env.num_envs=1", "robot.usd=assets/usd/b1z1/no_such_robot.usda"])
+    with pytest.raises(ValueError, match=r"sim.cuda_output='fatbin'; use null .*, cubin or ptx"):
+        _env(["env.num_envs=1", "sim.cuda_output=fatbin"])
     from hydra.errors import MissingConfigException
 
     with pytest.raises(MissingConfigException, match="b1z1"):

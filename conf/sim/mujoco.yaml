@@ -11,3 +11,4 @@ multiccd: true        # mesh-on-box contacts need several points, or resting obj
 contact_gap: 0.01     # Newton's 0.1 m default costs ~17% physics speed (STACK.md)
 cuda_graph: true
 nan_guard_max_speed: 100.0
+cuda_output: null      # cubin: load a kernel cache precompiled by tools/precompile_kernels.py (WARP_CACHE_PATH)

@@ -54,6 +54,11 @@ class MobileManipEnv:
         stored_episodes = episodes is not None
         self.device = resolve_device(device or cfg.device)
         self.num_envs = len(episodes[0]) if episodes is not None else resolve_num_envs(cfg, self.device)
+        output = cfg.sim.get("cuda_output")
+        if output not in (None, "cubin", "ptx"):
+            raise ValueError(f"sim.cuda_output={output!r}; use null (Warp's choice), cubin or ptx")
+        if output is not None:
+            wp.config.cuda_output = output  # before the first kernel loads
         wp.set_device(self.device)
         with wp.ScopedDevice(self.device):
             self.world: BuiltWorld = build_world(cfg, self.num_envs, self.device, episodes)

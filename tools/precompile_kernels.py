@@ -1,9 +1,13 @@
-"""Build the CUDA binaries of every Warp kernel that training loads, ahead of time, on a machine
-without a GPU, so that a fresh GPU machine starts from a warm kernel cache.
+"""Build the CUDA binaries of every Warp kernel that training loads, ahead of time and without a
+GPU, so that compute nodes start from a warm kernel cache instead of compiling for minutes.
 
-A fresh GPU machine spends minutes compiling Warp kernels (Newton, MuJoCo-Warp, perception, fusion)
-before the first training step: 360 s for three runs at once on an H100 (docs/BENCHMARKS.md). NVRTC
-ships inside Warp and needs no GPU, so this tool
+    python tools/precompile_kernels.py out=/shared/warpcache              # on a login node (no GPU)
+    python tools/precompile_kernels.py out=/shared/warpcache archive=warpcache.tgz   # also a tarball to copy
+    WARP_CACHE_PATH=/shared/warpcache python train.py sim.cuda_output=cubin           # on the GPU node
+
+A fresh GPU node spends minutes compiling Warp kernels (Newton, MuJoCo-Warp, perception, fusion)
+before the first training step: 238.9 s for a 1024-world env on one H100 (docs/BENCHMARKS.md).
+NVRTC ships inside Warp and needs no GPU, so this tool
 1. trains one tiny iteration on the CPU (``reward=o2g``, fusion on), which launches every kernel of a
    training step and fixes the overloads of the generic kernels, recording the ``block_dim`` that
    each launch asks for, then
@@ -12,24 +16,12 @@ ships inside Warp and needs no GPU, so this tool
 
 A module's hash covers its ``block_dim``. The CPU runs every launch with block_dim 1, CUDA with the
 requested one (256 when none is given), so the modules are compiled for the requested block_dim,
-not for the one the CPU used.
-
-On the GPU machine, unpack the archive into Warp's cache (``tools/gpu/kernel_cache.sh unpack``) and
-set ``warp.config.cuda_output = "cubin"`` (``tools/gpu/kernel_cache.sh`` writes a sitecustomize.py
-that does it): by default Warp would look for PTX there, since the driver is newer than its CUDA
-toolkit. Warp then loads these binaries where the module hashes match and compiles the rest as
-usual; its log says "(cached)" or "(compiled)" per module. Modules that take another code path on
-CUDA (tile kernels that need libmathdx, for one) are compiled there.
-
-    ../shared/hooks/gpu-prep                                           # first: it clears .gpu/
-    python tools/gpu/precompile_kernels.py out=/tmp/warpcache          # 316 s on 2 cores
-    bash tools/gpu/kernel_cache.sh pack-dir /tmp/warpcache .gpu/warpcache.tgz
-    # carry .gpu/warpcache.tgz with the last piece, then on the GPU, after .gpu/install.sh:
-    bash tools/gpu/kernel_cache.sh unpack .gpu/warpcache.tgz /tmp/site
-    # (tools/gpu/bundle.sh make / install does these steps, with the GitPython packages)
-
-Measured on an H100 (docs/BENCHMARKS.md, "Fifth session"): 60 of 70 modules loaded from this
-cache, and the 1024-world env built in 58.7 s instead of 239 s cold.
+not for the one the CPU used. ``sim.cuda_output=cubin`` makes Warp load these binaries (by default
+it would look for PTX, when the driver is newer than its CUDA toolkit); it loads them where the
+module hashes match and compiles the rest as usual, and its log says "(cached)" or "(compiled)"
+per module. Modules that take another code path on CUDA (tile kernels that need libmathdx) are
+compiled there. With the cache the 1024-world env built in 53.4 s instead of 238.9 s on one H100
+(60 of 70 modules loaded).
 """
 
 from __future__ import annotations
@@ -39,12 +31,12 @@ import tempfile
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 
 def _options(argv: list[str]) -> dict[str, str]:
-    known = {"out": ".gpu/warpcache", "arch": "90"}
+    known = {"out": "warpcache", "arch": "90", "archive": ""}
     for arg in argv:
         key, sep, value = arg.partition("=")
         if not sep or key not in known:
@@ -87,8 +79,9 @@ def main(argv: list[str]) -> None:
     loaded = [m for m in requested if m.execs]
     out = Path(opts["out"]).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    # Warp writes "<cache>/<version>/<module id>/<module id>.<arch>.{cubin,ptx}", the layout its JIT reads.
-    wp.config.kernel_cache_dir = str(out / wp.config.version)
+    # Warp writes "<cache>/<module id>/<module id>.<arch>.{cubin,ptx}", the layout its JIT reads from
+    # WARP_CACHE_PATH (its default cache is ~/.cache/warp/<version>).
+    wp.config.kernel_cache_dir = str(out)
     arch = int(opts["arch"])
     t0 = time.perf_counter()
     failed = []
@@ -108,6 +101,18 @@ def main(argv: list[str]) -> None:
           f"({time.perf_counter() - t0:.0f} s)")
     for line in failed:
         print("failed:", line)
+    if opts["archive"]:
+        import re
+        import tarfile
+
+        # The binaries and their .meta are all Warp needs to skip a compile; sources and the
+        # per-process build folders (<module>_p<pid>_t<thread>) stay behind.
+        with tarfile.open(opts["archive"], "w:gz") as tar:
+            for path in sorted(out.rglob("*")):
+                if path.suffix in (".cubin", ".meta") and not re.search(r"_p\d+_t\d+", path.parent.name):
+                    tar.add(path, arcname=str(path.relative_to(out)))
+        print(f"wrote {opts['archive']}: unpack it with `tar -xzf {Path(opts['archive']).name} -C DIR` and set "
+              f"WARP_CACHE_PATH=DIR and sim.cuda_output=cubin")
 
 
 if __name__ == "__main__":
