@@ -3,7 +3,7 @@
 #   python tools/eval.py checkpoint=outputs/.../model_1499.pt episodes=cluttered
 #   python tools/eval.py policy=oracle episodes=non_cluttered eval.num_episodes=100
 # With a checkpoint, the task (robot, reward, fusion, perception, grasp predictor) is the run's own
-# (its train_config.yaml); device, seed, eval.* and task.lift come from here.
+# (its train_config.yaml); device, seed, eval.*, task.lift and task.call_diagnosis come from here.
 defaults:
   - train
   - _self_
@@ -20,6 +20,7 @@ eval:
   max_wall_s: null        # [s] stop playing after this long and write the finished episodes (complete: false)
   one_world_per_episode: null   # a world per episode (true), per scene playing its rounds in turn (false); null: true on CUDA
 task:
+  call_diagnosis: true    # the fused set's precision against the ground truth at each grasp call
   lift:
     enabled: true         # LiftSR: close, lift 10 cm, hold, check
 hydra:

@@ -431,6 +431,9 @@ class TaskCfg:
     """Success rates are means over this many most recent episodes."""
     lift: LiftCfg = MISSING
     """The LiftSR test (evaluation)."""
+    call_diagnosis: bool = False
+    """Also measure, at each grasp call, the fused set's precision against the ground truth (a loop
+    over the target's ground-truth grasps per valid fused grasp; ``tools/eval.py`` turns it on)."""
     curriculum: CurriculumCfg = MISSING
     """Spawn curriculum of training (not in the paper)."""
 

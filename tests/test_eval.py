@@ -178,6 +178,11 @@ def test_eval_tool_with_the_oracle_writes_json_and_row(tmp_path):
     assert gt["misses"]["total"] == sum(v for k, v in gt["misses"].items() if k != "total")
     if gt["matched"]:
         assert gt["angle_within_deg"][0] <= 10.0 and gt["min_distance_m"][0] <= 0.10
+    # eval.yaml turns on the fused set's precision at the call: a share per call with valid grasps
+    precision = record["per_episode"]["fused_precision"]
+    fused = diagnosis["fused"]
+    assert fused["precision"] is None or fused["precision"]["calls"] == sum(p == p for p in precision)
+    assert all(0.0 <= p <= 1.0 for p in precision if p == p)
 
 
 @pytest.mark.slow

@@ -184,3 +184,58 @@ def test_fused_grasp_errors_match_numpy_reference_on_random_sets():
     assert np.isinf(got[:, 0]).all()
     hit = got[1] <= math.radians(10.0)
     assert 0 < hit.sum() < mask.sum()
+
+
+def test_fused_grasp_precision_counts_the_fused_grasps_on_the_ground_truth():
+    """Random fused sets near a moved, turned target: the count of valid fused grasps within
+    10 cm / 10 deg of a ground-truth grasp equals a float64 reference; masked worlds count 0."""
+    from gamma_newton.perception.match_kernels import fused_grasp_precision
+
+    rng = np.random.default_rng(2)
+    n, slots, counts = 12, 30, [40, 25]
+    type_start = np.concatenate([[0], np.cumsum(counts)])
+    gt_p = rng.uniform(-0.06, 0.06, (type_start[-1], 3))
+    gt_q = rng.normal(size=(type_start[-1], 4))
+    gt_q /= np.linalg.norm(gt_q, axis=1, keepdims=True)
+    slot_type = rng.integers(0, 2, (n, 2))
+    target = rng.integers(0, 2, n)
+    obj_q = rng.normal(size=(n, 4))
+    obj_q /= np.linalg.norm(obj_q, axis=1, keepdims=True)
+    obj_pose = np.concatenate([rng.uniform(-1, 1, (n, 3)), obj_q], 1)
+    pos, quat = np.zeros((n, slots, 3)), np.zeros((n, slots, 4))
+    for w in range(n):
+        t = slot_type[w, target[w]]
+        for s in range(slots):
+            g = rng.integers(type_start[t], type_start[t + 1])
+            pos[w, s] = obj_pose[w, :3] + _rotate(obj_q[w], gt_p[g]) + rng.normal(0, 0.05, 3)
+            quat[w, s] = quat_mul(quat_mul(obj_q[w], gt_q[g]), _axis_angle(rng.normal(size=3), abs(rng.normal(0, math.radians(10)))))
+    valid = (rng.random((n, slots)) < 0.6).astype(np.int32)
+    mask = (rng.random(n) < 0.8).astype(np.int32)
+    k = 2
+    object_body = np.arange(n * k, dtype=np.int32).reshape(n, k)
+    body_q = np.tile(np.array([0, 0, 0, 0, 0, 0, 1], np.float32), (n * k, 1))
+    for w in range(n):
+        body_q[object_body[w, target[w]]] = obj_pose[w]
+    i32 = lambda a: wp.array(np.asarray(a, np.int32), dtype=wp.int32, device=DEVICE)  # noqa: E731
+    matched = wp.zeros(n, dtype=wp.int32, device=DEVICE)
+    wp.launch(fused_grasp_precision, dim=(n, slots),
+              inputs=[wp.array(gt_p.astype(np.float32), dtype=wp.vec3, device=DEVICE),
+                      wp.array(gt_q.astype(np.float32), dtype=wp.quat, device=DEVICE), i32(type_start), i32(slot_type),
+                      i32(target), i32(object_body), wp.array(body_q, dtype=wp.transform, device=DEVICE),
+                      wp.array(pos.astype(np.float32), dtype=wp.vec3, device=DEVICE),
+                      wp.array(quat.astype(np.float32), dtype=wp.quat, device=DEVICE), i32(valid), i32(mask),
+                      0.10, math.radians(10.0), 1],
+              outputs=[matched], device=DEVICE)
+    expected = np.zeros(n, int)
+    for w in range(n):
+        if not mask[w]:
+            continue
+        t = slot_type[w, target[w]]
+        truth = [(obj_pose[w, :3] + _rotate(obj_q[w], gt_p[g]), quat_mul(obj_q[w], gt_q[g]))
+                 for g in range(type_start[t], type_start[t + 1])]
+        for s in range(slots):
+            if valid[w, s] and any(np.linalg.norm(pos[w, s] - p) <= 0.10 and rotation_angle(quat[w, s], q, True) <= math.radians(10.0)
+                                   for p, q in truth):
+                expected[w] += 1
+    np.testing.assert_array_equal(matched.numpy(), expected)
+    assert 0 < expected[mask > 0].sum() < valid[mask > 0].sum()  # some match, some do not

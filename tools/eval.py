@@ -107,7 +107,8 @@ def main(cfg: DictConfig) -> None:
         print(f"grasp calls {diagnosis['calls']} (time-outs {diagnosis['time_outs']}): GraspSR misses {gt['misses']}; "
               f"to the ground truth: distance {gt['min_distance_m']} m, angle {gt['angle_within_deg']} deg (quartiles); "
               f"to the valid fused grasps: distance {fused['min_distance_m']} m, angle {fused['angle_within_deg']} deg, "
-              f"matched {fused['matched']}, none valid {fused['no_valid_fused_grasp']}")
+              f"matched {fused['matched']}, none valid {fused['no_valid_fused_grasp']}, precision of the fused set "
+              f"{fused['precision']['mean'] if fused['precision'] else 'n/a'}")
     if "oracle_ik_cuda_graph" in record:
         print(f"oracle arm IK on {env.device}: {record['oracle_ik_cuda_graph']}")
     if not timing["complete"]:

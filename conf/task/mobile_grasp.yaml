@@ -11,6 +11,7 @@ gaze_distance: 0.15        # GazeSR (paper)
 gaze_angle_deg: 10.0
 grasp_sr_tolerance: [0.10, 10.0]   # GraspSR (paper)
 stats_window: 256
+call_diagnosis: false      # evaluation: the fused set's precision at each grasp call (tools/eval.py turns it on)
 lift:                      # LiftSR (not in the paper): tools/eval.py turns it on
   enabled: false           # training: the episode ends at the grasp call
   height: 0.10             # close the gripper, lift 10 cm ...

@@ -31,16 +31,18 @@ from gamma_newton.mdp.rewards import RewardContext, make_reward
 from gamma_newton.mdp.stats import EpisodeStats
 from gamma_newton.perception.build import make_predictor, make_roi
 from gamma_newton.perception.fusion import ERROR_NAMES, REWARD_SCORES, GraspFusion
-from gamma_newton.perception.match_kernels import ground_truth_errors, init_errors
+from gamma_newton.perception.match_kernels import fused_grasp_precision, ground_truth_errors, init_errors
 
 __all__ = ["DIAGNOSIS", "GammaEnv"]
 
-DIAGNOSIS = tuple(f"{pre}_{name}" for pre in ("gt", "fused") for name in ERROR_NAMES)
+DIAGNOSIS = (*(f"{pre}_{name}" for pre in ("gt", "fused") for name in ERROR_NAMES), "fused_precision")
 """The grasp-call diagnosis in ``extras["episode_end"]``: the gripper's errors at the call against the
 target's ground-truth grasps (``gt_``) and the valid fused grasps (``fused_``), each
 ``min_distance`` [m], ``angle_within`` (the smallest angle among grasps within GraspSR's distance)
 [rad], ``min_angle`` [rad] and ``distance_within`` (among grasps within GraspSR's angle) [m]; +inf
-where no grasp qualifies and at time-outs."""
+where no grasp qualifies and at time-outs. ``fused_precision``: the share of the valid fused grasps
+within GraspSR's tolerances of a ground-truth grasp, with ``task.call_diagnosis`` (NaN without it,
+without valid fused grasps and at time-outs)."""
 
 GRASP_OBSERVATIONS = ("fused", "reach")
 
@@ -136,6 +138,9 @@ class GammaEnv:
         at_call = ("success", "gaze_sr", "grasp_sr", "episode_steps", "top_level", "success_top_level")
         self._at_call = {k: torch.zeros(n, device=d) for k in at_call}
         self._diagnosis = {k: torch.full((n,), math.inf, device=d) for k in DIAGNOSIS}
+        self._diagnosis["fused_precision"].fill_(math.nan)
+        self.call_diagnosis = bool(task.get("call_diagnosis", False))
+        self._fused_matched = wp.zeros(n, dtype=wp.int32, device=d)
         self._lift_sr = torch.zeros(n, device=d)
         self.diagnosis_keys = DIAGNOSIS
         """Keys of the grasp-call diagnosis in ``extras["episode_end"]`` (the eval runner records them)."""
@@ -335,6 +340,16 @@ class GammaEnv:
         self._grasp_sr = (self._gt_errors["angle_within"] <= tol_a).float()
         if self._fused_errors_at != (tol_d, tol_a):
             self.fusion.gripper_errors(self._gripper_wp, tol_d, tol_a, self._call_mask_wp)
+        if self.call_diagnosis:
+            self._fused_matched.zero_()
+            wp.launch(fused_grasp_precision, dim=(self.num_envs, self.fusion.capacity),
+                      inputs=[gt._position, gt._quat, gt._type_start, gt._slot_type, sim._target_slot, sim._obj_body_idx,
+                              sim.state_0.body_q, self.fusion._position, self.fusion._quat, self.fusion._valid,
+                              self._call_mask_wp, tol_d, tol_a, int(self.fusion.symmetric)],
+                      outputs=[self._fused_matched], device=self.device)
+            precision = wp.to_torch(self._fused_matched).float() / self.fusion.num_valid.float()  # NaN: none valid
+            self._diagnosis["fused_precision"] = torch.where(calls & ~blown, precision,
+                                                             torch.where(at_call, math.nan, self._diagnosis["fused_precision"]))
         for key in ERROR_NAMES:
             self._diagnosis[f"gt_{key}"] = torch.where(at_call, self._gt_errors[key], self._diagnosis[f"gt_{key}"])
             self._diagnosis[f"fused_{key}"] = torch.where(at_call, self.fusion.errors[key],
@@ -388,7 +403,8 @@ class GammaEnv:
         # blew up during the lift test keeps those of its call and fails the lift.
         no_call = blown & ~lifting
         episode_end = {k: torch.where(no_call, torch.zeros_like(v), v) for k, v in metrics.items()}
-        episode_end.update({k: torch.where(no_call, torch.full_like(v, math.inf), v) for k, v in self._diagnosis.items()})
+        episode_end.update({k: torch.where(no_call, torch.full_like(v, math.nan if k == "fused_precision" else math.inf), v)
+                            for k, v in self._diagnosis.items()})
         self.extras = {"time_outs": time_out & ~calls, "log": log,
                        "episode_end": {"done": ended, "blown_up": blown, **episode_end}}
         return self._obs, reward, ended.float(), self.extras

@@ -21,8 +21,8 @@ def method_name(cfg) -> str:
 
 def task_config(cfg: DictConfig, checkpoint: str | None, policy: str | None) -> DictConfig:
     """The config the env is built with: the run config of ``checkpoint`` (its robot, reward,
-    fusion, perception and predictor) with this config's device, seed, tool sections and
-    ``task.lift``; or ``cfg`` itself for a scripted ``policy``."""
+    fusion, perception and predictor) with this config's device, seed, tool sections,
+    ``task.lift`` and ``task.call_diagnosis``; or ``cfg`` itself for a scripted ``policy``."""
     if (checkpoint is None) == (policy is None):
         raise ValueError("give exactly one of checkpoint=PATH (a trained model_<it>.pt) or policy=oracle")
     if policy is not None and policy not in SCRIPTED_POLICIES:
@@ -39,6 +39,7 @@ def task_config(cfg: DictConfig, checkpoint: str | None, policy: str | None) -> 
                 run_cfg[key] = cfg[key]
         run_cfg.checkpoint, run_cfg.policy = checkpoint, None
         run_cfg.task.lift = cfg.task.lift
+        run_cfg.task.call_diagnosis = bool(cfg.task.get("call_diagnosis", False))
     return run_cfg
 
 

@@ -59,7 +59,8 @@ def grasp_call_diagnosis(results: EpisodeResults, max_distance: float, max_angle
 
     For each set: quartiles of ``min_distance`` [m] (the nearest grasp by position) and of
     ``angle_within_deg`` (the best angle among grasps within ``max_distance``; calls with none there
-    are left out and counted in ``no_grasp_within_distance``). For the ground truth also the GraspSR
+    are left out and counted in ``no_grasp_within_distance``); for the fused set also its
+    ``precision`` at the call (with ``task.call_diagnosis``). For the ground truth also the GraspSR
     misses split by cause: ``angle_only`` (a grasp lies within the distance, none of them within the
     angle), ``position_only`` (a grasp lies within the angle, farther than the distance), ``both``.
     Misses are counted over the calls (time-outs are listed apart); empty when the results hold no
@@ -78,6 +79,11 @@ def grasp_call_diagnosis(results: EpisodeResults, max_distance: float, max_angle
                  "matched": int((within <= max_angle).sum())}
         if pre == "fused":
             entry["no_valid_fused_grasp"] = int((~np.isfinite(dist)).sum())
+            precision = results.get("fused_precision", np.full(done.shape, np.nan))[called]
+            known = np.isfinite(precision)
+            # The share of a call's valid fused grasps that match a ground-truth grasp (task.call_diagnosis).
+            entry["precision"] = ({"mean": float(precision[known].mean()), "quartiles": _quartiles(precision),
+                                   "calls": int(known.sum())} if known.any() else None)
         else:
             hit = within <= max_angle
             near = dist <= max_distance

@@ -12,6 +12,9 @@ set has no member that qualifies):
 A pose "matches" the set (GraspSR's test) when ``angle_within <= max_angle``. The other three tell
 a miss by position (an aligned grasp exists, too far), by angle (a near grasp exists, misaligned) or
 by both. The outputs must hold +inf before a launch (:func:`init_errors`).
+
+:func:`fused_grasp_precision` counts the valid fused grasps of a world that match a ground-truth
+grasp of its target: the fused set's precision at a grasp call.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import warp as wp
 
 from gamma_newton.perception.fusion_kernels import rotation_angle
 
-__all__ = ["fused_grasp_errors", "ground_truth_errors", "init_errors"]
+__all__ = ["fused_grasp_errors", "fused_grasp_precision", "ground_truth_errors", "init_errors"]
 
 
 @wp.kernel(enable_backward=False)
@@ -112,3 +115,40 @@ def ground_truth_errors(
         d = wp.length(gt_position[g] - p_local)
         a = rotation_angle(gt_quat[g], q_local, symmetric)
         _record(w, d, a, max_distance, max_angle, min_distance, angle_within, min_angle, distance_within)
+
+
+@wp.kernel(enable_backward=False)
+def fused_grasp_precision(
+    gt_position: wp.array[wp.vec3],
+    gt_quat: wp.array[wp.quat],
+    type_start: wp.array[wp.int32],
+    slot_type: wp.array2d[wp.int32],
+    target_slot: wp.array[wp.int32],
+    object_body: wp.array2d[wp.int32],
+    body_q: wp.array[wp.transform],
+    position: wp.array2d[wp.vec3],
+    quat: wp.array2d[wp.quat],
+    valid: wp.array2d[wp.int32],
+    world_mask: wp.array[wp.int32],
+    max_distance: float,
+    max_angle: float,
+    symmetric: int,
+    matched: wp.array[wp.int32],
+):
+    """Counts, per world, the valid fused grasps (slots (N, S), world frame) that lie within
+    ``max_distance`` and ``max_angle`` of some ground-truth grasp of the target (the fused set's
+    precision is ``matched / num_valid``). Only worlds with ``world_mask[w] != 0``; ``matched`` must
+    hold 0 before. Launch dim (N, S)."""
+    w, s = wp.tid()
+    if world_mask[w] == 0 or valid[w, s] == 0:
+        return
+    slot = target_slot[w]
+    inv = wp.transform_inverse(body_q[object_body[w, slot]])
+    p_local = wp.transform_point(inv, position[w, s])
+    q_local = wp.transform_get_rotation(inv) * quat[w, s]
+    t = slot_type[w, slot]
+    for g in range(type_start[t], type_start[t + 1]):
+        if wp.length(gt_position[g] - p_local) <= max_distance:
+            if rotation_angle(gt_quat[g], q_local, symmetric) <= max_angle:
+                wp.atomic_add(matched, w, 1)
+                return
