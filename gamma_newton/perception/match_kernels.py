@@ -49,6 +49,13 @@ def _record(w: int, d: float, a: float, max_distance: float, max_angle: float,
         wp.atomic_min(distance_within, w, d)
 
 
+@wp.func
+def _in_target_frame(w: int, pose: wp.transform, target_slot: wp.array[wp.int32], object_body: wp.array2d[wp.int32],
+                     body_q: wp.array[wp.transform]) -> wp.transform:
+    """``pose`` (world) in the frame of world w's target object, where its ground truth lives."""
+    return wp.transform_multiply(wp.transform_inverse(body_q[object_body[w, target_slot[w]]]), pose)
+
+
 @wp.kernel(enable_backward=False)
 def fused_grasp_errors(
     gripper: wp.array[wp.transform],
@@ -105,12 +112,11 @@ def ground_truth_errors(
     if world_mask.shape[0] > 0:
         if world_mask[w] == 0:
             return
-    slot = target_slot[w]
     # Compare in the object frame: one transform of the gripper instead of one per grasp.
-    inv = wp.transform_inverse(body_q[object_body[w, slot]])
-    p_local = wp.transform_point(inv, wp.transform_get_translation(gripper[w]))
-    q_local = wp.transform_get_rotation(inv) * wp.transform_get_rotation(gripper[w])
-    t = slot_type[w, slot]
+    local = _in_target_frame(w, gripper[w], target_slot, object_body, body_q)
+    p_local = wp.transform_get_translation(local)
+    q_local = wp.transform_get_rotation(local)
+    t = slot_type[w, target_slot[w]]
     for g in range(type_start[t], type_start[t + 1]):
         d = wp.length(gt_position[g] - p_local)
         a = rotation_angle(gt_quat[g], q_local, symmetric)
@@ -142,11 +148,10 @@ def fused_grasp_precision(
     w, s = wp.tid()
     if world_mask[w] == 0 or valid[w, s] == 0:
         return
-    slot = target_slot[w]
-    inv = wp.transform_inverse(body_q[object_body[w, slot]])
-    p_local = wp.transform_point(inv, position[w, s])
-    q_local = wp.transform_get_rotation(inv) * quat[w, s]
-    t = slot_type[w, slot]
+    local = _in_target_frame(w, wp.transformation(position[w, s], quat[w, s]), target_slot, object_body, body_q)
+    p_local = wp.transform_get_translation(local)
+    q_local = wp.transform_get_rotation(local)
+    t = slot_type[w, target_slot[w]]
     for g in range(type_start[t], type_start[t + 1]):
         if wp.length(gt_position[g] - p_local) <= max_distance:
             if rotation_angle(gt_quat[g], q_local, symmetric) <= max_angle:
