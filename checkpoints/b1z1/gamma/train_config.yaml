@@ -174,8 +174,9 @@ sim:
   contact_gap: 0.01
   cuda_graph: true
   nan_guard_max_speed: 100.0
+  cuda_output: cubin
 env:
-  num_envs: 1024
+  num_envs: null
   num_envs_cpu: 4
   num_envs_cuda: 4096
   episode_length_s: 20.0
@@ -201,6 +202,8 @@ fusion:
   num_samples: 128
   dgg_beta_position: 0.3
   dgg_beta_angle: 0.2
+  cluster_kernel: auto
+  predict_every: null
 rollout: null
 grasp:
   name: antipodal
@@ -244,6 +247,7 @@ task:
     lift_steps: 50
     hold_steps: 25
     min_rise: 0.05
+  call_diagnosis: false
   curriculum:
     enabled: true
     levels: 5
@@ -252,14 +256,17 @@ task:
     - 1.1
     start_heading_deg: 30.0
 reward:
-  name: o2g
+  name: o2g_grasp
   grasp_observation: fused
   fused_score: mean
   terms:
     o2g:
       weight: 1.0
+      params:
+        gg_scale: 100.0
+        sigma_horizon: 100
     success:
-      weight: 10.0
+      weight: 2.0
       params:
         radius: 0.15
     slack:
@@ -271,14 +278,19 @@ reward:
         discount: 0.99
     force:
       weight: -0.0001
+    grasp_success:
+      weight: 10.0
+      params:
+        distance: 0.1
+        angle_deg: 10.0
 train:
-  max_iterations: 164
-  resume: outputs/gpu_runs/gamma/model_190.pt
-  max_wall_s: 365.0
-  log_dir: outputs/gpu_runs/gamma
+  max_iterations: 1500
+  resume: checkpoints/b1z1/gamma/model_268.pt
+  max_wall_s: 880.0
+  log_dir: /tmp/run/gamma
   runner:
     num_steps_per_env: 24
-    save_interval: 25
+    save_interval: 20
     obs_groups:
       actor:
       - state
@@ -341,3 +353,4 @@ train:
       - 32
       cnn_latent_dim: 128
 bench: null
+bench_train: null
