@@ -8,11 +8,12 @@ GPU, so that compute nodes start from a warm kernel cache instead of compiling f
 A fresh GPU node spends minutes compiling Warp kernels (Newton, MuJoCo-Warp, perception, fusion)
 before the first training step: 238.9 s for a 1024-world env on one H100 (docs/BENCHMARKS.md).
 NVRTC ships inside Warp and needs no GPU, so this tool
-1. trains one tiny iteration on the CPU (``reward=o2g``, fusion on), which launches every kernel of a
-   training step and fixes the overloads of the generic kernels, recording the ``block_dim`` that
-   each launch asks for, then
+1. trains one tiny iteration on the CPU (``reward=o2g_grasp``, a superset of o2g's terms; fusion
+   on), which launches every kernel of a training step and fixes the overloads of the generic
+   kernels, recording the ``block_dim`` that each launch asks for, then
 2. compiles each launched module as CUDA CUBIN for ``arch`` (90 = H100 and H200), in Warp's
-   kernel-cache layout, into ``out``.
+   kernel-cache layout, into ``out/<warp version>``: the folder Warp reads when
+   ``WARP_CACHE_PATH=out``.
 
 A module's hash covers its ``block_dim``. The CPU runs every launch with block_dim 1, CUDA with the
 requested one (256 when none is given), so the modules are compiled for the requested block_dim,
@@ -33,6 +34,34 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+
+
+def kernel_cache_dir(out: Path, warp_version: str) -> Path:
+    """The folder that ``WARP_CACHE_PATH=out`` makes Warp read: ``out/<warp version>``.
+
+    Warp (since 1.13) keeps each version's binaries in a subfolder of the path it is given, so
+    binaries written straight into ``out`` would never be found, and every module would compile.
+    """
+    return Path(out) / warp_version
+
+
+def write_archive(out: Path, cache: Path, archive: Path) -> int:
+    """Tar the binaries under ``cache`` with paths relative to ``out``; returns the file count.
+
+    The binaries and their .meta are all Warp needs to skip a compile; sources and the per-process
+    build folders (``<module>_p<pid>_t<thread>``) stay behind. The paths keep the version folder,
+    so ``tar -xzf ARCHIVE -C DIR`` and ``WARP_CACHE_PATH=DIR`` put them where Warp reads.
+    """
+    import re
+    import tarfile
+
+    count = 0
+    with tarfile.open(archive, "w:gz") as tar:
+        for path in sorted(cache.rglob("*")):
+            if path.suffix in (".cubin", ".meta") and not re.search(r"_p\d+_t\d+", path.parent.name):
+                tar.add(path, arcname=str(path.relative_to(out)))
+                count += 1
+    return count
 
 
 def _options(argv: list[str]) -> dict[str, str]:
@@ -69,7 +98,7 @@ def main(argv: list[str]) -> None:
     register_configs()
     with initialize_config_dir(version_base=None, config_dir=str(REPO / "conf")):
         cfg = compose(config_name="train", overrides=["device=cpu", "env.num_envs=2", "train.max_iterations=1",
-                                                      "train.runner.num_steps_per_env=12", "reward=o2g"])
+                                                      "train.runner.num_steps_per_env=12", "reward=o2g_grasp"])
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as run_dir:
         train(cfg, run_dir)
@@ -78,10 +107,10 @@ def main(argv: list[str]) -> None:
     wp.launch = wpc.launch = launch
     loaded = [m for m in requested if m.execs]
     out = Path(opts["out"]).resolve()
-    out.mkdir(parents=True, exist_ok=True)
-    # Warp writes "<cache>/<module id>/<module id>.<arch>.{cubin,ptx}", the layout its JIT reads from
-    # WARP_CACHE_PATH (its default cache is ~/.cache/warp/<version>).
-    wp.config.kernel_cache_dir = str(out)
+    cache = kernel_cache_dir(out, wp.config.version)
+    cache.mkdir(parents=True, exist_ok=True)
+    # Warp writes "<cache>/<module id>/<module id>.<arch>.{cubin,ptx}", the layout its JIT reads.
+    wp.config.kernel_cache_dir = str(cache)
     arch = int(opts["arch"])
     t0 = time.perf_counter()
     failed = []
@@ -95,25 +124,16 @@ def main(argv: list[str]) -> None:
                 first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
                 failed.append(f"{module.name} (block_dim {options['block_dim']}): {first}")
         print(f"[{i + 1}/{len(loaded)}] {module.name} ({time.perf_counter() - t0:.0f} s)", flush=True)
-    files = list(out.rglob("*.cubin"))
+    files = list(cache.rglob("*.cubin"))
     size = sum(p.stat().st_size for p in files) / 2**20
-    print(f"{len(loaded)} modules, {len(files)} binaries, {size:.1f} MiB in {out} "
+    print(f"{len(loaded)} modules, {len(files)} binaries, {size:.1f} MiB in {cache} "
           f"({time.perf_counter() - t0:.0f} s)")
     for line in failed:
         print("failed:", line)
     if opts["archive"]:
-        import re
-        import tarfile
-
-        # The binaries and their .meta are all Warp needs to skip a compile; sources and the
-        # per-process build folders (<module>_p<pid>_t<thread>) stay behind.
-        with tarfile.open(opts["archive"], "w:gz") as tar:
-            for path in sorted(out.rglob("*")):
-                if path.suffix in (".cubin", ".meta") and not re.search(r"_p\d+_t\d+", path.parent.name):
-                    tar.add(path, arcname=str(path.relative_to(out)))
-        print(f"wrote {opts['archive']}: unpack it with `tar -xzf {Path(opts['archive']).name} -C DIR` and set "
-              f"WARP_CACHE_PATH=DIR and sim.cuda_output=cubin")
-
+        count = write_archive(out, cache, Path(opts["archive"]))
+        print(f"wrote {opts['archive']} ({count} files): unpack it with `tar -xzf {Path(opts['archive']).name} -C DIR` "
+              f"and set WARP_CACHE_PATH=DIR and sim.cuda_output=cubin")
 
 if __name__ == "__main__":
     main(sys.argv[1:])
