@@ -302,3 +302,20 @@ def test_bench_train_times_the_real_iteration_and_every_phase(tmp_path):
     assert result["simulated_s_per_s"] == pytest.approx(result["env_steps_per_s"] * 0.02)
     assert result["commit"] and result["gpu_memory"] is None  # CPU: no card
     assert "collection + update" in run.stdout
+
+
+def test_resumed_curriculum_levels_keep_the_saved_distribution_at_another_world_count():
+    """A checkpoint's levels carry over as they are for the same world count; for another count
+    each world draws a saved level (the mix of levels stays); nothing valid gives None (level 0)."""
+    from gamma_newton.envs.gamma_env import resume_curriculum_levels
+
+    gen = torch.Generator().manual_seed(0)
+    saved = torch.tensor([0, 4, 4, 4], dtype=torch.int32)
+    same = resume_curriculum_levels(saved, 4, 5, gen)
+    assert same.tolist() == [0, 4, 4, 4] and same.data_ptr() != saved.data_ptr()
+    more = resume_curriculum_levels(saved, 4000, 5, gen)
+    assert more.shape == (4000,) and more.dtype == torch.int32
+    assert set(more.tolist()) == {0, 4} and abs(float((more == 4).float().mean()) - 0.75) < 0.03
+    assert resume_curriculum_levels(None, 8, 5, gen) is None
+    assert resume_curriculum_levels(torch.tensor([1, 5]), 8, 5, gen) is None  # level 5 of 0..4
+    assert resume_curriculum_levels(torch.tensor([-1, 2]), 8, 5, gen) is None

@@ -167,16 +167,23 @@ class GammaEnv:
         return {"curriculum_level": self.sim.curriculum_level.cpu().clone()} if self.curriculum_levels > 1 else {}
 
     def load_state_dict(self, state: dict) -> str | None:
-        """Restore :meth:`state_dict`; returns a note when the curriculum levels start again at 0
-        (the checkpoint has none, or another number of worlds or levels)."""
+        """Restore :meth:`state_dict`; returns a note saying how the curriculum levels were set.
+
+        A checkpoint from another number of worlds gives each world a level drawn from the saved
+        ones (the run goes on at the difficulty it reached, not at level 0); one without levels,
+        or with levels beyond this task's, starts every world at 0.
+        """
         if self.curriculum_levels < 2:
             return None
-        level = state.get("curriculum_level")
-        if not isinstance(level, torch.Tensor) or level.shape != (self.num_envs,) or int(level.max()) >= self.curriculum_levels:
-            return "curriculum: the checkpoint holds no levels for these worlds; every world starts at level 0"
-        self.sim.curriculum_level.copy_(level.to(self.device, torch.int32))
+        generator = torch.Generator().manual_seed(int(self.cfg.seed))
+        level = resume_curriculum_levels(state.get("curriculum_level"), self.num_envs, self.curriculum_levels, generator)
+        if level is None:
+            return "curriculum: the checkpoint holds no levels for this task; every world starts at level 0"
+        self.sim.curriculum_level.copy_(level.to(self.device))
+        saved = state["curriculum_level"].numel()
         # The running episodes spawned at level 0; the restored levels apply from their next reset.
-        return f"curriculum: restored the levels of {self.num_envs} worlds (mean {level.float().mean():.2f})"
+        how = "restored" if saved == self.num_envs else f"drew from the {saved} saved worlds"
+        return f"curriculum: {how} the levels of {self.num_envs} worlds (mean {level.float().mean():.2f})"
 
     def get_observations(self) -> TensorDict:
         return self._obs
@@ -408,3 +415,21 @@ class GammaEnv:
         self.extras = {"time_outs": time_out & ~calls, "log": log,
                        "episode_end": {"done": ended, "blown_up": blown, **episode_end}}
         return self._obs, reward, ended.float(), self.extras
+
+
+def resume_curriculum_levels(saved, num_envs: int, num_levels: int, generator: torch.Generator) -> torch.Tensor | None:
+    """Curriculum levels (num_envs,) int32 for a resumed run, from a checkpoint's saved levels.
+
+    ``saved``: (M,) integer levels of the checkpoint's M worlds, or None. The same count is kept as
+    is; another count draws each world's level uniformly from the saved ones (with replacement), so
+    the distribution over levels carries over. None when there is nothing valid to restore (no
+    levels, or one at or beyond ``num_levels``).
+    """
+    if not isinstance(saved, torch.Tensor) or saved.ndim != 1 or saved.numel() == 0:
+        return None
+    saved = saved.to("cpu", torch.int32)
+    if int(saved.min()) < 0 or int(saved.max()) >= num_levels:
+        return None
+    if saved.numel() == num_envs:
+        return saved.clone()
+    return saved[torch.randint(saved.numel(), (num_envs,), generator=generator)]
