@@ -116,7 +116,7 @@ def test_bad_reward_config_names_the_problem():
 
 
 def test_paper_o2g_config_pins_the_papers_terms():
-    """reward=o2g is the paper's form: o2g without scale or horizon, +10 within 15 cm, -1e-2 slack,
+    """reward=o2g_paper is the paper's form: o2g without scale or horizon, +10 within 15 cm, -1e-2 slack,
     -1e-4 force (failed_call aside, documented in the YAML), beta1 0.3, beta2 0.2."""
     import os
 
@@ -127,7 +127,8 @@ def test_paper_o2g_config_pins_the_papers_terms():
     register_configs()
     conf = os.path.join(os.path.dirname(__file__), "..", "conf")
     with initialize_config_dir(config_dir=os.path.abspath(conf), version_base=None):
-        cfg = compose("train", overrides=["reward=o2g"])
+        cfg = compose("train", overrides=["reward=o2g_paper"])
+        default = compose("train")
     terms = cfg.reward.terms
     assert terms.o2g.weight == 1.0 and not terms.o2g.get("params")
     assert terms.success.weight == 10.0 and terms.success.params.radius == 0.15
@@ -137,6 +138,12 @@ def test_paper_o2g_config_pins_the_papers_terms():
     total, parts = make_reward(terms)(_ctx())
     s0 = 1 / (1 + math.exp(0.5))
     np.testing.assert_allclose(parts["o2g"].numpy(), [(1 - s0) * 1.5 + s0 * 0.3, 0.0, 0.0], rtol=1e-6)
+    # The default (reward=o2g) is the paper's form paying for the grasp pose at GraspSR's tolerances.
+    ours = default.reward.terms
+    assert default.reward.name == "o2g" and ours.grasp_success.weight == 10.0
+    assert ours.grasp_success.params.distance == 0.10 and ours.grasp_success.params.angle_deg == 10.0
+    assert ours.success.weight == 2.0 and ours.o2g.params.gg_scale == 100.0 and ours.o2g.params.sigma_horizon == 100
+    assert ours.slack == terms.slack and ours.force == terms.force and ours.failed_call == terms.failed_call
 
 
 def test_o2g_scale_and_sigma_horizon_hand_values():

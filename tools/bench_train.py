@@ -1,6 +1,6 @@
 """Throughput of one GAMMA training iteration (collection + PPO update) and of each phase of it.
 
-    python tools/bench_train.py robot=b1z1 reward=o2g env.num_envs=4096 bench.iterations=5
+    python tools/bench_train.py robot=b1z1 reward=o2g env.num_envs=4096 bench_train.iterations=5
     python tools/bench_train.py device=cpu env.num_envs=2 bench.iterations=1 bench.warmup=1   # the CPU test
 
 The real path: rsl-rl's ``OnPolicyRunner.learn`` on the GAMMA env of ``train.py`` (same config

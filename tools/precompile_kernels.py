@@ -8,8 +8,8 @@ GPU, so that compute nodes start from a warm kernel cache instead of compiling f
 A fresh GPU node spends minutes compiling Warp kernels (Newton, MuJoCo-Warp, perception, fusion)
 before the first training step: 238.9 s for a 1024-world env on one H100 (docs/BENCHMARKS.md).
 NVRTC ships inside Warp and needs no GPU, so this tool
-1. trains one tiny iteration on the CPU (``reward=o2g_grasp``, a superset of o2g's terms; fusion
-   on), which launches every kernel of a training step and fixes the overloads of the generic
+1. trains one tiny iteration on the CPU (``reward=o2g``, a superset of the paper's terms;
+   fusion on), which launches every kernel of a training step and fixes the overloads of the generic
    kernels, recording the ``block_dim`` that each launch asks for, then
 2. compiles each launched module as CUDA CUBIN for ``arch`` (90 = H100 and H200), in Warp's
    kernel-cache layout, into ``out/<warp version>``: the folder Warp reads when
@@ -98,7 +98,7 @@ def main(argv: list[str]) -> None:
     register_configs()
     with initialize_config_dir(version_base=None, config_dir=str(REPO / "conf")):
         cfg = compose(config_name="train", overrides=["device=cpu", "env.num_envs=2", "train.max_iterations=1",
-                                                      "train.runner.num_steps_per_env=12", "reward=o2g_grasp"])
+                                                      "train.runner.num_steps_per_env=12", "reward=o2g"])
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as run_dir:
         train(cfg, run_dir)

@@ -1,14 +1,17 @@
-# GAMMA: observe-to-grasp reward (paper Sec. V-B) on the fused grasp state.
+# GAMMA's reward (the default): the paper's o2g (reward=o2g_paper) with lining up a grasp as the
+# optimum. Differences from the paper's form, each for the reason beside it:
 defaults:
-  - reward_schema
+  - o2g_paper
+  - _self_
 name: o2g
-grasp_observation: fused
-fused_score: mean          # not the paper's 'sum': r_go and D_gg read each fused grasp's score per merged
-                           # prediction; the accumulated sum made D_gg underflow and r_go grow without bound
 terms:
-  o2g: {weight: 1.0}                              # (1 - sigma) r_go + sigma r_gg
-  success: {weight: 10.0, params: {radius: 0.15}} # +10 at a grasp call within 0.15 m
-  slack: {weight: -0.01}                          # -1e-2 per step
-  failed_call: {weight: -0.01, params: {radius: 0.15, discount: "${train.runner.algorithm.gamma}"}}  # not in the paper:
-                                                  # a missed call pays the discounted slack of the steps it skips
-  force: {weight: -1.0e-4}                        # -1e-4 x contact force [N]
+  o2g:
+    weight: 1.0
+    params:
+      gg_scale: 100.0       # r_gg x 100, as the authors' own configuration: at x 1 lining up 30 deg is
+                            # worth about 0.03 of return, less than one more step of waiting
+      sigma_horizon: 100    # sigma's t_max [policy steps]: calls come after about 60 steps, where the
+                            # episode's 1000 would hold sigma at 0.38-0.39, never reaching its grasping phase
+  success: {weight: 2.0, params: {radius: 0.15}}  # a call near the target still pays, but less than ...
+  grasp_success: {weight: 10.0, params: {distance: 0.10, angle_deg: 10.0}}  # ... a call on a valid fused
+                            # grasp in position and orientation (GraspSR's tolerances)
