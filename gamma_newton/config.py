@@ -242,6 +242,9 @@ class PerceptionCfg:
     """Occluding-contour pixels take the normal perpendicular to the viewing ray (see roi_kernels)."""
     camera: str = MISSING
     """Camera the RoI is taken from (paper: the gripper camera)."""
+    roi_max_range: float | None = None
+    """RoI points deeper than this are dropped [m] (None: the camera's own max_range). Views from
+    far away give coarser, less precise grasps; the depth observation keeps its full range."""
 
 
 @dataclass

@@ -215,3 +215,35 @@ def test_rendered_sphere_points_lie_on_it_with_outward_normals():
     # contour: about 10-30 deg on this 5 cm sphere.
     assert np.isinf(errors[False][silhouette]).mean() > 0.05
     assert np.median(errors[True][silhouette]) < 30.0 and np.percentile(errors[True][silhouette], 90) < 40.0
+
+
+def test_roi_max_range_caps_the_cameras_range_and_drops_deeper_points():
+    """perception.roi_max_range: null keeps the camera's max_range, a value caps it (never above the
+    camera's), one at or below min_range is refused; the RoI then has no point deeper than it."""
+    from omegaconf import OmegaConf
+
+    from gamma_newton.perception.build import roi_from_config, roi_max_range
+
+    cam = OmegaConf.create({"max_range": 10.0, "min_range": 0.05, "width": 8, "height": 8, "hfov_deg": 60.0,
+                            "vfov_deg": 60.0})
+    perception = OmegaConf.create({"roi_radius": 10.0, "roi_max_points": 64, "normal_max_jump": 0.02,
+                                   "contour_normals": False, "camera": "gripper", "roi_max_range": None})
+    assert roi_max_range(cam, perception) == 10.0
+    assert roi_max_range(cam, OmegaConf.create({"roi_radius": 0.1})) == 10.0  # a config saved before the key
+    perception.roi_max_range = 1.0
+    assert roi_max_range(cam, perception) == 1.0
+    assert roi_max_range(cam, OmegaConf.merge(perception, {"roi_max_range": 25.0})) == 10.0
+    with pytest.raises(ValueError, match="roi_max_range=0.05 m must exceed the camera's min_range"):
+        roi_max_range(cam, OmegaConf.merge(perception, {"roi_max_range": 0.05}))
+
+    depth = np.full((1, 8, 8), 0.8, np.float32)
+    depth[0, :, 4:] = 1.5  # the right half lies beyond 1.0 m
+    identity = wp.array([wp.transform_identity()], dtype=wp.transform, device=DEVICE)
+    centers = wp.array([[0.0, 0.0, 0.0]], dtype=wp.vec3, device=DEVICE)
+    roi = roi_from_config(1, cam, perception, DEVICE)
+    roi.update(wp.array(depth, dtype=wp.float32, device=DEVICE), identity, centers)
+    assert int(roi.counts[0]) == 32
+    perception.roi_max_range = None
+    roi = roi_from_config(1, cam, perception, DEVICE)
+    roi.update(wp.array(depth, dtype=wp.float32, device=DEVICE), identity, centers)
+    assert int(roi.counts[0]) == 64

@@ -6,3 +6,4 @@ roi_max_points: 1024
 normal_max_jump: 0.02
 contour_normals: true   # silhouette pixels: normal perpendicular to the view ray (antipodal contacts in one view sit there)
 camera: gripper
+roi_max_range: null     # [m] RoI points deeper than this are dropped (null: the camera's max_range); not in the paper

@@ -8,15 +8,27 @@ from gamma_newton.perception.oracle import OraclePredictor
 from gamma_newton.perception.roi import RoiExtractor
 from gamma_newton.sensors.depth import pinhole_intrinsics
 
-__all__ = ["PREDICTORS", "antipodal_from_config", "make_predictor", "make_roi", "roi_from_config"]
+__all__ = ["PREDICTORS", "antipodal_from_config", "make_predictor", "make_roi", "roi_from_config", "roi_max_range"]
 
 
 def roi_from_config(num_worlds: int, cam, perception, device: str) -> RoiExtractor:
     """RoI extractor for depth images of camera config ``cam`` with the ``perception`` settings."""
     return RoiExtractor(num_worlds, cam.height, cam.width, pinhole_intrinsics(cam), radius=perception.roi_radius,
-                        max_points=perception.roi_max_points, max_range=cam.max_range,
+                        max_points=perception.roi_max_points, max_range=roi_max_range(cam, perception),
                         normal_max_jump=perception.normal_max_jump, contour_normals=perception.contour_normals,
                         device=device)
+
+
+def roi_max_range(cam, perception) -> float:
+    """Depth [m] beyond which a pixel is not an RoI point: ``perception.roi_max_range`` where set
+    (at most the camera's ``max_range``), else the camera's ``max_range``."""
+    limit = perception.get("roi_max_range")  # absent from configs saved before it existed
+    if limit is None:
+        return float(cam.max_range)
+    if not float(limit) > float(cam.min_range):
+        raise ValueError(f"perception.roi_max_range={limit} m must exceed the camera's min_range ({cam.min_range} m); "
+                         f"null keeps the camera's max_range ({cam.max_range} m)")
+    return min(float(limit), float(cam.max_range))
 
 
 def antipodal_from_config(geometry, grasp, device: str) -> AntipodalPredictor:
