@@ -516,6 +516,10 @@ class EvalCfg:
     """Give every episode a world of its own (N worlds, one round) instead of one world per scene
     playing its rounds in turn: the same episodes and results, in a quarter of the steps for a full
     set. null = on a CUDA device only (on a CPU the extra worlds cost as much as the steps saved)."""
+    run_overrides: list[str] = field(default_factory=list)
+    """``key=value`` changes to a checkpoint's own run config for this evaluation, e.g.
+    ``'eval.run_overrides=["perception.roi_max_range=0.7"]'`` on the command line: the trained policy under another perception or task setting.
+    Each key must exist in this tool's config (a typo fails before the build)."""
 
 
 @dataclass

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import REPO
+from conftest import REPO, compose
 from gamma_newton.eval.episodes import load_episode_set
 from gamma_newton.eval.runner import run_episodes
 
@@ -331,3 +331,21 @@ def test_oracle_plans_again_away_from_a_stalled_grasp():
     assert policy.episode_info()["oracle_replans"].tolist() == [1, 0]
     policy.reset(torch.tensor([True, False]))  # a new episode forgets the stalls
     assert policy.replans.tolist() == [0, 0] and bool((policy._stalled_grasps[0] > 100).all())
+
+
+def test_run_overrides_change_the_checkpoints_run_config_and_reject_unknown_keys():
+    """eval.run_overrides sets keys of the checkpoint's own config (a key its saved config lacks
+    too); a misspelt key, a tool section or an entry without '=' fails with the fix named."""
+    from gamma_newton.eval.policies import task_config
+
+    checkpoint = str(REPO / "checkpoints" / "b1z1" / "gamma" / "model_363.pt")
+    cfg = compose(["device=cpu", 'eval.run_overrides=["perception.roi_max_range=0.7","task.grasp_every=5"]'], config_name="eval")
+    run_cfg = task_config(cfg, checkpoint, None)
+    assert run_cfg.perception.roi_max_range == 0.7 and run_cfg.task.grasp_every == 5
+    assert run_cfg.reward.name == "o2g_grasp"  # the rest is the run's own
+    plain = task_config(compose(["device=cpu"], config_name="eval"), checkpoint, None)
+    assert plain.perception.get("roi_max_range") is None and plain.task.grasp_every == 10
+    for bad, message in (("perception.roi_max_rang=0.7", "is not a config key"),
+                         ("seed=3", "on the command line directly"), ("perception.roi_max_range", "is not key=value")):
+        with pytest.raises(ValueError, match=message):
+            task_config(compose(["device=cpu", f'eval.run_overrides=["{bad}"]'], config_name="eval"), checkpoint, None)

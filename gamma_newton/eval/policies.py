@@ -5,11 +5,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from omegaconf import DictConfig, open_dict
+import yaml
+from omegaconf import DictConfig, OmegaConf, open_dict
 
 __all__ = ["SCRIPTED_POLICIES", "load_policy_checkpoint", "make_policy", "method_name", "task_config"]
 
 SCRIPTED_POLICIES = ("oracle",)
+_ABSENT = object()
 
 
 def method_name(cfg) -> str:
@@ -22,7 +24,8 @@ def method_name(cfg) -> str:
 def task_config(cfg: DictConfig, checkpoint: str | None, policy: str | None) -> DictConfig:
     """The config the env is built with: the run config of ``checkpoint`` (its robot, reward,
     fusion, perception and predictor) with this config's device, seed, tool sections,
-    ``task.lift`` and ``task.call_diagnosis``; or ``cfg`` itself for a scripted ``policy``."""
+    ``task.lift`` and ``task.call_diagnosis``, then ``eval.run_overrides``; or ``cfg`` itself for a
+    scripted ``policy``."""
     if (checkpoint is None) == (policy is None):
         raise ValueError("give exactly one of checkpoint=PATH (a trained model_<it>.pt) or policy=oracle")
     if policy is not None and policy not in SCRIPTED_POLICIES:
@@ -40,6 +43,18 @@ def task_config(cfg: DictConfig, checkpoint: str | None, policy: str | None) -> 
         run_cfg.checkpoint, run_cfg.policy = checkpoint, None
         run_cfg.task.lift = cfg.task.lift
         run_cfg.task.call_diagnosis = bool(cfg.task.get("call_diagnosis", False))
+        for override in (cfg.get("eval") or {}).get("run_overrides") or []:
+            key, sep, value = str(override).partition("=")
+            key = key.strip()
+            if not sep or not key:
+                raise ValueError(f"eval.run_overrides entry {override!r} is not key=value "
+                                 f"(e.g. 'eval.run_overrides=[\"perception.roi_max_range=0.7\"]')")
+            if key.split(".")[0] in ("device", "seed", "eval", "episodes", "render", "oracle", "checkpoint", "policy"):
+                raise ValueError(f"eval.run_overrides entry {override!r}: set {key} on the command line directly")
+            if OmegaConf.select(cfg, key, default=_ABSENT) is _ABSENT:
+                raise ValueError(f"eval.run_overrides entry {override!r}: {key} is not a config key "
+                                 f"(check the spelling against conf/)")
+            OmegaConf.update(run_cfg, key, yaml.safe_load(value) if value.strip() else None, force_add=True)
     return run_cfg
 
 
