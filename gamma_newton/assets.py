@@ -12,9 +12,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from gamma_newton.sim.scene import ObjectInfo
-
-__all__ = ["REPO_ROOT", "ASSET_ROOT", "ObjectAsset", "asset_path", "load_object_index", "load_object_mesh"]
+__all__ = ["REPO_ROOT", "ASSET_ROOT", "ObjectAsset", "ObjectInfo", "asset_path", "load_object_index", "load_object_mesh"]
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 ASSET_ROOT = REPO_ROOT / "assets" / "usd"
@@ -29,6 +27,20 @@ def asset_path(relative: str | Path) -> Path:
     if not path.is_file():
         raise FileNotFoundError(f"asset file not found: {path}; check the config path or {_REGENERATE}")
     return path
+
+
+@dataclass(frozen=True)
+class ObjectInfo:
+    """What scene generation needs to know about an object asset."""
+
+    name: str
+    half_extents: tuple[float, float, float]
+    """Half size of the axis-aligned bounding box in the object frame [m]; the mesh's origin is the
+    centre of its bottom face."""
+
+    @property
+    def footprint_radius(self) -> float:
+        return float(np.hypot(self.half_extents[0], self.half_extents[1]))
 
 
 @dataclass(frozen=True)

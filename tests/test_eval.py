@@ -261,7 +261,7 @@ def test_oracle_draws_its_candidates_among_the_grasps_clear_of_the_top():
         assert same.any(dim=1).all()
         back = policy._to_world(worlds[w:w + 1], local[w:w + 1])[0]  # the object-frame copy says the same
         assert (back - world[w]).abs().max() < 1e-5
-        from gamma_newton.mdp.observations import matrix_from_quat
+        from gamma_newton.utils.quaternions import matrix_from_quat
 
         upward = matrix_from_quat(stored[:, 3:])[:, 2, 0]
         raisable = (policy._finger_deficit(worlds[w:w + 1], stored[None])[0] <= cfg.oracle.max_lift) & (

@@ -16,7 +16,7 @@ import warp as wp
 
 import newton
 from conftest import compose
-from gamma_newton.mdp.observations import quat_conjugate, quat_multiply, quat_rotate
+from gamma_newton.utils.quaternions import quat_conjugate, quat_multiply, quat_rotate
 from gamma_newton.sim.kinematics import ArmKinematics, quat_angle, rotation_vector, spd_solve
 from gamma_newton.sim.world import build_world
 

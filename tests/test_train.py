@@ -229,7 +229,7 @@ def test_grasp_sr_counts_at_a_grasp_call_and_never_at_a_time_out():
     import warp as wp
 
     from gamma_newton.envs.gamma_env import GammaEnv
-    from gamma_newton.mdp.observations import quat_conjugate, quat_multiply, quat_rotate
+    from gamma_newton.utils.quaternions import quat_conjugate, quat_multiply, quat_rotate
 
     cfg = compose(["device=cpu", "env.num_envs=2", "scene=non_cluttered", "env.settle_steps=0",
                    "task.curriculum.enabled=false"], config_name="train")

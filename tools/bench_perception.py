@@ -55,7 +55,7 @@ def analytic_views(n: int, cam, device: str, seed: int):
     depth = torch.minimum(t_sphere, t_plane).reshape(n, h, w)
     axis = torch.nn.functional.normalize(torch.randn((n, 4), generator=g), dim=-1)
     pos = (torch.rand((n, 3), generator=g) - 0.5) * 4
-    from gamma_newton.mdp.observations import quat_rotate
+    from gamma_newton.utils.quaternions import quat_rotate
 
     world_center = pos + quat_rotate(axis, center)
     tf = torch.cat([pos, axis], -1)

@@ -38,7 +38,7 @@ from omegaconf import DictConfig, OmegaConf  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from gamma_newton.config import register_configs  # noqa: E402
-from gamma_newton.mdp.observations import quat_rotate  # noqa: E402
+from gamma_newton.utils.quaternions import quat_rotate  # noqa: E402
 from gamma_newton.utils.runs import run_dir  # noqa: E402
 
 register_configs()

@@ -32,7 +32,7 @@ from tqdm import tqdm  # noqa: E402
 
 import newton  # noqa: E402
 from gamma_newton.config import EvalPredictorCfg, check_section, register_configs  # noqa: E402
-from gamma_newton.mdp.observations import quat_rotate  # noqa: E402
+from gamma_newton.utils.quaternions import quat_rotate  # noqa: E402
 from gamma_newton.utils.runs import run_dir, synchronize  # noqa: E402
 
 register_configs()

@@ -25,13 +25,13 @@ import warp as wp
 from tensordict import TensorDict
 
 from gamma_newton.envs.mm_env import MobileManipEnv
-from gamma_newton.mdp.observations import (gaze_success, grasp_features, matrix_from_quat, quat_conjugate, quat_multiply,
-                                           quat_rotate, reach_features, uniform_quaternions)
+from gamma_newton.mdp.observations import gaze_success, grasp_features, reach_features
 from gamma_newton.mdp.rewards import RewardContext, make_reward
 from gamma_newton.mdp.stats import EpisodeStats
 from gamma_newton.perception.build import make_predictor, make_roi
 from gamma_newton.perception.fusion import ERROR_NAMES, REWARD_SCORES, GraspFusion
 from gamma_newton.perception.match_kernels import fused_grasp_precision, ground_truth_errors, init_errors
+from gamma_newton.utils.quaternions import matrix_from_quat, quat_conjugate, quat_multiply, quat_rotate, uniform_quaternions
 
 __all__ = ["DIAGNOSIS", "GammaEnv"]
 

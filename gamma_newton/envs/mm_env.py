@@ -18,7 +18,7 @@ import warp as wp
 import newton
 from gamma_newton.assets import load_object_index
 from gamma_newton.config import Config
-from gamma_newton.mdp.observations import quat_rotate
+from gamma_newton.utils.quaternions import quat_rotate
 from gamma_newton.sensors.depth import DepthCameras
 from gamma_newton.sim import kernels
 from gamma_newton.sim.world import BuiltWorld, build_world

@@ -58,7 +58,7 @@ import numpy as np
 import torch
 
 from gamma_newton.eval.base_planner import box_distance, plan_paths, segment_hits_box
-from gamma_newton.mdp.observations import matrix_from_quat, quat_multiply, quat_rotate
+from gamma_newton.utils.quaternions import matrix_from_quat, quat_multiply, quat_rotate
 from gamma_newton.utils.graphs import GraphedCall
 
 __all__ = ["OracleArmPolicy", "OraclePolicyCfg"]

@@ -75,7 +75,7 @@ def coverage(matches: torch.Tensor) -> float:
 
 def grasps_in_world(position: torch.Tensor, quat: torch.Tensor, pose: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Object-frame grasps (G, 3) [m] and (G, 4) xyzw moved by the object's ``pose`` (7,) xyz + quat xyzw."""
-    from gamma_newton.mdp.observations import quat_multiply, quat_rotate
+    from gamma_newton.utils.quaternions import quat_multiply, quat_rotate
 
     q = pose[3:].expand(len(position), 4)
     return quat_rotate(q, position) + pose[:3], quat_multiply(q, quat)

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 import newton
-from gamma_newton.mdp.observations import quat_conjugate, quat_multiply, quat_rotate
+from gamma_newton.utils.quaternions import quat_conjugate, quat_multiply, quat_rotate
 
 __all__ = ["ArmKinematics", "damped_step", "quat_angle", "rotation_error", "rotation_vector"]
 

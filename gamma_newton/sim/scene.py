@@ -22,11 +22,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gamma_newton.assets import ObjectInfo
 from gamma_newton.config import SceneCfg
 
 __all__ = [
     "RECEPTACLE_KINDS",
-    "ObjectInfo",
     "Box",
     "Scene",
     "Episode",
@@ -39,20 +39,6 @@ RECEPTACLE_KINDS = ("table", "counter", "shelf")
 RECEPTACLE_BOX_COUNT = 5
 """Every receptacle is five boxes so that all worlds share one shape layout."""
 _TOP_THICKNESS = 0.04
-
-
-@dataclass(frozen=True)
-class ObjectInfo:
-    """What scene generation needs to know about an object asset."""
-
-    name: str
-    half_extents: tuple[float, float, float]
-    """Half size of the axis-aligned bounding box in the object frame [m]; the mesh's origin is the
-    centre of its bottom face."""
-
-    @property
-    def footprint_radius(self) -> float:
-        return float(np.hypot(self.half_extents[0], self.half_extents[1]))
 
 
 @dataclass(frozen=True)
