@@ -83,7 +83,7 @@ def test_discounted_failed_call_equals_the_discounted_slack_it_skips():
     assert charge == pytest.approx(skipped, rel=1e-5)
     assert -0.5 < charge < -0.39  # less than the 50 undiscounted steps (-0.5)
     with pytest.raises(ValueError, match=r"failed_call': discount must be in \(0, 1\]"):
-        make_reward({"failed_call": {"weight": -0.01, "params": {"discount": 1.5}}})
+        make_reward({"failed_call": {"weight": -0.01, "params": {"radius": 0.15, "discount": 1.5}}})
 
 
 def test_gripper_distance_hand_value():
@@ -174,3 +174,25 @@ def test_grasp_success_pays_only_calls_on_a_fused_grasp():
     np.testing.assert_allclose(parts["grasp_success"].numpy(), [0.0, 0.0, 0.0])
     with pytest.raises(ValueError, match="angle_deg in"):
         make_reward({"grasp_success": {"weight": 1.0, "params": {"angle_deg": 0.0}}})
+
+
+def test_success_radius_is_set_once_for_the_metric_and_every_reward():
+    """task.success_radius is the one value: the success metric, the success and failed_call terms
+    of reward=o2g, o2g_paper and reach all read it."""
+    import os
+
+    from hydra import compose, initialize_config_dir
+
+    from gamma_newton.config import register_configs
+
+    register_configs()
+    conf = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "conf"))
+    with initialize_config_dir(config_dir=conf, version_base=None):
+        for reward in ("o2g", "o2g_paper", "reach"):
+            cfg = compose("train", overrides=[f"reward={reward}", "task.success_radius=0.2"])
+            terms = cfg.reward.terms
+            assert terms.success.params.radius == 0.2, reward
+            if "failed_call" in terms:
+                assert terms.failed_call.params.radius == 0.2, reward
+    with pytest.raises(ValueError, match=r"'success': missing a required argument: 'radius'"):
+        make_reward({"success": {"weight": 10.0}})

@@ -12,6 +12,6 @@ terms:
                             # worth about 0.03 of return, less than one more step of waiting
       sigma_horizon: 100    # sigma's t_max [policy steps]: calls come after about 60 steps, where the
                             # episode's 1000 would hold sigma at 0.38-0.39, never reaching its grasping phase
-  success: {weight: 2.0, params: {radius: 0.15}}  # a call near the target still pays, but less than ...
+  success: {weight: 2.0, params: {radius: "${task.success_radius}"}}  # a call near the target still pays, but less than ...
   grasp_success: {weight: 10.0, params: {distance: 0.10, angle_deg: 10.0}}  # ... a call on a valid fused
                             # grasp in position and orientation (GraspSR's tolerances)

@@ -9,8 +9,8 @@ fused_score: mean          # not the paper's 'sum': r_go and D_gg read each fuse
                            # prediction; the accumulated sum made D_gg underflow and r_go grow without bound
 terms:
   o2g: {weight: 1.0}                              # (1 - sigma) r_go + sigma r_gg
-  success: {weight: 10.0, params: {radius: 0.15}} # +10 at a grasp call within 0.15 m
+  success: {weight: 10.0, params: {radius: "${task.success_radius}"}} # +10 at a grasp call within 0.15 m
   slack: {weight: -0.01}                          # -1e-2 per step
-  failed_call: {weight: -0.01, params: {radius: 0.15, discount: "${train.runner.algorithm.gamma}"}}  # not in the paper:
+  failed_call: {weight: -0.01, params: {radius: "${task.success_radius}", discount: "${train.runner.algorithm.gamma}"}}  # not in the paper:
                                                   # a missed call pays the discounted slack of the steps it skips
   force: {weight: -1.0e-4}                        # -1e-4 x contact force [N]

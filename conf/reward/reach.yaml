@@ -6,8 +6,8 @@ grasp_observation: reach
 fused_score: mean          # D_gg and r_go are logged only (the reach reward does not read them)
 terms:
   reach: {weight: 1.0}                            # decrease of the end-effector-to-target distance [m]
-  success: {weight: 10.0, params: {radius: 0.15}}
+  success: {weight: 10.0, params: {radius: "${task.success_radius}"}}
   slack: {weight: -0.01}
-  failed_call: {weight: -0.01, params: {radius: 0.15, discount: "${train.runner.algorithm.gamma}"}}  # not in the paper:
+  failed_call: {weight: -0.01, params: {radius: "${task.success_radius}", discount: "${train.runner.algorithm.gamma}"}}  # not in the paper:
                                                   # a missed call pays the discounted slack of the steps it skips
   force: {weight: -1.0e-4}

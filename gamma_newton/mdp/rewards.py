@@ -8,7 +8,7 @@ and the known options.
 Paper terms:
 - ``o2g`` = (1 - sigma) r_go + sigma r_gg, sigma = 1 / (1 + exp(0.5 - t / t_max)), with
   r_go = sum of valid fused scores(t) - (t - 1) and r_gg = D_gg(t - 1) - D_gg(t);
-- ``success``: 1 when the grasp is called with the end-effector within ``radius`` (0.15 m) of the
+- ``success``: 1 when the grasp is called with the end-effector within ``radius`` (``task.success_radius``, 0.15 m) of the
   target (weight +10);
 - ``slack``: 1 per step (weight -1e-2);
 - ``force``: the robot's contact-force magnitude [N] (weight -1e-4);
@@ -109,7 +109,7 @@ def o2g(ctx: RewardContext, gg_scale: float = 1.0, sigma_horizon: int | None = N
     return parts["r_go"] + parts["r_gg"]
 
 
-def success(ctx: RewardContext, radius: float = 0.15) -> torch.Tensor:
+def success(ctx: RewardContext, radius: float) -> torch.Tensor:
     return (ctx.grasp_called & (ctx.ee_target_distance < radius)).float()
 
 
@@ -119,7 +119,7 @@ def grasp_success(ctx: RewardContext, distance: float = 0.10, angle_deg: float =
     return (ctx.grasp_called & ctx.fused_match(float(distance), math.radians(float(angle_deg)))).float()
 
 
-def failed_call(ctx: RewardContext, radius: float = 0.15, discount: float = 1.0) -> torch.Tensor:
+def failed_call(ctx: RewardContext, radius: float, discount: float = 1.0) -> torch.Tensor:
     missed = ctx.grasp_called & (ctx.ee_target_distance >= radius)
     left = (ctx.max_episode_steps - ctx.episode_step).clamp(min=0).float()
     if discount < 1.0:
@@ -151,7 +151,7 @@ REWARD_TERMS: dict[str, Callable[..., torch.Tensor]] = {
 """Reward terms by name; each is ``term(ctx, **params) -> (N,)``."""
 
 PARAM_CHECKS: dict[str, Callable[..., str | None]] = {
-    "failed_call": lambda radius=0.15, discount=1.0: (
+    "failed_call": lambda radius, discount=1.0: (
         None if 0.0 < float(discount) <= 1.0 else f"discount must be in (0, 1] (the PPO gamma), got {discount}"),
     "o2g": lambda gg_scale=1.0, sigma_horizon=None: (
         f"sigma_horizon must be >= 1 policy step or null (the episode length), got {sigma_horizon}"
