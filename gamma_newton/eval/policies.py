@@ -12,6 +12,7 @@ __all__ = ["SCRIPTED_POLICIES", "load_policy_checkpoint", "make_policy", "method
 
 SCRIPTED_POLICIES = ("oracle",)
 _ABSENT = object()
+_TOOL_KEYS = ("device", "seed", "eval", "episodes", "render", "oracle")  # the tool's own, never the run's
 
 
 def method_name(cfg) -> str:
@@ -37,7 +38,7 @@ def task_config(cfg: DictConfig, checkpoint: str | None, policy: str | None) -> 
 
     run_cfg, _ = load_run_config(Path(checkpoint).parent)
     with open_dict(run_cfg):
-        for key in ("device", "seed", "eval", "episodes", "render", "oracle"):
+        for key in _TOOL_KEYS:
             if key in cfg:
                 run_cfg[key] = cfg[key]
         run_cfg.checkpoint, run_cfg.policy = checkpoint, None
@@ -49,7 +50,7 @@ def task_config(cfg: DictConfig, checkpoint: str | None, policy: str | None) -> 
             if not sep or not key:
                 raise ValueError(f"eval.run_overrides entry {override!r} is not key=value "
                                  f"(e.g. 'eval.run_overrides=[\"perception.roi_max_range=0.7\"]')")
-            if key.split(".")[0] in ("device", "seed", "eval", "episodes", "render", "oracle", "checkpoint", "policy"):
+            if key.split(".")[0] in (*_TOOL_KEYS, "checkpoint", "policy"):
                 raise ValueError(f"eval.run_overrides entry {override!r}: set {key} on the command line directly")
             if OmegaConf.select(cfg, key, default=_ABSENT) is _ABSENT:
                 raise ValueError(f"eval.run_overrides entry {override!r}: {key} is not a config key "
