@@ -467,6 +467,9 @@ class TrainCfg:
     save a checkpoint there; null = run all ``max_iterations``. For time-limited jobs (a 10-minute slot)."""
     log_dir: str | None = None
     """Checkpoints and TensorBoard logs; null = the Hydra run folder."""
+    tf32: bool = MISSING
+    """Matrix products and convolutions of the policy's training in TF32 on CUDA (``torch.backends``):
+    10-bit mantissa inputs, float32 accumulation. No effect on a CPU."""
     runner: dict[str, Any] = MISSING
     """The rsl-rl 5.5.1 runner config (num_steps_per_env, save_interval, obs_groups, algorithm, actor, critic, logger)."""
 
@@ -585,6 +588,8 @@ class Config:
     bench: BenchCfg | None = None
     bench_train: Any = None
     """``tools/bench_train.py``'s section (its ``BenchTrainCfg``, beside the tool), validated there."""
+    bench_update: Any = None
+    """``tools/bench_update.py``'s section (its ``BenchUpdateCfg``, beside the tool), validated there."""
 
 
 def check_section(cfg, key: str, schema: type) -> None:

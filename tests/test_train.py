@@ -319,3 +319,23 @@ def test_resumed_curriculum_levels_keep_the_saved_distribution_at_another_world_
     assert resume_curriculum_levels(None, 8, 5, gen) is None
     assert resume_curriculum_levels(torch.tensor([1, 5]), 8, 5, gen) is None  # level 5 of 0..4
     assert resume_curriculum_levels(torch.tensor([-1, 2]), 8, 5, gen) is None
+
+
+def test_bench_update_times_each_variant_of_the_real_update(tmp_path):
+    """tools/bench_update.py on the CPU: every variant's overrides reach the PPO update it times (its
+    optimizer steps and mini-batch follow the runner config), and a misspelt key fails by name."""
+    common = ("tools/bench_update.py", "device=cpu", "env.num_envs=4", "train.runner.num_steps_per_env=3",
+              "bench_update.warmup=0", "bench_update.iterations=1")
+    run = _run(*common, "+bench_update.variants.mb1=['train.runner.algorithm.num_mini_batches=1',"
+               "'train.runner.algorithm.num_learning_epochs=2','train.tf32=false']", "bench_update.only=[tf32,mb1]",
+               f"bench_update.out={tmp_path}")
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-3000:]
+    result = json.loads((tmp_path / "bench_update.json").read_text())
+    tf32, mb1 = result["variants"]["tf32"], result["variants"]["mb1"]
+    assert (tf32["optimizer_steps"], tf32["mini_batch"], tf32["tf32"]) == (20, 3, True)
+    assert (mb1["optimizer_steps"], mb1["mini_batch"], mb1["tf32"]) == (2, 12, False)
+    assert all(v["update_s"] > 0 for v in (tf32, mb1)) and result["num_envs"] == 4
+    assert list(result["variants"]) == ["tf32", "mb1"]
+    bad = _run(*common, "+bench_update.variants.x=['train.tf33=false']", "bench_update.only=[x]",
+               f"bench_update.out={tmp_path}")
+    assert bad.returncode != 0 and "train.tf33 is not a config key" in bad.stderr

@@ -3,7 +3,7 @@ defaults:
 solver: mujoco        # SolverMuJoCo (mujoco_warp); `sim=steel` selects SolverSteel
 physics_hz: 250.0
 decimation: 5         # 50 Hz policy rate
-njmax: 200
+njmax: 320             # nconmax 64 contacts x 4 rows (pyramidal cones, condim 3) + joint limits: 200 overflowed in cluttered worlds
 nconmax: 64
 iterations: 20
 ls_iterations: 15     # 10 hits the line-search limit in a few cluttered worlds per step (mujoco_warp warns)

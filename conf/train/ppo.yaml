@@ -5,6 +5,7 @@ max_iterations: 1500
 resume: null
 max_wall_s: null          # seconds since start (build included); stop and save after the iteration that passes it
 log_dir: null
+tf32: true                # the PPO update's matmuls on tensor cores (docs/BENCHMARKS.md: update time, same card)
 runner:
   num_steps_per_env: 24
   save_interval: 50

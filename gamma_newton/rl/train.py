@@ -16,7 +16,7 @@ from pathlib import Path
 import torch
 from omegaconf import OmegaConf
 
-__all__ = ["dedupe_optimizer_params", "load_checkpoint", "make_runner", "policy_metadata", "train"]
+__all__ = ["dedupe_optimizer_params", "load_checkpoint", "make_runner", "policy_metadata", "set_tf32", "train"]
 
 CHECKPOINT_KEYS = ("actor_state_dict", "critic_state_dict", "optimizer_state_dict", "iter")
 
@@ -95,12 +95,19 @@ def make_runner(cfg, env, log_dir: str | Path | None):
     from rsl_rl.runners import OnPolicyRunner
 
     runner_cfg = OmegaConf.to_container(cfg.train.runner, resolve=True)
+    set_tf32(bool(cfg.train.tf32))
     runner = OnPolicyRunner(env, runner_cfg, log_dir=None if log_dir is None else str(log_dir), device=env.device)
     dedupe_optimizer_params(runner.alg.optimizer)  # before a resumed optimizer state is loaded
     # Checkpoints carry the env's training state (the curriculum levels) in rsl-rl's ``infos``.
     save = runner.save
     runner.save = lambda path, infos=None: save(path, {**(infos or {}), **env.state_dict()})
     return runner
+
+
+def set_tf32(enabled: bool) -> None:
+    """TF32 for torch's CUDA matmuls and cuDNN convolutions (process-wide; ``train.tf32``)."""
+    torch.backends.cuda.matmul.allow_tf32 = enabled
+    torch.backends.cudnn.allow_tf32 = enabled
 
 
 class _WallBudgetReached(Exception):

@@ -1,0 +1,188 @@
+"""Time train.py's PPO update (rsl-rl's ``PPO.update``) at a run's observation shapes, under variants
+of the training config, one after the other on the same device.
+
+    python tools/bench_update.py env.num_envs=4096
+    python tools/bench_update.py env.num_envs=4096 "+bench_update.variants.mb2=['train.runner.algorithm.num_mini_batches=2']" \
+        bench_update.only=[tf32,mb2]
+    python tools/bench_update.py device=cpu env.num_envs=4 train.runner.num_steps_per_env=3   # the CPU test
+
+The update is the real one: the actor and critic of ``train.runner`` (GammaModel: PointNet on S_grasp,
+CNN on depth, MLP), rsl-rl's rollout storage of ``env.num_envs x num_steps_per_env`` transitions,
+``num_learning_epochs x num_mini_batches`` optimizer steps. Only the transitions are not the env's:
+they are random observations of the shapes in ``bench_update.policy_meta`` (written by train.py
+beside its checkpoints), stored through ``PPO.act`` and ``PPO.process_env_step`` as in collection,
+because the update's cost depends on the shapes, not on the values. No simulator is built, so a
+variant costs seconds. Prints a table; writes ``DIR/bench_update.json`` (card, worlds, per variant
+seconds per update and per optimizer step, torch's peak memory, commit).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import io
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import hydra  # noqa: E402
+import yaml  # noqa: E402
+from omegaconf import MISSING, DictConfig, OmegaConf, open_dict  # noqa: E402
+
+from gamma_newton.config import check_section, register_configs  # noqa: E402
+
+register_configs()
+
+
+@dataclass
+class BenchUpdateCfg:
+    policy_meta: str = MISSING
+    """policy_meta.json of a run (observation_groups, action_layout)."""
+    warmup: int = MISSING
+    """Untimed updates per variant."""
+    iterations: int = MISSING
+    """Timed updates per variant."""
+    variants: dict[str, list[str]] = field(default_factory=dict)
+    """name -> ``key=value`` overrides of this config (train.*, env.num_envs, ...); add one on the
+    command line with ``+bench_update.variants.NAME=['k=v',...]``."""
+    only: list[str] | None = None
+    """Names of the variants to time, in this order (null = all)."""
+    out: str | None = None
+    """Folder of bench_update.json; null = the Hydra run folder."""
+
+
+_ABSENT = object()
+
+
+def _synchronize(device: str) -> None:
+    import torch
+
+    if device.startswith("cuda"):
+        torch.cuda.synchronize(device)
+
+
+class _Shapes:
+    """What rsl-rl's ``PPO.construct_algorithm`` reads of an env: worlds, actions, the first observation."""
+
+    def __init__(self, obs, num_actions: int) -> None:
+        self.num_envs = obs.batch_size[0]
+        self.num_actions = num_actions
+        self._obs = obs
+
+    def get_observations(self):
+        return self._obs
+
+
+def _random_obs(shapes: dict, n: int, device: str, generator):
+    import torch
+    from tensordict import TensorDict
+
+    return TensorDict({k: torch.rand((n, *v), generator=generator, device=device) for k, v in shapes.items()},
+                      batch_size=[n], device=device)
+
+
+def time_update(cfg: DictConfig, meta: dict, device: str, warmup: int, iterations: int) -> dict:
+    """Seconds per PPO update (mean of ``iterations`` after ``warmup``) of ``cfg.train`` at ``meta``'s shapes."""
+    import torch
+    from rsl_rl.algorithms import PPO
+
+    from gamma_newton.rl.train import dedupe_optimizer_params, set_tf32
+
+    set_tf32(bool(cfg.train.tf32))
+    runner = OmegaConf.to_container(cfg.train.runner, resolve=True)
+    runner.setdefault("multi_gpu", None)
+    n, steps = int(cfg.env.num_envs), int(runner["num_steps_per_env"])
+    shapes = {k: tuple(v) for k, v in meta["observation_groups"].items()}
+    generator = torch.Generator(device=device).manual_seed(int(cfg.seed))
+    torch.manual_seed(int(cfg.seed))
+    obs = _random_obs(shapes, n, device, generator)
+    with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints both models
+        alg = PPO.construct_algorithm(obs, _Shapes(obs, len(meta["action_layout"])), runner, device)
+    dedupe_optimizer_params(alg.optimizer)
+    if device.startswith("cuda"):
+        torch.cuda.reset_peak_memory_stats(device)
+
+    def collect():
+        alg.eval_mode()
+        with torch.inference_mode():
+            for _ in range(steps):
+                o = _random_obs(shapes, n, device, generator)
+                alg.act(o)
+                rewards = torch.rand(n, generator=generator, device=device)
+                dones = torch.rand(n, generator=generator, device=device) < 0.02
+                alg.process_env_step(o, rewards, dones, {})
+            alg.compute_returns(o)
+        alg.train_mode()
+
+    times = []
+    for i in range(warmup + iterations):
+        collect()
+        _synchronize(device)
+        t0 = time.perf_counter()
+        alg.update()
+        _synchronize(device)
+        if i >= warmup:
+            times.append(time.perf_counter() - t0)
+    algorithm = runner["algorithm"]
+    optimizer_steps = int(algorithm["num_learning_epochs"]) * int(algorithm["num_mini_batches"])
+    update_s = sum(times) / len(times)
+    return {"update_s": update_s, "optimizer_step_ms": 1e3 * update_s / optimizer_steps,
+            "optimizer_steps": optimizer_steps, "samples": n * steps,
+            "mini_batch": n * steps // int(algorithm["num_mini_batches"]),
+            "tf32": bool(cfg.train.tf32), "mixed_precision": bool(algorithm.get("use_mixed_precision", False)),
+            "torch_peak_gib": torch.cuda.max_memory_allocated(device) / 2**30 if device.startswith("cuda") else None}
+
+
+@hydra.main(version_base=None, config_path="../conf", config_name="bench_update")
+def main(cfg: DictConfig) -> None:
+    import torch
+
+    from gamma_newton.utils.git import commit_id
+    from gamma_newton.utils.runs import resolve_device, run_dir
+
+    check_section(cfg, "bench_update", BenchUpdateCfg)
+    bench = cfg.bench_update
+    if int(bench.iterations) < 1 or int(bench.warmup) < 0:
+        raise ValueError(f"bench_update: iterations >= 1 and warmup >= 0 needed, got {bench.iterations}, {bench.warmup}")
+    names = list(bench.only) if bench.only is not None else list(bench.variants)
+    unknown = [n for n in names if n not in bench.variants]
+    if unknown or not names:
+        raise ValueError(f"bench_update.only={names}: {'unknown ' + ', '.join(unknown) if unknown else 'empty'}; "
+                         f"variants: {', '.join(bench.variants)} (add one with +bench_update.variants.NAME=['k=v',...])")
+    meta_path = Path(hydra.utils.to_absolute_path(str(bench.policy_meta)))
+    if not meta_path.is_file():
+        raise FileNotFoundError(f"bench_update.policy_meta={bench.policy_meta}: no such file (train.py writes "
+                                f"policy_meta.json beside its checkpoints)")
+    meta = json.loads(meta_path.read_text())
+    device = resolve_device(str(cfg.device))
+    results = {}
+    for name in names:
+        overrides = bench.variants[name]
+        variant = copy.deepcopy(cfg)
+        for override in overrides:
+            key, _, value = str(override).partition("=")
+            key = key.strip()
+            # train.runner is rsl-rl's own dict (it rejects an unknown key); elsewhere the key must exist
+            if not key.startswith("train.runner.") and OmegaConf.select(cfg, key, default=_ABSENT) is _ABSENT:
+                raise ValueError(f"bench_update.variants.{name}: {key} is not a config key (check it against conf/)")
+            with open_dict(variant):
+                OmegaConf.update(variant, key, yaml.safe_load(value) if value.strip() else None, force_add=True)
+        results[name] = time_update(variant, meta, device, int(bench.warmup), int(bench.iterations))
+        r = results[name]
+        print(f"{name:>10} | {r['update_s']:7.3f} s per update | {r['optimizer_step_ms']:7.1f} ms per optimizer step "
+              f"({r['optimizer_steps']} of {r['mini_batch']} samples)"
+              + (f" | peak {r['torch_peak_gib']:.1f} GiB" if r["torch_peak_gib"] is not None else ""), flush=True)
+    card = torch.cuda.get_device_name(device) if device.startswith("cuda") else "cpu"
+    out = run_dir(bench.out)
+    (out / "bench_update.json").write_text(json.dumps({"card": card, "num_envs": int(cfg.env.num_envs),
+                                                        "num_steps_per_env": int(cfg.train.runner.num_steps_per_env),
+                                                        "commit": commit_id(), "variants": results}, indent=1))
+    print(f"wrote {out / 'bench_update.json'}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
