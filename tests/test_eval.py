@@ -338,11 +338,11 @@ def test_run_overrides_change_the_checkpoints_run_config_and_reject_unknown_keys
     too); a misspelt key, a tool section or an entry without '=' fails with the fix named."""
     from gamma_newton.eval.policies import task_config
 
-    checkpoint = str(REPO / "checkpoints" / "b1z1" / "gamma" / "model_363.pt")
+    checkpoint = str(REPO / "checkpoints" / "b1z1" / "reachmm" / "model_270.pt")
     cfg = compose(["device=cpu", 'eval.run_overrides=["perception.roi_max_range=0.7","task.grasp_every=5"]'], config_name="eval")
     run_cfg = task_config(cfg, checkpoint, None)
     assert run_cfg.perception.roi_max_range == 0.7 and run_cfg.task.grasp_every == 5
-    assert run_cfg.reward.name == "o2g_grasp"  # the rest is the run's own
+    assert run_cfg.reward.name == "reach"  # the rest is the run's own
     plain = task_config(compose(["device=cpu"], config_name="eval"), checkpoint, None)
     assert plain.perception.get("roi_max_range") is None and plain.task.grasp_every == 10
     for bad, message in (("perception.roi_max_rang=0.7", "is not a config key"),

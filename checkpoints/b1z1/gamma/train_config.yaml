@@ -166,7 +166,7 @@ sim:
   solver: mujoco
   physics_hz: 250.0
   decimation: 5
-  njmax: 200
+  njmax: 320
   nconmax: 64
   iterations: 20
   ls_iterations: 15
@@ -188,6 +188,7 @@ perception:
   normal_max_jump: 0.02
   contour_normals: true
   camera: gripper
+  roi_max_range: 0.7
 fusion:
   enabled: true
   grid_size: 64
@@ -256,7 +257,7 @@ task:
     - 1.1
     start_heading_deg: 30.0
 reward:
-  name: o2g_grasp
+  name: o2g
   grasp_observation: fused
   fused_score: mean
   terms:
@@ -285,9 +286,10 @@ reward:
         angle_deg: 10.0
 train:
   max_iterations: 1500
-  resume: checkpoints/b1z1/gamma/model_268.pt
-  max_wall_s: 880.0
+  resume: checkpoints/b1z1/gamma/model_363.pt
+  max_wall_s: 500.0
   log_dir: /tmp/run/gamma
+  tf32: true
   runner:
     num_steps_per_env: 24
     save_interval: 20
@@ -354,3 +356,4 @@ train:
       cnn_latent_dim: 128
 bench: null
 bench_train: null
+bench_update: null
