@@ -86,7 +86,7 @@ def plot_fused(path: Path, points: np.ndarray, pos: np.ndarray, quat: np.ndarray
 def main(cfg: DictConfig) -> None:
     from gamma_newton.envs.mm_env import MobileManipEnv
     from gamma_newton.envs.scripted import approach_actions
-    from gamma_newton.perception.build import make_predictor, make_roi
+    from gamma_newton.perception.pipeline import PerceptionPipeline
     from gamma_newton.perception.fusion import GraspFusion
     from gamma_newton.perception.grasp_annotation import load_ground_truth_grasps
     from gamma_newton.perception.metrics import grasps_in_world, match_matrix
@@ -94,12 +94,11 @@ def main(cfg: DictConfig) -> None:
     ecfg = cfg.eval_fusion
     out = run_dir(ecfg.out)
     env = MobileManipEnv(cfg)
-    roi = make_roi(env, cfg.perception)
-    predictor, batch = make_predictor(env, cfg.grasp)
     fusion = GraspFusion.from_config(env.num_envs, env.device, cfg.fusion, seed=int(cfg.seed))
-    camera = cfg.perception.camera
+    perception = PerceptionPipeline.from_config(env, cfg.perception, cfg.grasp, fusion=fusion)
+    camera = perception.camera
     env.reset()
-    fusion.reset(env._p_goal)
+    fusion.reset(env.p_goal_wp)
     n = env.num_envs
     raw = [[] for _ in range(n)]
     cams = []
@@ -109,9 +108,7 @@ def main(cfg: DictConfig) -> None:
         env.step(approach_actions(env, standoff=float(ecfg.standoff)))
         if step % int(ecfg.grasp_every):
             continue
-        roi.update(env.cameras.depth_view(camera), env.cameras.transforms_view(camera), env._p_goal)
-        predictor.predict_env(env, roi, batch, camera)
-        fusion.insert(batch)
+        batch = perception.perceive(env)
         pred = {k: v.detach().cpu().clone() for k, v in batch.views().items()}
         last = pred
         cams.append(env.cameras.camera_transforms(camera).cpu().clone())
@@ -194,7 +191,7 @@ def main(cfg: DictConfig) -> None:
     w = int(counts.argmax())
     name = env.world.scenes[w].object_names[int(env.target_slot[w])]
     stored = fused["score"][w] > 0
-    pts = roi.points[w, : int(roi.counts[w])].cpu().numpy()
+    pts = perception.roi.points[w, : int(perception.roi.counts[w])].cpu().numpy()
     figure = out / f"fusion_{name}.png"
     plot_fused(figure, pts, fused["position"][w][stored].numpy(), fused["quat"][w][stored].numpy(),
                fused["score"][w][stored].numpy(), (fused["valid"][w][stored] > 0).numpy(),

@@ -74,16 +74,15 @@ def _place_views(env, rng: np.random.Generator, cfg) -> None:
 @hydra.main(version_base=None, config_path="../conf", config_name="eval_predictor")
 def main(cfg: DictConfig) -> None:
     from gamma_newton.envs.mm_env import MobileManipEnv
-    from gamma_newton.perception.build import make_predictor, make_roi
+    from gamma_newton.perception.pipeline import PerceptionPipeline
     from gamma_newton.perception.grasp_annotation import load_ground_truth_grasps
     from gamma_newton.perception.metrics import grasps_in_world, match_matrix
 
     check_section(cfg, "eval", EvalPredictorCfg)
     out = run_dir(cfg.eval.out)
     env = MobileManipEnv(cfg)
-    roi = make_roi(env, cfg.perception)
-    predictor, batch = make_predictor(env, cfg.grasp)
-    camera = cfg.perception.camera
+    perception = PerceptionPipeline.from_config(env, cfg.perception, cfg.grasp)
+    camera = perception.camera
     names = sorted({n for s in env.world.scenes for n in s.object_names})
     gt = {n: {k: torch.as_tensor(np.asarray(v)) for k, v in load_ground_truth_grasps(n, cfg.robot.name).items()
               if k in ("position", "quat_xyzw")} for n in names}
@@ -100,8 +99,7 @@ def main(cfg: DictConfig) -> None:
         env.cameras.render(env.state_0)
         synchronize(env.device)
         start = time.perf_counter()
-        roi.update(env.cameras.depth_view(camera), env.cameras.transforms_view(camera), env._p_goal)
-        predictor.predict_env(env, roi, batch, camera)
+        batch = perception.predict(env)
         synchronize(env.device)
         call_ms.append(1e3 * (time.perf_counter() - start))
         pred = {k: v.detach().cpu() for k, v in batch.views().items()}

@@ -28,7 +28,7 @@ from gamma_newton.envs.mm_env import MobileManipEnv
 from gamma_newton.mdp.observations import gaze_success, grasp_features, reach_features
 from gamma_newton.mdp.rewards import RewardContext, make_reward
 from gamma_newton.mdp.stats import EpisodeStats
-from gamma_newton.perception.build import make_predictor, make_roi
+from gamma_newton.perception.pipeline import PerceptionPipeline
 from gamma_newton.perception.fusion import ERROR_NAMES, REWARD_SCORES, GraspFusion
 from gamma_newton.perception.match_kernels import fused_grasp_precision, ground_truth_errors, init_errors
 from gamma_newton.utils.quaternions import matrix_from_quat, quat_conjugate, quat_multiply, quat_rotate, uniform_quaternions
@@ -88,10 +88,9 @@ class GammaEnv:
         self.use_fused = cfg.reward.grasp_observation == "fused"
         n, d = self.num_envs, self.device
 
-        self.roi = make_roi(self.sim, cfg.perception)
-        self.predictor, self.grasp_batch = make_predictor(self.sim, cfg.grasp)
         self.fusion = GraspFusion.from_config(n, d, cfg.fusion, seed=int(cfg.seed), reward_score=cfg.reward.fused_score)
-        self.fusion.reset(self.sim._p_goal)
+        self.fusion.reset(self.sim.p_goal_wp)
+        self.perception = PerceptionPipeline.from_config(self.sim, cfg.perception, cfg.grasp, fusion=self.fusion)
         self.camera = cfg.perception.camera
 
         # Ground truth of every object type, packed (for GraspSR); the oracle's packing is reused.
@@ -202,12 +201,7 @@ class GammaEnv:
         return torch.linalg.norm(self._gripper[:, :3] - self.sim.target_centre(), dim=-1)
 
     def _perceive(self) -> None:
-        sim, timer = self.sim, self.sim.timer
-        with timer.phase("perception"):
-            self.roi.update(sim.cameras.depth_view(self.camera), sim.cameras.transforms_view(self.camera), sim._p_goal)
-            self.predictor.predict_env(sim, self.roi, self.grasp_batch, self.camera)
-        with timer.phase("fusion"):
-            self.fusion.insert(self.grasp_batch)
+        self.perception.perceive(self.sim)
 
     def _fused_match(self, distance: float, angle: float) -> torch.Tensor:
         """(N,) bool: the gripper within ``distance`` [m] and ``angle`` [rad] of a valid fused grasp, in
@@ -385,7 +379,7 @@ class GammaEnv:
         sim.reset_where(done.int(), render=False)
         # Ended worlds (grasp call, time-out, blow-up) start with an empty fused set on their new goal;
         # a blown-up world's grasps inserted above belonged to its new episode's first frame and go too.
-        self.fusion.reset(sim._p_goal, wp.from_torch(ended.int()))
+        self.fusion.reset(sim.p_goal_wp, wp.from_torch(ended.int()))
         self._update_gripper()
         self.prev_score_sum = self.fusion.score_sum.clone()  # 0 in the worlds just reset
         # The fused sets of running worlds did not change since D_gg above; reset worlds have none.

@@ -261,6 +261,12 @@ class MobileManipEnv:
     def uses_cuda_graph(self) -> bool:
         return self._graph_physics is not None
 
+    @property
+    def p_goal_wp(self) -> wp.array:
+        """(N,) vec3 target location [m] (world frame) as the Warp array that :attr:`p_goal` views, for
+        kernels (RoI centres, fusion grids)."""
+        return self._p_goal
+
     def _settle(self) -> None:
         """Let objects come to rest on their receptacles before the first step."""
         newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0)

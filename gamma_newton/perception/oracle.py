@@ -87,7 +87,7 @@ class OraclePredictor:
         """:meth:`predict` for ``env``'s current state, seen from its ``camera`` (the oracle reads
         privileged state, not ``roi``; the argument keeps one signature for all predictors)."""
         self.predict(env.state_0.body_q, env._obj_body_idx, env._target_slot, env.cameras.transforms_view(camera),
-                     env._p_goal, out)
+                     env.p_goal_wp, out)
 
     def predict(
         self,

@@ -1,0 +1,66 @@
+"""The per-frame perception chain of the paper (Sec. IV-A, IV-B) as one object: the RoI of one depth
+camera, a grasp predictor on it, and optionally the fusion module the predictions go into.
+
+The env, the fusion evaluation (``tools/eval_fusion.py``) and the predictor evaluation
+(``tools/eval_predictor.py``) all run this object, so the three see the same chain.
+
+    perception = PerceptionPipeline.from_config(env, cfg.perception, cfg.grasp, fusion=fusion)
+    grasps = perception.perceive(env)   # RoI -> predict -> fusion insert; grasps: GraspBatch (N, M)
+"""
+
+from __future__ import annotations
+
+from gamma_newton.perception.build import make_predictor, make_roi
+from gamma_newton.perception.grasps import GraspBatch
+
+__all__ = ["PerceptionPipeline"]
+
+
+class PerceptionPipeline:
+    """RoI extractor + grasp predictor (+ fusion) of ``perception.camera``, allocated once.
+
+    Attributes:
+        camera: the camera's name in ``robot.cameras`` (``perception.camera``).
+        roi: :class:`~gamma_newton.perception.roi.RoiExtractor` for that camera's resolution and
+            intrinsics.
+        predictor: the ``grasp.name`` predictor (``perception.build.PREDICTORS``).
+        grasps: the predictor's output, a :class:`GraspBatch` of (N, grasp.capacity) slots,
+            rewritten by every :meth:`predict`.
+        fusion: the :class:`~gamma_newton.perception.fusion.GraspFusion` that :meth:`perceive`
+            inserts into, or None (predictions only).
+    """
+
+    def __init__(self, camera: str, roi, predictor, grasps: GraspBatch, fusion=None):
+        self.camera = camera
+        self.roi = roi
+        self.predictor = predictor
+        self.grasps = grasps
+        self.fusion = fusion
+
+    @classmethod
+    def from_config(cls, env, perception, grasp, fusion=None) -> PerceptionPipeline:
+        """Build for ``env`` (a MobileManipEnv with cameras) from the ``perception`` and ``grasp``
+        config sections; ``fusion`` (optional) receives the predictions in :meth:`perceive`."""
+        roi = make_roi(env, perception)
+        predictor, grasps = make_predictor(env, grasp)
+        return cls(perception.camera, roi, predictor, grasps, fusion)
+
+    def predict(self, env) -> GraspBatch:
+        """RoI of the camera's current depth image around each world's p_goal, then the predictor on
+        it; returns :attr:`grasps` (rewritten in place; score 0 = empty slot). Reads the depth that
+        ``env`` rendered last; allocates nothing."""
+        cameras = env.cameras
+        self.roi.update(cameras.depth_view(self.camera), cameras.transforms_view(self.camera), env.p_goal_wp)
+        self.predictor.predict_env(env, self.roi, self.grasps, self.camera)
+        return self.grasps
+
+    def perceive(self, env) -> GraspBatch:
+        """:meth:`predict`, then insert the predictions into :attr:`fusion` (when set). With the env's
+        phase timer on (benches), the two halves are timed as "perception" and "fusion"."""
+        timer = env.timer
+        with timer.phase("perception"):
+            grasps = self.predict(env)
+        if self.fusion is not None:
+            with timer.phase("fusion"):
+                self.fusion.insert(grasps)
+        return grasps
