@@ -7,6 +7,7 @@ import pytest
 import warp as wp
 
 from gamma_newton.perception.grasps import GraspBatch
+from gamma_newton.perception.ground_truth import GroundTruthGrasps
 from gamma_newton.perception.oracle import OraclePredictor
 
 from conftest import TEST_DEVICE as DEVICE  # noqa: E402
@@ -61,7 +62,7 @@ def _predict(case, capacity=64, **kw):
     params = dict(facing_angle_deg=70.0, position_noise=0.0, rotation_noise_deg=0.0, outlier_fraction=0.0,
                   outlier_radius=0.1, max_tries=32, seed=3)
     params.update(kw)
-    oracle = OraclePredictor(slots, gt, DEVICE, **params)
+    oracle = OraclePredictor(GroundTruthGrasps(slots, gt, DEVICE), **params)
     batch = GraspBatch.allocate(len(slots), capacity, DEVICE)
     args = (wp.array(bodies, dtype=wp.transform, device=DEVICE), wp.array(object_body, dtype=wp.int32, device=DEVICE),
             wp.array(target, dtype=wp.int32, device=DEVICE), wp.array(cameras, dtype=wp.transform, device=DEVICE),
@@ -125,8 +126,7 @@ def test_each_call_draws_fresh_samples_and_missing_ground_truth_fails(case):
     assert not np.array_equal(first.numpy(), batch.views()["position"].cpu().numpy())
     gt, slots = case[0], case[1]
     with pytest.raises(ValueError, match="annotate_grasps"):
-        OraclePredictor(slots, {"a": gt["a"]}, DEVICE, facing_angle_deg=60, position_noise=0, rotation_noise_deg=0,
-                        outlier_fraction=0, outlier_radius=0.1)
+        GroundTruthGrasps(slots, {"a": gt["a"]}, DEVICE)
 
 
 @pytest.mark.slow

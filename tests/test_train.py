@@ -234,12 +234,12 @@ def test_grasp_sr_counts_at_a_grasp_call_and_never_at_a_time_out():
     cfg = compose(["device=cpu", "env.num_envs=2", "scene=non_cluttered", "env.settle_steps=0",
                    "task.curriculum.enabled=false"], config_name="train")
     env = GammaEnv(cfg)
-    sim, gt = env.sim, env._gt
+    sim, gt = env.sim, env.ground_truth.torch_views()
     slots = sim.target_slot.long()
     bodies = wp.to_torch(sim._obj_body_idx)[torch.arange(2), slots].long()
-    types = wp.to_torch(gt._slot_type)[torch.arange(2), slots].long()
-    starts = wp.to_torch(gt._type_start).long()
-    gt_p, gt_q = wp.to_torch(gt._position), wp.to_torch(gt._quat)
+    types = gt["slot_type"][torch.arange(2), slots].long()
+    starts = gt["type_start"].long()
+    gt_p, gt_q = gt["position"], gt["quat_xyzw"]
     step = sim.step
 
     def step_then_place_target(*args, **kw):

@@ -28,6 +28,7 @@ from gamma_newton.envs.mm_env import MobileManipEnv
 from gamma_newton.mdp.observations import gaze_success, grasp_features, reach_features
 from gamma_newton.mdp.rewards import RewardContext, make_reward
 from gamma_newton.mdp.stats import EpisodeStats
+from gamma_newton.perception.ground_truth import GroundTruthGrasps
 from gamma_newton.perception.pipeline import PerceptionPipeline
 from gamma_newton.perception.fusion import ERROR_NAMES, REWARD_SCORES, GraspFusion
 from gamma_newton.perception.match_kernels import fused_grasp_precision, ground_truth_errors, init_errors
@@ -93,11 +94,8 @@ class GammaEnv:
         self.perception = PerceptionPipeline.from_config(self.sim, cfg.perception, cfg.grasp, fusion=self.fusion)
         self.camera = cfg.perception.camera
 
-        # Ground truth of every object type, packed (for GraspSR); the oracle's packing is reused.
-        from gamma_newton.perception.oracle import OraclePredictor
-
-        self._gt = OraclePredictor.for_env(self.sim, robot=cfg.robot.name, facing_angle_deg=90.0, position_noise=0.0,
-                                           rotation_noise_deg=0.0, outlier_fraction=0.0, outlier_radius=0.0)
+        # Ground truth of every object type, packed once: GraspSR, the diagnosis and the oracle policy read it.
+        self.ground_truth = GroundTruthGrasps.for_env(self.sim, cfg.robot.name)
         lay = self.sim.world.layout
         self._grasp_body = torch.as_tensor(lay.grasp_body_idx, dtype=torch.long, device=d)
         self._base_body = torch.as_tensor(lay.base_body_idx, dtype=torch.long, device=d)
@@ -329,10 +327,10 @@ class GammaEnv:
 
         success = (calls & (ee_distance < float(self.cfg.task.success_radius))).float()
         tol_d, tol_a = float(self.cfg.task.grasp_sr_tolerance[0]), math.radians(float(self.cfg.task.grasp_sr_tolerance[1]))
-        gt = self._gt
+        gt = self.ground_truth
         wp.launch(init_errors, dim=self.num_envs, inputs=list(self._gt_errors_wp), device=self.device)
         wp.launch(ground_truth_errors, dim=self.num_envs,
-                  inputs=[gt._position, gt._quat, gt._type_start, gt._slot_type, sim._target_slot, sim._obj_body_idx,
+                  inputs=[gt.position, gt.quat, gt.type_start, gt.slot_type, sim._target_slot, sim._obj_body_idx,
                           sim.state_0.body_q, self._gripper_wp, self._call_mask_wp, tol_d, tol_a,
                           int(self.fusion.symmetric)],
                   outputs=list(self._gt_errors_wp), device=self.device)
@@ -344,7 +342,7 @@ class GammaEnv:
         if self.call_diagnosis:
             self._fused_matched.zero_()
             wp.launch(fused_grasp_precision, dim=(self.num_envs, self.fusion.capacity),
-                      inputs=[gt._position, gt._quat, gt._type_start, gt._slot_type, sim._target_slot, sim._obj_body_idx,
+                      inputs=[gt.position, gt.quat, gt.type_start, gt.slot_type, sim._target_slot, sim._obj_body_idx,
                               sim.state_0.body_q, self.fusion._position, self.fusion._quat, self.fusion._valid,
                               self._call_mask_wp, tol_d, tol_a, int(self.fusion.symmetric)],
                       outputs=[self._fused_matched], device=self.device)

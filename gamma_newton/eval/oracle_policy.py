@@ -187,13 +187,11 @@ class OracleArmPolicy:
         self.kin = env.kinematics or ArmKinematics.from_model(sim.model, sim.world.layout, env.cfg.robot, d)
         self.arm_ik = GraphedCall(self._solve_arm, "oracle arm IK", enabled=bool(cfg.cuda_graph))
         """The per-step arm IK (:meth:`_solve_arm`), replayed as a CUDA graph on CUDA when ``cuda_graph`` is set."""
-        gt = env._gt
-        import warp as wp
-
-        self._gt_position = wp.to_torch(gt._position)
-        self._gt_quat = wp.to_torch(gt._quat)
-        self._gt_start = wp.to_torch(gt._type_start).long()
-        self._slot_type = wp.to_torch(gt._slot_type).long()
+        gt = env.ground_truth.torch_views()
+        self._gt_position = gt["position"]
+        self._gt_quat = gt["quat_xyzw"]
+        self._gt_start = gt["type_start"].long()
+        self._slot_type = gt["slot_type"].long()
         scenes = sim.world.scenes
         self._top_height = torch.tensor([s.top_height for s in scenes], device=d)
         self._top_center = torch.zeros((n, 2), device=d)  # receptacles are centred at the origin

@@ -10,6 +10,7 @@ import numpy as np
 import warp as wp
 
 from gamma_newton.perception.grasps import GraspBatch
+from gamma_newton.perception.ground_truth import GroundTruthGrasps
 from gamma_newton.perception.oracle_kernels import advance_seed, oracle_grasps
 
 __all__ = ["OraclePredictor"]
@@ -19,10 +20,8 @@ class OraclePredictor:
     """Samples ground-truth grasps of each world's target object.
 
     Args:
-        slot_objects: Per world, the object name of every object slot (``Scene.object_names``).
-        ground_truth: Per object name, arrays ``position`` (G, 3) [m], ``quat_xyzw`` (G, 4), ``width``
-            (G,) [m] and ``score`` (G,) in the object frame.
-        device: Warp device.
+        ground_truth: The worlds' ground-truth grasps (:class:`GroundTruthGrasps`); the oracle runs
+            on their device.
         facing_angle_deg: A grasp faces the camera when its approach axis is within this angle of the
             camera-to-grasp direction.
         position_noise: Standard deviation of the position noise per axis [m].
@@ -35,9 +34,7 @@ class OraclePredictor:
 
     def __init__(
         self,
-        slot_objects: list[list[str]] | list[tuple[str, ...]],
-        ground_truth: dict[str, dict[str, np.ndarray]],
-        device: str,
+        ground_truth: GroundTruthGrasps,
         *,
         facing_angle_deg: float,
         position_noise: float,
@@ -49,23 +46,8 @@ class OraclePredictor:
     ):
         if not 0.0 <= outlier_fraction <= 1.0:
             raise ValueError(f"outlier_fraction must be in [0, 1], got {outlier_fraction}")
-        names = sorted({name for slots in slot_objects for name in slots})
-        missing = [n for n in names if n not in ground_truth]
-        if missing:
-            raise ValueError(f"no ground-truth grasps for {missing}; run `python tools/annotate_grasps.py`")
-        starts = [0]
-        for name in names:
-            starts.append(starts[-1] + len(ground_truth[name]["score"]))
-        cat = lambda key, dim: np.concatenate([np.asarray(ground_truth[n][key], dtype=np.float32).reshape(-1, dim) for n in names])  # noqa: E731
-        self.device = device
-        self._position = wp.array(cat("position", 3), dtype=wp.vec3, device=device)
-        self._quat = wp.array(cat("quat_xyzw", 4), dtype=wp.quat, device=device)
-        self._width = wp.array(cat("width", 1).ravel(), dtype=wp.float32, device=device)
-        self._score = wp.array(cat("score", 1).ravel(), dtype=wp.float32, device=device)
-        self._type_start = wp.array(np.asarray(starts, dtype=np.int32), dtype=wp.int32, device=device)
-        index = {n: i for i, n in enumerate(names)}
-        self._slot_type = wp.array(np.array([[index[n] for n in slots] for slots in slot_objects], dtype=np.int32),
-                                   dtype=wp.int32, device=device)
+        self.ground_truth = ground_truth
+        self.device = device = ground_truth.device
         self._seed = wp.array(np.array([seed], dtype=np.int32), dtype=wp.int32, device=device)
         self.facing_cos = math.cos(math.radians(facing_angle_deg))
         self.position_noise = float(position_noise)
@@ -77,11 +59,7 @@ class OraclePredictor:
     @classmethod
     def for_env(cls, env, *, robot: str, **params) -> OraclePredictor:
         """An oracle over ``env``'s object slots with the shipped ground truth of ``robot``'s gripper."""
-        from gamma_newton.perception.grasp_annotation import load_ground_truth_grasps
-
-        slots = [scene.object_names for scene in env.world.scenes]
-        names = sorted({n for row in slots for n in row})
-        return cls(slots, {n: load_ground_truth_grasps(n, robot) for n in names}, env.device, **params)
+        return cls(GroundTruthGrasps.for_env(env, robot), **params)
 
     def predict_env(self, env, roi, out: GraspBatch, camera: str = "gripper") -> None:
         """:meth:`predict` for ``env``'s current state, seen from its ``camera`` (the oracle reads
@@ -100,9 +78,10 @@ class OraclePredictor:
     ) -> None:
         """Fill ``out`` (N, M) from the targets' poses (``body_q`` rows ``object_body[w, target_slot[w]]``)
         as seen from ``camera_transforms`` (N,); outliers gather around ``centers`` (N,) [m]."""
+        gt = self.ground_truth
         wp.launch(
             oracle_grasps, dim=(out.num_worlds, out.capacity),
-            inputs=[self._position, self._quat, self._width, self._score, self._type_start, self._slot_type, target_slot,
+            inputs=[gt.position, gt.quat, gt.width, gt.score, gt.type_start, gt.slot_type, target_slot,
                     object_body, body_q, camera_transforms, centers, self._seed, self.facing_cos, self.position_noise,
                     self.rotation_noise, self.outlier_fraction, self.outlier_radius, self.max_tries],
             outputs=[out.position, out.quat, out.width, out.score], device=self.device,
