@@ -4,6 +4,9 @@ defaults:
   - grasp: antipodal
   - _self_
 
+perception:
+  roi_max_range: null   # fusion measured on the camera's whole range, as in the docs' tables (training gates at 0.7 m)
+
 scene:
   num_clutter: 0      # isolated targets, as in eval_predictor; override for clutter
 eval_fusion:

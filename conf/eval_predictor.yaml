@@ -4,6 +4,9 @@ defaults:
   - grasp: antipodal
   - _self_
 
+perception:
+  roi_max_range: null   # the predictor measured on the camera's whole range, as in the docs' tables (training gates at 0.7 m)
+
 scene:
   num_clutter: 0      # views of isolated targets; override for clutter
 eval:
