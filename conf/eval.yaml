@@ -31,12 +31,7 @@ oracle:                   # the scripted IK oracle (policy=oracle); gamma_newton
   num_candidates: 192     # ground-truth grasps tried per episode
   standoff: 0.6           # [m] least base-to-grasp distance of the IK's initial guess
   edge_margin: 0.08       # [m] least standoff of the guess beyond where the ray behind the grasp leaves the top
-  footprint: [0.45, 0.70, 0.30]   # [m] b1z1 floor rectangle: ahead of / behind the base origin, half width (hips, rear legs)
-  # [m] b1z1 parts as boxes in the base frame, [front, rear, half width, bottom, top] above the floor, from the
-  # collision shapes at the standing pose with the arm stowed (docs/ASSETS.md): trunk + legs (to the hips' top,
-  # 0.540), and the arm's column up from the Z1 base (stowed arm x 0.01-0.40, y -0.04..0.10, up to 1.12).
-  robot_boxes: [[0.42, 0.67, 0.24, 0.03, 0.545], [0.41, 0.0, 0.11, 0.545, 2.0]]
-  box_margin: 0.03        # [m] robot_boxes vs the receptacle's collision boxes
+  box_margin: 0.03        # [m] robot.planner.robot_boxes vs the receptacle's collision boxes
   guess_step: 0.04        # [m] standoffs tried for the IK's initial guess, poses checked along the drive's last leg
   guess_steps: 20
   entry_steps: 40         # up to 1.56 m behind the plan

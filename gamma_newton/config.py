@@ -83,6 +83,20 @@ class GripperGeometryCfg:
 
 
 @dataclass
+class RobotPlannerCfg:
+    """The robot's body as the scripted oracle's planner sees it (``eval/oracle_policy.py``)."""
+
+    footprint: list[float] = MISSING
+    """The robot's floor rectangle: reach ahead of and behind the base origin, half width [m]. Used
+    against the floor obstacles along the last leg; its farthest point from the base origin (plus
+    ``oracle.entry_clearance``) is the radius of the disc that the drive's path keeps clear."""
+    robot_boxes: list[list[float]] = MISSING
+    """The robot's parts as boxes in the base frame, each [front, rear, half width, bottom, top] [m]
+    (x from ``-rear`` to ``front``, z above the floor): checked against the receptacle's real
+    collision boxes (a table's top and legs, a shelf's sides and board) at the planned base pose."""
+
+
+@dataclass
 class RobotCfg:
     """A mobile manipulator: SE(2) base (D6 x/y/yaw velocity drive), PD arm, one-command gripper."""
 
@@ -131,6 +145,10 @@ class RobotCfg:
     grasp_offset: list[float] = MISSING
     """Grasp point (between the fingertips) in ``grasp_body`` coordinates [m]."""
     gripper_geometry: GripperGeometryCfg = MISSING
+    gripper_name: str = MISSING
+    """The gripper's name in ground-truth file names (``assets/usd/objects/<object>/grasps_<gripper_name>.npz``):
+    robots that share a gripper share its grasps."""
+    planner: RobotPlannerCfg = MISSING
     cameras: dict[str, CameraCfg] = field(default_factory=dict)
     """Depth cameras by name; ``gripper`` and ``head`` are expected by the task."""
     expected_mass: dict[str, float] = field(default_factory=dict)

@@ -182,7 +182,7 @@ def test_deterministic(geometry):
 
 @pytest.mark.parametrize("name", sorted(load_object_index()))
 def test_shipped_ground_truth_grasps(name, cfg):
-    data = load_ground_truth_grasps(name, robot=str(cfg.robot.name))
+    data = load_ground_truth_grasps(name, str(cfg.robot.gripper_name))
     G = len(data["position"])
     assert G >= 30, f"{name}: only {G} grasps"
     assert data["position"].shape == (G, 3) and data["quat_xyzw"].shape == (G, 4)

@@ -136,7 +136,7 @@ def test_oracle_on_the_shipped_ground_truth_in_a_built_world():
     from gamma_newton.envs.mm_env import MobileManipEnv
 
     env = MobileManipEnv(compose(["device=cpu", "env.num_envs=3", "scene=non_cluttered", "env.settle_steps=25"]))
-    oracle = OraclePredictor.for_env(env, robot="b1z1", facing_angle_deg=75.0, position_noise=0.0,
+    oracle = OraclePredictor.for_env(env, facing_angle_deg=75.0, position_noise=0.0,
                                      rotation_noise_deg=0.0, outlier_fraction=0.0, outlier_radius=0.1)
     batch = GraspBatch.allocate(env.num_envs, 32, env.device)
     oracle.predict_env(env, None, batch)

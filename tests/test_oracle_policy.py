@@ -20,15 +20,15 @@ CASES = [("table", 0.9), ("table", 0.5), ("counter", 0.9), ("shelf", 0.9)]
 
 def _policy(cases=CASES) -> OracleArmPolicy:
     """An oracle with only the plan geometry set up: one world per (kind, height) case."""
-    cfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(OraclePolicyCfg),
-                                              compose(["device=cpu"], config_name="eval").oracle))
+    composed = compose(["device=cpu"], config_name="eval")
+    cfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(OraclePolicyCfg), composed.oracle))
     policy = OracleArmPolicy.__new__(OracleArmPolicy)
-    policy.cfg, policy.device = cfg, "cpu"
+    policy.cfg, policy.device, policy.planner = cfg, "cpu", composed.robot.planner
     boxes = [_receptacle_boxes(kind, SX, SY, h, 0.0) for kind, h in cases]
     policy._receptacle = torch.tensor([[(b.center[0], b.center[1], b.half_extents[0], b.half_extents[1], b.yaw,
                                          b.center[2] - b.half_extents[2], b.center[2] + b.half_extents[2])
                                         for b in world] for world in boxes])
-    policy._robot_boxes = torch.tensor(cfg.robot_boxes)
+    policy._robot_boxes = torch.tensor(list(map(list, policy.planner.robot_boxes)))
     n = len(cases)
     policy._top_center = torch.zeros((n, 2))
     policy._top_half = torch.tensor([[SX / 2, SY / 2]] * n)
@@ -55,7 +55,7 @@ def test_the_robot_boxes_match_the_b1z1_collision_shapes():
 
 # 0.5 m in front of the long edge (y = -0.3), facing it 29 deg off its normal: the body's front
 # corner (with the margin) reaches 2.5 cm under the top, while the arm column's stays 5 cm short of it.
-# The floor footprint rule (``footprint``, the top as a box down to the floor) rejects this pose.
+# The floor footprint rule (``robot.planner.footprint``, the top as a box down to the floor) rejects this pose.
 DIAGONAL = (0.0, -SY / 2 - 0.5, math.pi / 2 - 0.5)
 
 

@@ -18,8 +18,9 @@ pytestmark = pytest.mark.slow
 def env_and_cfg():
     # The oracle predictor returns camera-facing ground-truth grasps wherever the robot stands, so the
     # chain has grasps to carry at spawn; the antipodal one would need the target in view.
-    cfg = compose(["device=cpu", "env.num_envs=2", "grasp=oracle", "grasp.facing_angle_deg=90", "seed=5"],
-                  config_name="train")
+    # The camera's whole range: at spawn the targets lie beyond the default 0.7 m RoI range.
+    cfg = compose(["device=cpu", "env.num_envs=2", "grasp=oracle", "grasp.facing_angle_deg=90", "seed=5",
+                   "perception.roi_max_range=null"], config_name="train")
     env = MobileManipEnv(cfg)
     env.reset()
     return env, cfg

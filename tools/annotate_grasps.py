@@ -4,7 +4,7 @@
 For every object in ``assets/usd/objects/index.yaml`` this samples antipodal contact pairs on the
 full mesh, builds grasp frames around each closing axis, rejects gripper/mesh collisions and
 grasps below the table, scores, de-duplicates and writes
-``assets/usd/objects/<name>/grasps_<gripper>.npz`` (``grasps_z1.npz`` for robot b1z1).  The gripper
+``assets/usd/objects/<name>/grasps_<gripper>.npz`` (``robot.gripper_name``: ``grasps_z1.npz`` for robot b1z1).  The gripper
 geometry comes from the composed Hydra config (``cfg.robot.gripper_geometry``).
 
 Usage::
@@ -57,7 +57,7 @@ def _floats(text: str) -> tuple[float, ...]:
     return tuple(float(v) for v in text.split(",") if v.strip())
 
 
-def plot_grasps(name: str, robot: str, out: Path, max_lines: int = 400, seed: int = 0) -> Path:
+def plot_grasps(name: str, gripper: str, out: Path, max_lines: int = 400, seed: int = 0) -> Path:
     """Mesh points (grey) + grasp positions with approach-axis lines coloured by score; 3 views."""
     import matplotlib
 
@@ -67,7 +67,7 @@ def plot_grasps(name: str, robot: str, out: Path, max_lines: int = 400, seed: in
     from gamma_newton.assets import load_object_mesh
     from gamma_newton.perception.grasp_annotation import TriangleMesh
 
-    data = load_ground_truth_grasps(name, robot)
+    data = load_ground_truth_grasps(name, gripper)
     v, i = load_object_mesh(name)
     rng = np.random.default_rng(seed)
     pts, _, _ = TriangleMesh(v, i).sample_surface(4000, rng, exterior_only=False)
@@ -124,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
 
     robot_cfg = compose_robot(args.robot)
-    robot = str(robot_cfg.name)
+    robot, gripper = str(robot_cfg.name), str(robot_cfg.gripper_name)
     geometry = GripperGeometry.from_mapping(robot_cfg.gripper_geometry)
 
     if not args.plot_only:
@@ -135,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
                                 dedup_angle_deg=args.dedup_angle, num_samples=args.num_samples, seed=args.seed,
                                 support_plane=not args.no_support_plane,
                                 contact_offsets=_floats(args.contact_offsets))
-        print(f"robot {robot}, gripper {geometry.as_dict()}")
+        print(f"robot {robot}, gripper {gripper} {geometry.as_dict()}")
         print(f"{'object':10s} {'pairs':>6s} {'antipod':>7s} {'cand':>7s} {'support':>7s} {'no-coll':>7s} "
               f"{'dedup':>6s} {'final':>6s} {'offsets':>18s} {'KiB':>5s} {'time':>6s}")
         rows = []
@@ -147,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
             if len(grasps) < args.min_grasps and args.fallback_offsets:
                 cfg = replace(base, contact_offsets=_floats(args.fallback_offsets), num_samples=2 * base.num_samples)
                 grasps = annotate_mesh(v, i, geometry, cfg)
-            path = save_ground_truth_grasps(grasp_file_path(name, robot), grasps, robot=robot, geometry=geometry,
+            path = save_ground_truth_grasps(grasp_file_path(name, gripper), grasps, robot=robot, gripper=gripper, geometry=geometry,
                                             config=cfg, object_name=name)
             st = grasps.stats
             dt = time.perf_counter() - t0
@@ -165,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"| {name} | {st['sampled_pairs']} | {st['antipodal_pairs']} | {st['collision_free']} | "
                   f"{st['final']} | {offs} | {kib:.0f} | {dt:.1f} |")
     if args.plot:
-        out = plot_grasps(args.plot, robot, REPO / "docs" / "images" / f"grasps_{args.plot}.png", seed=args.seed)
+        out = plot_grasps(args.plot, gripper, REPO / "docs" / "images" / f"grasps_{args.plot}.png", seed=args.seed)
         print(f"wrote {out}")
     return 0
 

@@ -118,7 +118,7 @@ def main(cfg: DictConfig) -> None:
     wall = time.perf_counter() - start
 
     names = sorted({s.object_names[int(env.target_slot[w])] for w, s in enumerate(env.world.scenes)})
-    gt = {nm: {k: torch.as_tensor(np.asarray(v)) for k, v in load_ground_truth_grasps(nm, cfg.robot.name).items()
+    gt = {nm: {k: torch.as_tensor(np.asarray(v)) for k, v in load_ground_truth_grasps(nm, cfg.robot.gripper_name).items()
                if k in ("position", "quat_xyzw")} for nm in names}
     objects = env.object_poses().cpu()
     facing_cos = math.cos(math.radians(ecfg.facing_angle_deg))

@@ -84,7 +84,7 @@ def main(cfg: DictConfig) -> None:
     perception = PerceptionPipeline.from_config(env, cfg.perception, cfg.grasp)
     camera = perception.camera
     names = sorted({n for s in env.world.scenes for n in s.object_names})
-    gt = {n: {k: torch.as_tensor(np.asarray(v)) for k, v in load_ground_truth_grasps(n, cfg.robot.name).items()
+    gt = {n: {k: torch.as_tensor(np.asarray(v)) for k, v in load_ground_truth_grasps(n, cfg.robot.gripper_name).items()
               if k in ("position", "quat_xyzw")} for n in names}
     rounds = max(1, math.ceil(cfg.eval.views / env.num_envs))
     rng = np.random.default_rng(int(cfg.seed))

@@ -25,6 +25,14 @@ gripper_stiffness: 40.0
 gripper_damping: 2.0
 gripper_effort_limit: 20.0
 grasp_body: link06
+gripper_name: z1           # ground-truth grasps: assets/usd/objects/<object>/grasps_z1.npz
+# The body as the scripted oracle's planner sees it (gamma_newton/eval/oracle_policy.py).
+planner:
+  footprint: [0.45, 0.70, 0.30]   # [m] floor rectangle: ahead of / behind the base origin, half width (hips, rear legs)
+  # [m] parts as boxes in the base frame, [front, rear, half width, bottom, top] above the floor, from the
+  # collision shapes at the standing pose with the arm stowed (docs/ASSETS.md): trunk + legs (to the hips' top,
+  # 0.540), and the arm's column up from the Z1 base (stowed arm x 0.01-0.40, y -0.04..0.10, up to 1.12).
+  robot_boxes: [[0.42, 0.67, 0.24, 0.03, 0.545], [0.41, 0.0, 0.11, 0.545, 2.0]]
 # Grasp frame (shared by the robot's gripper pose and every grasp pose): origin at grasp_offset in
 # grasp_body, x = approach axis (fingers point along +x), y = closing axis, z = x cross y.
 gripper_geometry:

@@ -95,7 +95,7 @@ class GammaEnv:
         self.camera = cfg.perception.camera
 
         # Ground truth of every object type, packed once: GraspSR, the diagnosis and the oracle policy read it.
-        self.ground_truth = GroundTruthGrasps.for_env(self.sim, cfg.robot.name)
+        self.ground_truth = GroundTruthGrasps.for_env(self.sim, cfg.robot.gripper_name)
         lay = self.sim.world.layout
         self._grasp_body = torch.as_tensor(lay.grasp_body_idx, dtype=torch.long, device=d)
         self._base_body = torch.as_tensor(lay.base_body_idx, dtype=torch.long, device=d)

@@ -10,9 +10,9 @@ each it places the base behind the grasp along its approach direction (a grasp f
 spawn's side or one of the top's four edges, by turns), as close as the receptacle allows, and
 solves two IKs from there: whole-body (base x, y, yaw + arm) and arm alone. A solution is feasible
 when the IK converges, the arm alone reaches the pre-grasp pose from that base, the robot's parts
-(``robot_boxes``: trunk and legs, the arm's column) stay clear of the receptacle's real collision
+(``robot.planner.robot_boxes``: trunk and legs, the arm's column) stay clear of the receptacle's real collision
 boxes at the base pose and along the drive's straight last leg to it (so the body may stand under a
-table top higher than itself, between the legs), and the floor rectangle (``footprint``) swept along
+table top higher than itself, between the legs), and the floor rectangle (``robot.planner.footprint``) swept along
 that leg misses the floor obstacles. The feasible whole-body solution of lowest cost wins, else the feasible arm-only
 one (base travel, plus penalties for driving through a floor obstacle and for grasps high above the
 target's middle, which tip tall objects over). Then, every step:
@@ -87,16 +87,8 @@ class OraclePolicyCfg:
     entry_clearance: float = MISSING
     """The last leg's entry, and the drive's path to it, keep the footprint's farthest point this far
     from the top and the floor obstacles [m] (the base turns there)."""
-    footprint: list[float] = MISSING
-    """The robot's floor rectangle: reach ahead of and behind the base origin, half width [m]. Used
-    against the floor obstacles along the last leg; its farthest point from the base origin (plus
-    ``entry_clearance``) is the radius of the disc that the drive's path keeps clear."""
-    robot_boxes: list[list[float]] = MISSING
-    """The robot's parts as boxes in the base frame, each [front, rear, half width, bottom, top] [m]
-    (x from ``-rear`` to ``front``, z above the floor): checked against the receptacle's real
-    collision boxes (a table's top and legs, a shelf's sides and board) at the planned base pose."""
     box_margin: float = MISSING
-    """Horizontal and vertical margin of the ``robot_boxes`` check [m]."""
+    """Horizontal and vertical margin of the ``robot.planner.robot_boxes`` check [m]."""
     base_weight: float = MISSING
     """IK weight of the base columns: below 1 the arm does more of the motion."""
     table_clearance: float = MISSING
@@ -201,7 +193,9 @@ class OracleArmPolicy:
                                            b.center[2] - b.half_extents[2], b.center[2] + b.half_extents[2])
                                           for b in s.receptacle_boxes] for s in scenes], device=d)
         """(N, B, 7) the receptacle's collision boxes: centre x, y, half sizes x, y, yaw, bottom, top."""
-        self._robot_boxes = torch.tensor(list(map(list, cfg.robot_boxes)), device=d)
+        self.planner = env.cfg.robot.planner
+        """The robot's ``footprint`` and ``robot_boxes`` (``robot.planner``)."""
+        self._robot_boxes = torch.tensor(list(map(list, self.planner.robot_boxes)), device=d)
         k = max([len(s.obstacles) for s in scenes] + [1])
         obstacles = np.zeros((n, k, 5), dtype=np.float32)
         obstacles[:, :, 2:4] = -1.0  # padding: negative half sizes never overlap
@@ -434,7 +428,7 @@ class OracleArmPolicy:
         heading = torch.stack([torch.cos(base[..., 2]), torch.sin(base[..., 2])], -1)
         backs = cfg.guess_step * torch.arange(cfg.entry_steps, device=self.device)  # (J,)
         leg = base[..., None, :2] - backs[:, None] * heading[..., None, :]  # (W, C2, J, 2)
-        front, rear, half_width = cfg.footprint
+        front, rear, half_width = self.planner.footprint
         turning = math.hypot(max(front, rear), half_width) + cfg.entry_clearance
         obs = self._obstacles[worlds]  # (W, K, 5)
         obstacle_clearance = box_distance(leg[..., None, :], obs[:, None, None]).min(-1).values
@@ -477,7 +471,7 @@ class OracleArmPolicy:
         co, so = torch.cos(yaw_o), torch.sin(yaw_o)
         rel_a, rel_b = start - obs[:, None, :, :2], end - obs[:, None, :, :2]
         in_box = lambda r: torch.stack([co * r[..., 0] + so * r[..., 1], -so * r[..., 0] + co * r[..., 1]], -1)  # noqa: E731
-        inflated = obs[:, None, :, 2:4] + cfg.footprint[2]
+        inflated = obs[:, None, :, 2:4] + self.planner.footprint[2]
         blocked = (segment_hits_box(in_box(rel_a), in_box(rel_b), inflated) & (obs[:, None, :, 2] > 0)).any(-1)
         travel = travel + 5.0 * blocked.float()
         # Grasps far above the target's middle tip tall objects over on contact: prefer low ones.
@@ -514,7 +508,7 @@ class OracleArmPolicy:
     def _footprint_hits_top(self, worlds: torch.Tensor, base: torch.Tensor) -> torch.Tensor:
         """(W, ...) bool: the floor footprint (``footprint``) at base poses (W, ..., 3) overlaps the
         receptacle top's rectangle of its world."""
-        front, rear, half_width = self.cfg.footprint
+        front, rear, half_width = self.planner.footprint
         heading = torch.stack([torch.cos(base[..., 2]), torch.sin(base[..., 2])], -1)
         centre = base[..., :2] + 0.5 * (front - rear) * heading
         half = torch.tensor([(front + rear) / 2, half_width], device=self.device)

@@ -50,7 +50,7 @@ def make_roi(env, perception) -> RoiExtractor:
 
 def _oracle(env, grasp):
     return OraclePredictor.for_env(
-        env, robot=env.cfg.robot.name, facing_angle_deg=grasp.facing_angle_deg, position_noise=grasp.position_noise,
+        env, facing_angle_deg=grasp.facing_angle_deg, position_noise=grasp.position_noise,
         rotation_noise_deg=grasp.rotation_noise_deg, outlier_fraction=grasp.outlier_fraction,
         outlier_radius=grasp.outlier_radius, max_tries=grasp.max_tries, seed=int(env.cfg.seed),
     )

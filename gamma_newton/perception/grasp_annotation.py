@@ -35,7 +35,6 @@ __all__ = [
     "AnnotationConfig",
     "GraspSet",
     "TriangleMesh",
-    "gripper_suffix",
     "grasp_file_path",
     "frames_around_axis",
     "rotation_to_quat_xyzw",
@@ -55,9 +54,6 @@ __all__ = [
 TOOL_VERSION = "1.0"
 _WINDING_EPS = 2e-4
 """[m] offset from a surface point at which the generalised winding number decides inside/outside."""
-
-_ROBOT_GRIPPER = {"b1z1": "z1"}
-
 
 # --------------------------------------------------------------------------------------------
 # Gripper and configuration
@@ -135,16 +131,12 @@ class GraspSet:
         return int(self.position.shape[0])
 
 
-def gripper_suffix(robot: str) -> str:
-    """File-name suffix for a robot's gripper: ``"b1z1" -> "z1"``; other robots use their name."""
-    return _ROBOT_GRIPPER.get(robot, robot)
-
-
-def grasp_file_path(name: str, robot: str = "b1z1") -> Path:
-    """``assets/usd/objects/<name>/grasps_<gripper>.npz`` (absolute)."""
+def grasp_file_path(name: str, gripper: str) -> Path:
+    """``assets/usd/objects/<name>/grasps_<gripper>.npz`` (absolute); ``gripper`` is the robot's
+    ``robot.gripper_name`` (``z1`` for b1z1)."""
     from gamma_newton.assets import ASSET_ROOT
 
-    return ASSET_ROOT / "objects" / name / f"grasps_{gripper_suffix(robot)}.npz"
+    return ASSET_ROOT / "objects" / name / f"grasps_{gripper}.npz"
 
 
 # --------------------------------------------------------------------------------------------
@@ -652,14 +644,14 @@ def annotate_mesh(vertices: np.ndarray, indices: np.ndarray, geometry: GripperGe
 # --------------------------------------------------------------------------------------------
 
 
-def save_ground_truth_grasps(path: str | Path, grasps: GraspSet, *, robot: str, geometry: GripperGeometry,
+def save_ground_truth_grasps(path: str | Path, grasps: GraspSet, *, robot: str, gripper: str, geometry: GripperGeometry,
                              config: AnnotationConfig, object_name: str) -> Path:
     """Write a compressed npz: position (G,3), quat_xyzw (G,4), width (G,), score (G,) float32, plus
     mu, approach_angles, support_plane (0-d), robot, object, tool_version (str) and meta_json (str:
     gripper geometry, full config, stats)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    meta = {"object": object_name, "robot": robot, "gripper": gripper_suffix(robot), "tool_version": TOOL_VERSION,
+    meta = {"object": object_name, "robot": robot, "gripper": gripper, "tool_version": TOOL_VERSION,
             "gripper_geometry": geometry.as_dict(), "config": asdict(config), "stats": grasps.stats,
             "frame": "x = approach, y = closing, z = x cross y; quat (x, y, z, w); object frame, metres"}
     np.savez_compressed(
@@ -673,8 +665,9 @@ def save_ground_truth_grasps(path: str | Path, grasps: GraspSet, *, robot: str, 
     return path
 
 
-def load_ground_truth_grasps(name: str, robot: str = "b1z1") -> dict[str, Any]:
-    """Ground-truth grasps of a shipped object (object frame).
+def load_ground_truth_grasps(name: str, gripper: str) -> dict[str, Any]:
+    """Ground-truth grasps of a shipped object (object frame) for the gripper ``gripper``
+    (``robot.gripper_name``).
 
     Returns a dict: position (G, 3) float32 [m], quat_xyzw (G, 4) float32, width (G,) float32 [m],
     score (G,) float32 in (0, 1] (sorted descending), contact_offset (G,) float32 [m] (contacts'
@@ -682,7 +675,7 @@ def load_ground_truth_grasps(name: str, robot: str = "b1z1") -> dict[str, Any]:
     tool_version (str), meta (dict: gripper geometry, annotation config, counts).
     Raises FileNotFoundError naming ``tools/annotate_grasps.py`` if the file is missing.
     """
-    path = grasp_file_path(name, robot)
+    path = grasp_file_path(name, gripper)
     if not path.is_file():
         raise FileNotFoundError(f"no ground-truth grasps at {path}; run `python tools/annotate_grasps.py --objects {name}`")
     with np.load(path, allow_pickle=False) as z:

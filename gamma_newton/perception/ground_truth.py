@@ -57,13 +57,14 @@ class GroundTruthGrasps:
                                   dtype=wp.int32, device=device)
 
     @classmethod
-    def for_env(cls, env, robot: str) -> GroundTruthGrasps:
-        """The shipped ground truth of ``robot``'s gripper for every object slot of ``env``."""
+    def for_env(cls, env, gripper: str) -> GroundTruthGrasps:
+        """The shipped ground truth of the gripper ``gripper`` (``robot.gripper_name``) for every object
+        slot of ``env``."""
         from gamma_newton.perception.grasp_annotation import load_ground_truth_grasps
 
         slots = [scene.object_names for scene in env.world.scenes]
         names = sorted({n for row in slots for n in row})
-        return cls(slots, {n: load_ground_truth_grasps(n, robot) for n in names}, env.device)
+        return cls(slots, {n: load_ground_truth_grasps(n, gripper) for n in names}, env.device)
 
     @property
     def num_grasps(self) -> int:

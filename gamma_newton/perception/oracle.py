@@ -57,9 +57,9 @@ class OraclePredictor:
         self.max_tries = int(max_tries)
 
     @classmethod
-    def for_env(cls, env, *, robot: str, **params) -> OraclePredictor:
-        """An oracle over ``env``'s object slots with the shipped ground truth of ``robot``'s gripper."""
-        return cls(GroundTruthGrasps.for_env(env, robot), **params)
+    def for_env(cls, env, **params) -> OraclePredictor:
+        """An oracle over ``env``'s object slots with the shipped ground truth of its robot's gripper."""
+        return cls(GroundTruthGrasps.for_env(env, env.cfg.robot.gripper_name), **params)
 
     def predict_env(self, env, roi, out: GraspBatch, camera: str = "gripper") -> None:
         """:meth:`predict` for ``env``'s current state, seen from its ``camera`` (the oracle reads
