@@ -349,3 +349,30 @@ def test_run_overrides_change_the_checkpoints_run_config_and_reject_unknown_keys
                          ("seed=3", "on the command line directly"), ("perception.roi_max_range", "is not key=value")):
         with pytest.raises(ValueError, match=message):
             task_config(compose(["device=cpu", f'eval.run_overrides=["{bad}"]'], config_name="eval"), checkpoint, None)
+
+
+def test_a_run_config_saved_before_the_robots_gripper_name_and_planner_reads_them_from_the_robot_yaml(tmp_path):
+    """robot.gripper_name and robot.planner describe the robot, not a training choice: a stored run
+    config without them (the committed ReachMM run) takes them from conf/robot/<name>.yaml; a robot
+    without a YAML fails with the fix named."""
+    import shutil
+
+    from omegaconf import OmegaConf
+
+    from gamma_newton.rl.policy import load_run_config
+
+    run = REPO / "checkpoints" / "b1z1" / "reachmm"
+    stored = OmegaConf.load(run / "train_config.yaml").robot
+    assert "gripper_name" not in stored and "planner" not in stored
+    cfg, _ = load_run_config(run)
+    assert cfg.robot.gripper_name == "z1"
+    assert list(cfg.robot.planner.footprint) == [0.45, 0.70, 0.30] and len(cfg.robot.planner.robot_boxes) == 2
+    assert cfg.robot.arm_init == stored.arm_init  # the stored keys stay the run's own
+
+    for name in ("train_config.yaml", "policy_meta.json"):
+        shutil.copy(run / name, tmp_path / name)
+    renamed = OmegaConf.load(tmp_path / "train_config.yaml")
+    renamed.robot.name = "nobody"
+    OmegaConf.save(renamed, tmp_path / "train_config.yaml")
+    with pytest.raises(FileNotFoundError, match=r"robot 'nobody' lacks \['gripper_name', 'planner'\]"):
+        load_run_config(tmp_path)

@@ -26,7 +26,27 @@ def load_run_config(run: Path) -> tuple[DictConfig, dict]:
     if "fusion" in cfg and "cluster_kernel" not in cfg.fusion:
         # Runs from before fusion.cluster_kernel existed: its choice changes no result, only the speed.
         cfg.fusion.cluster_kernel = "auto"
+    if "robot" in cfg:
+        _add_robot_keys(cfg.robot)
     return cfg, json.loads(meta_path.read_text())
+
+
+# Robot keys that describe the robot, not a training choice: a run saved before one existed reads
+# it from the robot's current conf/robot/<name>.yaml.
+_LATER_ROBOT_KEYS = ("gripper_name", "planner")
+
+
+def _add_robot_keys(robot: DictConfig) -> None:
+    missing = [key for key in _LATER_ROBOT_KEYS if key not in robot]
+    if not missing:
+        return
+    path = Path(__file__).resolve().parents[2] / "conf" / "robot" / f"{robot.name}.yaml"
+    if not path.is_file():
+        raise FileNotFoundError(f"the run config's robot {robot.name!r} lacks {missing} and {path} is missing; "
+                                f"add them under robot: in its train_config.yaml")
+    current = OmegaConf.load(path)
+    for key in missing:
+        robot[key] = current[key]
 
 
 def build_actor(run: Path, checkpoint: dict, device: str = "cpu"):
