@@ -376,3 +376,14 @@ def test_a_run_config_saved_before_the_robots_gripper_name_and_planner_reads_the
     OmegaConf.save(renamed, tmp_path / "train_config.yaml")
     with pytest.raises(FileNotFoundError, match=r"robot 'nobody' lacks \['gripper_name', 'planner'\]"):
         load_run_config(tmp_path)
+
+
+def test_the_lift_test_rejects_a_lift_without_lift_steps_or_with_negative_phases():
+    from omegaconf import OmegaConf
+
+    from gamma_newton.envs.lift_test import LiftTest
+
+    base = {"close_steps": 10, "lift_steps": 30, "hold_steps": 20, "height": 0.1, "min_rise": 0.05}
+    for bad in ({"lift_steps": 0}, {"close_steps": -1}, {"hold_steps": -5}):
+        with pytest.raises(ValueError, match="task.lift: lift_steps must be >= 1 and close_steps, hold_steps >= 0"):
+            LiftTest(None, OmegaConf.create({**base, **bad}), 1.0, 10)

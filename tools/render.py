@@ -70,7 +70,7 @@ def record_episode(cfg: DictConfig, checkpoint: str | None, policy_name: str | N
                     "grasps": f.position[0].cpu().numpy()[keep], "scores": f.score[0].cpu().numpy()[keep],
                     "valid": (f.valid[0] > 0).cpu().numpy()[keep], "gripper": env._gripper[0, :3].cpu().numpy().copy(),
                     "target": env.sim.object_poses()[0, target_slot, :3].cpu().numpy().copy(),
-                    "step": len(series["valid_fused"]), "lifting": bool(env._lift_step[0] > 0),
+                    "step": len(series["valid_fused"]), "lifting": bool(env.lift is not None and env.lift.step[0] > 0),
                 })
             if end.get("done"):
                 break

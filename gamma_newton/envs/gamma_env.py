@@ -28,6 +28,7 @@ from gamma_newton.envs.mm_env import MobileManipEnv
 from gamma_newton.mdp.observations import gaze_success, grasp_features, reach_features
 from gamma_newton.mdp.rewards import RewardContext, make_reward
 from gamma_newton.mdp.stats import EpisodeStats
+from gamma_newton.envs.lift_test import LiftTest
 from gamma_newton.perception.ground_truth import GroundTruthGrasps
 from gamma_newton.perception.pipeline import PerceptionPipeline
 from gamma_newton.perception.fusion import ERROR_NAMES, REWARD_SCORES, GraspFusion
@@ -118,27 +119,17 @@ class GammaEnv:
         self.prev_gripper_distance = torch.full((n,), math.inf, device=d)
         self.prev_ee_distance = torch.zeros(n, device=d)
         self.common_step = 0
-        self.lift = task.lift
         self.lift_test = bool(task.lift.enabled)
-        self._lift_total = int(task.lift.close_steps) + int(task.lift.lift_steps) + int(task.lift.hold_steps)
-        if self.lift_test and (int(task.lift.lift_steps) < 1 or min(int(task.lift.close_steps), int(task.lift.hold_steps)) < 0):
-            raise ValueError(f"task.lift: lift_steps must be >= 1 and close_steps, hold_steps >= 0; got {dict(task.lift)}")
-        self.kinematics = None
-        if self.lift_test:
-            from gamma_newton.sim.kinematics import ArmKinematics
-
-            self.kinematics = ArmKinematics.from_model(self.sim.model, lay, cfg.robot, d)
-        self._lift_step = torch.zeros(n, dtype=torch.long, device=d)
-        """0: not lifting; k: the k-th step of the lift test of this world."""
-        self._lift_start = torch.zeros((n, 7), device=d)
-        self._lift_object_z = torch.zeros(n, device=d)
+        self.lift = LiftTest(self.sim, task.lift, float(cfg.robot.arm_action_scale), self.num_actions) if self.lift_test else None
+        """The lift test after each grasp call (evaluation), or None."""
+        self.kinematics = self.lift.kinematics if self.lift_test else None
+        self._not_lifting = torch.zeros(n, dtype=torch.bool, device=d)
         at_call = ("success", "gaze_sr", "grasp_sr", "episode_steps", "top_level", "success_top_level")
         self._at_call = {k: torch.zeros(n, device=d) for k in at_call}
         self._diagnosis = {k: torch.full((n,), math.inf, device=d) for k in DIAGNOSIS}
         self._diagnosis["fused_precision"].fill_(math.nan)
         self.call_diagnosis = bool(task.get("call_diagnosis", False))
         self._fused_matched = wp.zeros(n, dtype=wp.int32, device=d)
-        self._lift_sr = torch.zeros(n, device=d)
         self.diagnosis_keys = DIAGNOSIS
         """Keys of the grasp-call diagnosis in ``extras["episode_end"]`` (the eval runner records them)."""
         self.curriculum_levels = self.sim.curriculum_levels
@@ -248,50 +239,12 @@ class GammaEnv:
         return TensorDict({"grasp": grasp, "depth": depth.contiguous(), "state": state}, batch_size=[n], device=self.device)
 
     # -------------------------------------------------------------------------------------- #
-    def _target_height(self) -> torch.Tensor:
-        return self.sim.object_poses()[torch.arange(self.num_envs, device=self.device), self.sim.target_slot.long(), 2]
-
-    def _lift_actions(self) -> torch.Tensor:
-        """(N, A) actions of the lift test: base still, gripper closed, the arm tracking the grasp
-        frame of the call raised along a ramp (one damped-least-squares step of the arm Jacobian)."""
-        from gamma_newton.sim.kinematics import damped_step, rotation_error
-
-        sim, lift = self.sim, self.lift
-        rise = ((self._lift_step - int(lift.close_steps)).clamp(min=0).float() / float(lift.lift_steps)).clamp(max=1.0)
-        target_p = self._lift_start[:, :3].clone()
-        target_p[:, 2] += float(lift.height) * rise
-        base, arm_q = sim.base_pose(), sim.arm_q()
-        error = torch.cat([target_p - self._gripper[:, :3], rotation_error(self._lift_start[:, 3:], self._gripper[:, 3:])], -1)
-        jac = self.kinematics.jacobian(base, arm_q)[:, :, 3:]
-        step = damped_step(jac, error)
-        arm = ((arm_q + step - sim.arm_target()) / float(self.cfg.robot.arm_action_scale)).clamp(-1.0, 1.0)
-        actions = torch.zeros((self.num_envs, self.num_actions), device=self.device)
-        actions[:, 3:3 + arm.shape[1]] = arm
-        actions[:, -1] = 1.0
-        return actions
-
-    def _advance_lift(self, calls: torch.Tensor, time_out: torch.Tensor, blown: torch.Tensor,
-                      lifting: torch.Tensor) -> torch.Tensor:
-        """One step of the lift tests (N,) bool masks in; returns the worlds whose episode ends now:
-        a finished lift test (LiftSR measured) or a time-out without a call. A call starts a test."""
-        start = calls & ~blown
-        finished = lifting & (self._lift_step >= self._lift_total) & ~blown
-        height = self._target_height()
-        risen = height - self._lift_object_z
-        self._lift_sr = torch.where(finished, (risen >= float(self.lift.min_rise)).float(), torch.zeros_like(risen))
-        self._lift_start = torch.where(start[:, None], self._gripper, self._lift_start)
-        self._lift_object_z = torch.where(start, height, self._lift_object_z)
-        running = lifting & ~finished & ~blown
-        self._lift_step = torch.where(start, torch.ones_like(self._lift_step),
-                                      torch.where(running, self._lift_step + 1, torch.zeros_like(self._lift_step)))
-        return (time_out & ~calls & ~blown) | finished
-
     def step(self, actions: torch.Tensor):
         sim = self.sim
         actions = actions.clamp(-1.0, 1.0)
-        lifting = self._lift_step > 0
+        lifting = self.lift.lifting if self.lift_test else self._not_lifting
         if self.lift_test:
-            actions = torch.where(lifting[:, None], self._lift_actions(), actions)
+            actions = torch.where(lifting[:, None], self.lift.actions(self._gripper), actions)
         sim.step(actions, auto_reset=False)
         blown = sim.blown_up.bool()
         if self.common_step % self.grasp_every == 0:
@@ -359,10 +312,10 @@ class GammaEnv:
                            ("episode_steps", sim.episode_length_buf.float()), ("top_level", top),
                            ("success_top_level", success * top)):
             self._at_call[key] = torch.where(at_call, value, self._at_call[key])
-        done = self._advance_lift(calls, time_out, blown, lifting) if self.lift_test else at_call
+        done = self.lift.advance(calls, time_out, blown, lifting, self._gripper) if self.lift_test else at_call
         metrics = dict(self._at_call)
         if self.lift_test:
-            metrics["lift_sr"] = self._lift_sr
+            metrics["lift_sr"] = self.lift.lift_sr
         self.stats.record(done, metrics)
 
         ended = done | blown
