@@ -5,6 +5,9 @@ defaults:
   - grasp: antipodal
   - _self_
 
+perception:
+  roi_max_range: null   # the timing on the camera's whole range, as in the docs' tables (training gates at 0.7 m)
+
 bench:
   steps: 50
   warmup: 5

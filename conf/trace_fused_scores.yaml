@@ -4,6 +4,9 @@
 defaults:
   - eval
   - _self_
+
+perception:
+  roi_max_range: null   # the traces on the camera's whole range, as in the docs' tables (training gates at 0.7 m)
 episodes: non_cluttered
 eval:
   num_episodes: 4         # one world per episode

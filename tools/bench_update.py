@@ -1,7 +1,7 @@
 """Time train.py's PPO update (rsl-rl's ``PPO.update``) at a run's observation shapes, under variants
 of the training config, one after the other on the same device.
 
-    python tools/bench_update.py env.num_envs=4096
+    python tools/bench_update.py                    # train.py's world count (4096 on CUDA)
     python tools/bench_update.py env.num_envs=4096 "+bench_update.variants.mb2=['train.runner.algorithm.num_mini_batches=2']" \
         bench_update.only=[tf32,mb2]
     python tools/bench_update.py device=cpu env.num_envs=4 train.runner.num_steps_per_env=3   # the CPU test
@@ -159,6 +159,10 @@ def main(cfg: DictConfig) -> None:
                                 f"policy_meta.json beside its checkpoints)")
     meta = json.loads(meta_path.read_text())
     device = resolve_device(str(cfg.device))
+    if cfg.env.num_envs is None:  # train.py's own default: 4 worlds on CPU, 4096 on CUDA
+        from gamma_newton.envs.mm_env import resolve_num_envs
+
+        cfg.env.num_envs = resolve_num_envs(cfg, device)
     results = {}
     for name in names:
         overrides = bench.variants[name]
