@@ -90,13 +90,14 @@ class GammaEnv:
         self.use_fused = cfg.reward.grasp_observation == "fused"
         n, d = self.num_envs, self.device
 
+        # Ground truth of every object type, packed once: GraspSR, the diagnosis, the oracle predictor
+        # and the oracle policy read it.
+        self.ground_truth = GroundTruthGrasps.for_env(self.sim, cfg.robot.gripper_name)
         self.fusion = GraspFusion.from_config(n, d, cfg.fusion, seed=int(cfg.seed), reward_score=cfg.reward.fused_score)
         self.fusion.reset(self.sim.p_goal_wp)
-        self.perception = PerceptionPipeline.from_config(self.sim, cfg.perception, cfg.grasp, fusion=self.fusion)
+        self.perception = PerceptionPipeline.from_config(self.sim, cfg.perception, cfg.grasp, fusion=self.fusion,
+                                                         ground_truth=self.ground_truth)
         self.camera = cfg.perception.camera
-
-        # Ground truth of every object type, packed once: GraspSR, the diagnosis and the oracle policy read it.
-        self.ground_truth = GroundTruthGrasps.for_env(self.sim, cfg.robot.gripper_name)
         lay = self.sim.world.layout
         self._grasp_body = torch.as_tensor(lay.grasp_body_idx, dtype=torch.long, device=d)
         self._base_body = torch.as_tensor(lay.base_body_idx, dtype=torch.long, device=d)

@@ -48,25 +48,28 @@ def make_roi(env, perception) -> RoiExtractor:
     return roi_from_config(env.num_envs, env.cfg.robot.cameras[perception.camera], perception, env.device)
 
 
-def _oracle(env, grasp):
-    return OraclePredictor.for_env(
-        env, facing_angle_deg=grasp.facing_angle_deg, position_noise=grasp.position_noise,
-        rotation_noise_deg=grasp.rotation_noise_deg, outlier_fraction=grasp.outlier_fraction,
-        outlier_radius=grasp.outlier_radius, max_tries=grasp.max_tries, seed=int(env.cfg.seed),
-    )
+def _oracle(env, grasp, ground_truth=None):
+    params = dict(facing_angle_deg=grasp.facing_angle_deg, position_noise=grasp.position_noise,
+                  rotation_noise_deg=grasp.rotation_noise_deg, outlier_fraction=grasp.outlier_fraction,
+                  outlier_radius=grasp.outlier_radius, max_tries=grasp.max_tries, seed=int(env.cfg.seed))
+    if ground_truth is None:
+        return OraclePredictor.for_env(env, **params)
+    return OraclePredictor(ground_truth, **params)
 
 
-def _antipodal(env, grasp):
+def _antipodal(env, grasp, ground_truth=None):  # sees the RoI only
     return antipodal_from_config(env.cfg.robot.gripper_geometry, grasp, env.device)
 
 
 PREDICTORS = {"antipodal": _antipodal, "oracle": _oracle}
-"""Grasp predictors by ``grasp.name``; each builder takes (env, grasp config)."""
+"""Grasp predictors by ``grasp.name``; each builder takes (env, grasp config, ground truth or None)."""
 
 
-def make_predictor(env, grasp) -> tuple[object, GraspBatch]:
-    """The configured predictor and its output batch (N, grasp.capacity)."""
+def make_predictor(env, grasp, ground_truth=None) -> tuple[object, GraspBatch]:
+    """The configured predictor and its output batch (N, grasp.capacity). ``ground_truth``: the env's
+    packed :class:`GroundTruthGrasps`, shared with a predictor that reads it (the oracle) instead of
+    loading it again."""
     if grasp is None or grasp.name not in PREDICTORS:
         name = None if grasp is None else grasp.name
         raise ValueError(f"unknown grasp predictor {name!r}; available: {', '.join(sorted(PREDICTORS))}")
-    return PREDICTORS[grasp.name](env, grasp), GraspBatch.allocate(env.num_envs, grasp.capacity, env.device)
+    return PREDICTORS[grasp.name](env, grasp, ground_truth), GraspBatch.allocate(env.num_envs, grasp.capacity, env.device)

@@ -38,11 +38,12 @@ class PerceptionPipeline:
         self.fusion = fusion
 
     @classmethod
-    def from_config(cls, env, perception, grasp, fusion=None) -> PerceptionPipeline:
+    def from_config(cls, env, perception, grasp, fusion=None, ground_truth=None) -> PerceptionPipeline:
         """Build for ``env`` (a MobileManipEnv with cameras) from the ``perception`` and ``grasp``
-        config sections; ``fusion`` (optional) receives the predictions in :meth:`perceive`."""
+        config sections; ``fusion`` (optional) receives the predictions in :meth:`perceive`;
+        ``ground_truth`` (optional) is the env's packed ground truth, for a predictor that reads it."""
         roi = make_roi(env, perception)
-        predictor, grasps = make_predictor(env, grasp)
+        predictor, grasps = make_predictor(env, grasp, ground_truth)
         return cls(perception.camera, roi, predictor, grasps, fusion)
 
     def predict(self, env) -> GraspBatch:
