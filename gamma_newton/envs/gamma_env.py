@@ -89,6 +89,8 @@ class GammaEnv:
             raise ValueError(f"task.grasp_frame={task.grasp_frame!r}; available: base, world")
         self.use_fused = cfg.reward.grasp_observation == "fused"
         n, d = self.num_envs, self.device
+        self.build_timer = self.sim.build_timer
+        self.build_timer.begin("task")
 
         # Ground truth of every object type, packed once: GraspSR, the diagnosis, the oracle predictor
         # and the oracle policy read it.
@@ -138,6 +140,7 @@ class GammaEnv:
         self.extras: dict = {}
         self._blowup_count = wp.to_torch(self.sim._blowup_count)
         self._update_gripper()
+        self.build_timer.end("task")
         self.prev_ee_distance.copy_(self._ee_distance())
         self._obs = self._observe()
 

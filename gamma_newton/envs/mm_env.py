@@ -60,7 +60,10 @@ class MobileManipEnv:
         if output is not None:
             wp.config.cuda_output = output  # before the first kernel loads
         wp.set_device(self.device)
-        with wp.ScopedDevice(self.device):
+        self.build_timer = PhaseTimer(self.device, enabled=True)
+        """Seconds of each phase of construction (``world``, ``solver``, ``cameras``, ``settle``; a task
+        env adds its own), for the build line of the tools."""
+        with wp.ScopedDevice(self.device), self.build_timer.phase("world"):
             self.world: BuiltWorld = build_world(cfg, self.num_envs, self.device, episodes)
         model = self.world.model
         self.model = model
@@ -122,8 +125,10 @@ class MobileManipEnv:
         self.state_0 = model.state()
         self.state_1 = model.state()
         self.control = model.control()
-        self._make_solver()
-        self.cameras = DepthCameras(model, dict(cfg.robot.cameras), lay.camera_body_idx) if cfg.env.cameras else None
+        with self.build_timer.phase("solver"):
+            self._make_solver()
+        with self.build_timer.phase("cameras"):
+            self.cameras = DepthCameras(model, dict(cfg.robot.cameras), lay.camera_body_idx) if cfg.env.cameras else None
         self.render_cameras = self.cameras is not None
         """Render depth every step; switch off at run time to step physics only (depth then goes stale)."""
 
@@ -163,7 +168,8 @@ class MobileManipEnv:
             self.state_0.joint_q.assign(q)
         self._graph_physics = None
         self._graph_cameras = None
-        self._settle()
+        with self.build_timer.phase("settle"):
+            self._settle()
 
     def _spawn_levels(self, cfg: Config, curriculum) -> np.ndarray:
         """(N, E, L, 3) robot spawn x, y, yaw of every bank episode at every curriculum level."""

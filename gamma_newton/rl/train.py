@@ -195,7 +195,8 @@ def train(cfg, log_dir: str | Path) -> Path:
     torch.manual_seed(int(cfg.seed))  # the policy's initial weights and its exploration noise
     env = GammaEnv(cfg)
     rank = f"rank {ranks.rank}/{ranks.world_size}: " if ranks.distributed else ""
-    print(f"{rank}built {env.num_envs} worlds on {env.device} in {time.perf_counter() - t0:.1f} s; "
+    phases = ", ".join(f"{k} {v:.1f}" for k, v in env.build_timer.seconds.items())
+    print(f"{rank}built {env.num_envs} worlds on {env.device} in {time.perf_counter() - t0:.1f} s ({phases}); "
           f"reward={cfg.reward.name}, fusion={'on' if cfg.fusion.enabled else 'off'}, grasp={cfg.grasp.name}, "
           f"seed={int(cfg.seed)}", flush=True)
     if ranks.is_main:

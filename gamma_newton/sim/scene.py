@@ -253,7 +253,7 @@ def make_episode(
             if free_x <= 0 or free_y <= 0:
                 break
             lx, ly = float(rng.uniform(-free_x, free_x)), float(rng.uniform(-free_y, free_y))
-            if all(np.hypot(lx - x, ly - y) >= radius + r + cfg.object_gap for x, y, r in discs):
+            if all(math.hypot(lx - x, ly - y) >= radius + r + cfg.object_gap for x, y, r in discs):
                 discs.append((lx, ly, radius))
                 wx, wy = _rotate(scene.receptacle_yaw, lx, ly)
                 poses[slot, :3] = (wx, wy, scene.top_height + cfg.drop_height)

@@ -198,33 +198,16 @@ def build_world(cfg: Config, num_envs: int, device: str,
     # Mass properties were computed once per mesh (above); density 0 skips recomputing them.
     object_cfg = newton.ModelBuilder.ShapeConfig(gap=cfg.sim.contact_gap, mu=0.8, density=0.0)
     for w, scene in enumerate(scenes):
-        first = episodes[w][0]
+        # Each world is assembled in its own builder and merged whole: a static shape added to
+        # the main builder is checked against every body jointed to the world frame so far (all
+        # earlier worlds' objects and robots), which made the build quadratic in the world count.
+        world = newton.ModelBuilder()
+        newton.solvers.SolverMuJoCo.register_custom_attributes(world)
+        world.rigid_gap = cfg.sim.contact_gap
+        _add_world_contents(world, robot_builder, scene, episodes[w][0], mass_props, meshes,
+                            object_cfg, static_cfg, max_obstacles)
         builder.begin_world(label=f"world{w}")
-        # The robot's spawn pose lives in its D6 coordinates (written below), not in a transform.
-        builder.add_builder(robot_builder)
-        for slot, name in enumerate(scene.object_names):
-            mass, com, inertia = mass_props[name]
-            body = builder.add_body(
-                xform=_pose(first.object_poses[slot, :3], first.object_poses[slot, 3:]),
-                mass=mass, com=com, inertia=inertia, lock_inertia=True, label=f"object{slot}",
-            )
-            builder.add_shape_mesh(body, mesh=meshes[name], cfg=object_cfg, label=f"object{slot}_{name}")
-        for i, box in enumerate(scene.receptacle_boxes):
-            builder.add_shape_box(
-                -1, xform=_pose(box.center, (0.0, 0.0, math.sin(box.yaw / 2), math.cos(box.yaw / 2))),
-                hx=box.half_extents[0], hy=box.half_extents[1], hz=box.half_extents[2], cfg=static_cfg,
-                label=f"receptacle{i}",
-            )
-        # SolverMuJoCo needs the same non-mesh shapes in every world: unused obstacle slots are
-        # parked as tiny boxes under the floor, where no ray and no body reaches them.
-        parked = Box((0.0, 0.0, -1.0), (0.01, 0.01, 0.01), 0.0)
-        slots = list(scene.obstacles) + [parked] * (max_obstacles - len(scene.obstacles))
-        for i, box in enumerate(slots):
-            builder.add_shape_box(
-                -1, xform=_pose(box.center, (0.0, 0.0, math.sin(box.yaw / 2), math.cos(box.yaw / 2))),
-                hx=box.half_extents[0], hy=box.half_extents[1], hz=box.half_extents[2], cfg=static_cfg,
-                label=f"obstacle{i}",
-            )
+        builder.add_builder(world)
         builder.end_world()
     builder.add_ground_plane(cfg=static_cfg)
 
@@ -235,6 +218,37 @@ def build_world(cfg: Config, num_envs: int, device: str,
     builder.joint_q = q.tolist()
     model = builder.finalize(device=device)
     return BuiltWorld(model=model, layout=layout, scenes=scenes, episodes=episodes)
+
+
+def _add_world_contents(world: newton.ModelBuilder, robot_builder: newton.ModelBuilder, scene: Scene,
+                        first: Episode, mass_props: dict[str, tuple], meshes: dict[str, newton.Mesh],
+                        object_cfg, static_cfg, max_obstacles: int) -> None:
+    """One world's robot, objects (at ``first``'s poses), receptacles and obstacle slots."""
+    # The robot's spawn pose lives in its D6 coordinates (written below), not in a transform.
+    world.add_builder(robot_builder)
+    for slot, name in enumerate(scene.object_names):
+        mass, com, inertia = mass_props[name]
+        body = world.add_body(
+            xform=_pose(first.object_poses[slot, :3], first.object_poses[slot, 3:]),
+            mass=mass, com=com, inertia=inertia, lock_inertia=True, label=f"object{slot}",
+        )
+        world.add_shape_mesh(body, mesh=meshes[name], cfg=object_cfg, label=f"object{slot}_{name}")
+    for i, box in enumerate(scene.receptacle_boxes):
+        world.add_shape_box(
+            -1, xform=_pose(box.center, (0.0, 0.0, math.sin(box.yaw / 2), math.cos(box.yaw / 2))),
+            hx=box.half_extents[0], hy=box.half_extents[1], hz=box.half_extents[2], cfg=static_cfg,
+            label=f"receptacle{i}",
+        )
+    # SolverMuJoCo needs the same non-mesh shapes in every world: unused obstacle slots are
+    # parked as tiny boxes under the floor, where no ray and no body reaches them.
+    parked = Box((0.0, 0.0, -1.0), (0.01, 0.01, 0.01), 0.0)
+    slots = list(scene.obstacles) + [parked] * (max_obstacles - len(scene.obstacles))
+    for i, box in enumerate(slots):
+        world.add_shape_box(
+            -1, xform=_pose(box.center, (0.0, 0.0, math.sin(box.yaw / 2), math.cos(box.yaw / 2))),
+            hx=box.half_extents[0], hy=box.half_extents[1], hz=box.half_extents[2], cfg=static_cfg,
+            label=f"obstacle{i}",
+        )
 
 
 def _layout(builder: newton.ModelBuilder, cfg: Config, n: int, n_slots: int) -> RobotLayout:
