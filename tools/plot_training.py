@@ -1,6 +1,12 @@
 """Learning curves of a training run from its TensorBoard log, as a PNG.
 
     python tools/plot_training.py RUN_DIR [RUN_DIR ...] --out docs/images/learning_curve.png
+    python tools/plot_training.py --chain A.json B.json ... --out curve.png   # one run in resumed parts
+
+A run is a TensorBoard folder, or a training summary JSON (``docs/bench/train_*.json``: its
+``scalars_by_iteration``, ``num_envs`` and ``num_steps_per_env``). With ``--chain`` the inputs are
+the parts of one resumed run, in order: each part is cut where the next one starts, and env-steps
+accumulate over the parts at each part's own worlds x steps per iteration.
 
 Plots, against env-steps: mean episode reward, success rate, GazeSR, GraspSR and the number of
 valid fused grasps; one line per run (labelled by folder name). Prints the first and last values.
@@ -33,6 +39,36 @@ def load_scalars(run: Path) -> dict[str, list[tuple[int, float]]]:
     return {k: sorted(v) for k, v in out.items()}
 
 
+def load_summary(path: Path) -> tuple[dict[str, list[tuple[int, float]]], int]:
+    """Scalars and env-steps per iteration of a training summary JSON."""
+    import json
+
+    data = json.loads(path.read_text())
+    missing = [k for k in ("scalars_by_iteration", "num_envs", "num_steps_per_env") if k not in data]
+    if missing:
+        raise ValueError(f"{path}: not a training summary (missing {', '.join(missing)})")
+    scalars = {tag: sorted((int(i), float(v)) for i, v in rows) for tag, rows in data["scalars_by_iteration"].items()}
+    return scalars, int(data["num_envs"]) * int(data["num_steps_per_env"])
+
+
+def chain_env_steps(parts: list[tuple[dict[str, list[tuple[int, float]]], int]]) -> dict[str, list[tuple[float, float]]]:
+    """One run from its resumed parts: (env-steps, value) per tag, each part cut where the next starts.
+
+    A part starts at its first logged iteration; iteration i of part k sits at the env-steps of all
+    iterations before part k's start (at their parts' rates) plus (i - start_k) x part k's rate."""
+    starts = [min(i for rows in scalars.values() for i, _ in rows) for scalars, _ in parts]
+    offsets = [0.0]
+    for k in range(1, len(parts)):
+        offsets.append(offsets[-1] + (starts[k] - starts[k - 1]) * parts[k - 1][1])
+    out: dict[str, list[tuple[float, float]]] = {}
+    for k, (scalars, rate) in enumerate(parts):
+        end = starts[k + 1] if k + 1 < len(parts) else None
+        for tag, rows in scalars.items():
+            out.setdefault(tag, []).extend((offsets[k] + (i - starts[k]) * rate, v) for i, v in rows
+                                           if i >= starts[k] and (end is None or i < end))
+    return out
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("runs", nargs="+", type=Path)
@@ -40,6 +76,7 @@ def main(argv=None) -> int:
     p.add_argument("--steps-per-iteration", type=int, default=0,
                    help="env-steps per iteration (num_envs x num_steps_per_env); 0 = read Perf/total_fps x time")
     p.add_argument("--labels", default="", help="comma-separated labels (default: folder names)")
+    p.add_argument("--chain", action="store_true", help="the inputs are the resumed parts of one run, in order")
     args = p.parse_args(argv)
 
     import matplotlib
@@ -48,7 +85,21 @@ def main(argv=None) -> int:
     import matplotlib.pyplot as plt
 
     labels = args.labels.split(",") if args.labels else [r.name for r in args.runs]
-    runs = [load_scalars(run) for run in args.runs]
+    env_steps = args.chain or all(run.suffix == ".json" for run in args.runs)
+    if args.chain:
+        runs = [chain_env_steps([load_summary(run) for run in args.runs])]
+        labels = labels[:1] if args.labels else [args.runs[-1].stem]
+    else:
+        runs = []
+        for run in args.runs:
+            if run.suffix == ".json":
+                scalars, rate = load_summary(run)
+                runs.append({tag: [(i * rate, v) for i, v in rows] for tag, rows in scalars.items()})
+            else:
+                scalars = load_scalars(run)
+                rate = args.steps_per_iteration
+                runs.append({tag: [(i * rate, v) for i, v in rows] for tag, rows in scalars.items()} if rate else scalars)
+        env_steps = env_steps or bool(args.steps_per_iteration)
     # Runs with the spawn curriculum also get its level and the success at the top level.
     tags = TAGS + [t for t in CURRICULUM_TAGS if any(t[0] in scalars for scalars in runs)]
     cols = min(len(tags), 4)
@@ -62,14 +113,15 @@ def main(argv=None) -> int:
             points = scalars.get(tag, [])
             if not points:
                 continue
-            it = [s for s, _ in points]
-            x = [i * args.steps_per_iteration / 1e6 for i in it] if args.steps_per_iteration else it
+            x = [s / 1e6 for s, _ in points] if env_steps else [s for s, _ in points]
             ax.plot(x, [v for _, v in points], label=label)
             ax.set_title(title)
-            ax.set_xlabel("env-steps [M]" if args.steps_per_iteration else "iteration")
+            ax.set_xlabel("env-steps [M]" if env_steps else "iteration")
             ax.grid(alpha=0.3)
-            print(f"{label:>20} {tag:>32}: first {points[0][1]:9.4f} (it {points[0][0]}), "
-                  f"last {points[-1][1]:9.4f} (it {points[-1][0]}), max {max(v for _, v in points):9.4f}")
+            at = "M env-steps" if env_steps else "it"
+            first, last = (points[0][0] / 1e6, points[-1][0] / 1e6) if env_steps else (points[0][0], points[-1][0])
+            print(f"{label:>20} {tag:>32}: first {points[0][1]:9.4f} ({at} {first:g}), "
+                  f"last {points[-1][1]:9.4f} ({at} {last:g}), max {max(v for _, v in points):9.4f}")
     axes[0].legend()
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)

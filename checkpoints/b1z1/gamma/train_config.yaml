@@ -73,6 +73,23 @@ robot:
     palm_width: 0.069
     palm_height: 0.082
     tip_to_grasp: 0.03
+  gripper_name: z1
+  planner:
+    footprint:
+    - 0.45
+    - 0.7
+    - 0.3
+    robot_boxes:
+    - - 0.42
+      - 0.67
+      - 0.24
+      - 0.03
+      - 0.545
+    - - 0.41
+      - 0.0
+      - 0.11
+      - 0.545
+      - 2.0
   cameras:
     gripper:
       body: link06
@@ -286,13 +303,13 @@ reward:
         angle_deg: 10.0
 train:
   max_iterations: 1500
-  resume: checkpoints/b1z1/gamma/model_363.pt
-  max_wall_s: 500.0
+  resume: /tmp/run/gamma/model_481.pt
+  max_wall_s: 415.0
   log_dir: /tmp/run/gamma
   tf32: true
   runner:
     num_steps_per_env: 24
-    save_interval: 20
+    save_interval: 10
     obs_groups:
       actor:
       - state
