@@ -263,6 +263,10 @@ class PerceptionCfg:
     roi_max_range: float | None = None
     """RoI points deeper than this are dropped [m] (None: the camera's own max_range). Views from
     far away give coarser, less precise grasps; the depth observation keeps its full range."""
+    render_size: list[int] | None = None
+    """[width, height] [px] of a render of ``camera`` made for the RoI alone, on the perception
+    steps (None: the RoI reads the camera's observation image). The same mount and fields of view;
+    the observation keeps the camera's own resolution."""
 
 
 @dataclass

@@ -13,7 +13,7 @@ import torch
 
 from conftest import REPO, compose
 from gamma_newton.eval.episodes import load_episode_set
-from gamma_newton.eval.runner import run_episodes
+from gamma_newton.eval.runner import EpisodeResults, results_by_target, run_episodes
 
 
 class _FakeEnv:
@@ -183,6 +183,11 @@ def test_eval_tool_with_the_oracle_writes_json_and_row(tmp_path):
     fused = diagnosis["fused"]
     assert fused["precision"] is None or fused["precision"]["calls"] == sum(p == p for p in precision)
     assert all(0.0 <= p <= 1.0 for p in precision if p == p)
+    # By target: the episodes split over their targets' object types, GraspSR weighted back is the total.
+    by_target = record["by_target"]
+    names = [load_episode_set("b1z1", "non_cluttered").target_name(i) for i in range(4)]
+    assert {k: v["episodes"] for k, v in by_target.items()} == {n: names.count(n) for n in set(names)}
+    assert sum(v["grasp_sr"] * v["episodes"] for v in by_target.values()) == pytest.approx(4 * record["grasp_sr"])
 
 
 @pytest.mark.slow
@@ -296,6 +301,7 @@ def test_merge_evals_joins_shards_and_rejects_mismatches(tmp_path):
     assert merged["per_episode"]["grasp_sr"] == [1.0, 0.0, 0.0, 0.0, 1.0, 1.0]
     assert merged["commit"] == "c0+c3" and [s["first_episode"] for s in merged["shards"]] == [3, 0]
     assert "| b1z1 | cluttered | GAMMA | 0.000 | 0.500 |" in (tmp_path / "all.md").read_text()
+    assert sum(row["episodes"] for row in merged["by_target"].values()) == 6
     for bad, message in ((_shard(2, [1.0, 1.0]), "appear in more than one shard"),
                          (_shard(6, [1.0], method="ReachMM"), "differ in 'method'")):
         (tmp_path / "bad.json").write_text(json.dumps(bad))
@@ -387,3 +393,27 @@ def test_the_lift_test_rejects_a_lift_without_lift_steps_or_with_negative_phases
     for bad in ({"lift_steps": 0}, {"close_steps": -1}, {"hold_steps": -5}):
         with pytest.raises(ValueError, match="task.lift: lift_steps must be >= 1 and close_steps, hold_steps >= 0"):
             LiftTest(None, OmegaConf.create({**base, **bad}), 1.0, 10)
+
+
+def test_results_by_target_groups_finished_episodes_by_their_targets_object_type():
+    episode_set = load_episode_set("b1z1", "cluttered")
+    ids = np.arange(40)
+    names = np.array([episode_set.target_name(int(i)) for i in ids])
+    first = names[0]
+    finished = np.ones(40, dtype=bool)
+    finished[-1] = False  # an unfinished episode counts nowhere
+    precision = np.where(names == first, 0.5, np.nan)
+    results = EpisodeResults(episode_id=ids, finished=finished, blown_up=np.zeros(40),
+                             grasp_sr=(names == first).astype(float), success=np.ones(40), gaze_sr=np.zeros(40),
+                             lift_sr=np.zeros(40), episode_steps=np.full(40, 80.0), fused_precision=precision)
+    table = results_by_target(results, episode_set)
+    assert list(table) == sorted(set(names[:-1].tolist()))
+    assert sum(row["episodes"] for row in table.values()) == 39
+    assert table[first]["grasp_sr"] == 1.0 and table[first]["fused_precision"] == 0.5
+    for name, row in table.items():
+        assert row["episodes"] == int(((names == name) & finished).sum())
+        if name != first:
+            assert row["grasp_sr"] == 0.0 and row["fused_precision"] is None
+    # The set's own bookkeeping: episode i plays round i // S of scene i % S.
+    s = episode_set.num_scenes
+    assert episode_set.target_name(s + 3) == episode_set.scenes[3].object_names[episode_set.episodes[3][1].target_slot]

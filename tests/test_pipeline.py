@@ -79,3 +79,47 @@ def test_a_camera_the_robot_lacks_is_named_in_the_error(env_and_cfg):
     perception.camera = "belly"
     with pytest.raises(ValueError, match=r"perception.camera='belly' needs that depth camera"):
         PerceptionPipeline.from_config(env, perception, cfg.grasp)
+
+
+def test_render_size_at_the_cameras_own_size_reproduces_the_observation_roi(env_and_cfg):
+    env, cfg = env_and_cfg
+    cam = cfg.robot.cameras[cfg.perception.camera]
+    perception = cfg.perception.copy()
+    perception.render_size = [cam.width, cam.height]
+    own = PerceptionPipeline.from_config(env, perception, cfg.grasp)
+    shared = PerceptionPipeline.from_config(env, cfg.perception, cfg.grasp)
+    assert own.cameras is not None and shared.cameras is None
+    own.predict(env)
+    shared.predict(env)
+    assert int(shared.roi.counts.sum()) > 0
+    assert torch.equal(own.roi.counts, shared.roi.counts)
+    assert torch.equal(own.roi.points, shared.roi.points)
+
+
+def test_render_size_gives_the_roi_a_finer_image_and_leaves_the_observation_alone(env_and_cfg):
+    env, cfg = env_and_cfg
+    cam = cfg.robot.cameras[cfg.perception.camera]
+    perception = cfg.perception.copy()
+    perception.render_size = [2 * cam.width, 2 * cam.height]
+    perception.roi_max_points = 4 * cfg.perception.roi_max_points
+    fine = PerceptionPipeline.from_config(env, perception, cfg.grasp)
+    coarse = PerceptionPipeline.from_config(env, cfg.perception, cfg.grasp)
+    observation = env.cameras.depth.clone()
+    fine.predict(env)
+    coarse.predict(env)
+    assert torch.equal(env.cameras.depth, observation)  # the policy's image is not touched
+    assert fine.cameras.depth.shape[-2:] == (2 * cam.height, 2 * cam.width)
+    seen = coarse.roi.counts > 0
+    assert bool(seen.any())
+    # Twice the resolution per axis: about four times the RoI points of the same view.
+    ratio = fine.roi.counts[seen].float() / coarse.roi.counts[seen].float()
+    assert bool(((ratio > 2.5) & (ratio < 5.5)).all()), ratio
+
+
+@pytest.mark.parametrize("size", [[128], [0, 64]])
+def test_a_bad_render_size_is_named_in_the_error(env_and_cfg, size):
+    env, cfg = env_and_cfg
+    perception = cfg.perception.copy()
+    perception.render_size = size
+    with pytest.raises(ValueError, match=r"perception.render_size=.*\[width, height\]"):
+        PerceptionPipeline.from_config(env, perception, cfg.grasp)

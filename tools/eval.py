@@ -54,7 +54,8 @@ def main(cfg: DictConfig) -> None:
     from gamma_newton.utils.runs import resolve_device
     from gamma_newton.eval.episodes import load_episode_set
     from gamma_newton.eval.policies import load_policy_checkpoint, make_policy, task_config
-    from gamma_newton.eval.runner import RESULTS_TABLE_HEADER, grasp_call_diagnosis, results_row, run_episodes
+    from gamma_newton.eval.runner import (RESULTS_TABLE_HEADER, grasp_call_diagnosis, results_by_target, results_row,
+                                          run_episodes)
     from gamma_newton.utils.git import commit_id
     from gamma_newton.utils.runs import run_dir
 
@@ -92,6 +93,7 @@ def main(cfg: DictConfig) -> None:
               "per_episode": {k: v.tolist() for k, v in results.items()}}
     tol_d, tol_a = (float(v) for v in cfg.task.grasp_sr_tolerance)
     record["grasp_call_diagnosis"] = grasp_call_diagnosis(results, tol_d, tol_a)
+    record["by_target"] = results_by_target(results, episode_set)
     if cfg.policy == "oracle":
         record["oracle_feasible_plans"] = float(policy.feasible.float().mean())
         record["oracle_misses"] = oracle_misses(results)
@@ -109,6 +111,10 @@ def main(cfg: DictConfig) -> None:
               f"to the valid fused grasps: distance {fused['min_distance_m']} m, angle {fused['angle_within_deg']} deg, "
               f"matched {fused['matched']}, none valid {fused['no_valid_fused_grasp']}, precision of the fused set "
               f"{fused['precision']['mean'] if fused['precision'] else 'n/a'}")
+    for name, row in record["by_target"].items():
+        precision = "n/a" if row["fused_precision"] is None else f"{row['fused_precision']:.2f}"
+        print(f"  target {name:>10}: {row['episodes']:4d} episodes, GraspSR {row['grasp_sr']:.2f}, success "
+              f"{row['success']:.2f}, fused set's precision at the call {precision}")
     if "oracle_ik_cuda_graph" in record:
         print(f"oracle arm IK on {env.device}: {record['oracle_ik_cuda_graph']}")
     if not timing["complete"]:

@@ -5,7 +5,8 @@ into one result, as if one job had played them all.
 
 The shards must share robot, episode set, method, checkpoint and seed, and no episode may appear in
 two of them. Writes ``OUT.json`` (the rates over the union, ``per_episode`` in episode order,
-``shards``: each input's file, commit, device, episode range and completeness) and prints the
+``shards``: each input's file, commit, device, episode range and completeness, ``by_target`` as
+``tools/eval.py`` writes it) and prints the
 markdown row of ``tools/eval.py`` beside it (``OUT.md``).
 """
 
@@ -20,7 +21,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from gamma_newton.eval.runner import RESULTS_TABLE_HEADER, EpisodeResults, results_row  # noqa: E402
+from gamma_newton.eval.episodes import load_episode_set  # noqa: E402
+from gamma_newton.eval.runner import RESULTS_TABLE_HEADER, EpisodeResults, results_by_target, results_row  # noqa: E402
 
 SAME = ("robot", "episode_set", "method", "checkpoint", "seed")
 
@@ -51,8 +53,9 @@ def merge(records: list[dict], names: list[str]) -> dict:
                "first_episode": int(r.get("first_episode", 0)), "episodes": int(r["episodes"]),
                "complete": bool(r.get("complete", True))} for r, name in zip(records, names)]
     commits = sorted({str(r.get("commit")) for r in records})
+    by_target = results_by_target(results, load_episode_set(first["robot"], first["episode_set"]))
     return {**summary, **{k: first.get(k) for k in SAME}, "commit": "+".join(commits),
-            "complete": all(s["complete"] for s in shards), "shards": shards,
+            "complete": all(s["complete"] for s in shards), "shards": shards, "by_target": by_target,
             "per_episode": {k: (v.astype(int) if k == "episode_id" else v).tolist() for k, v in results.items()}}
 
 

@@ -71,6 +71,11 @@ class EpisodeSet:
     def episode_id(self, scene: int, round_: int) -> int:
         return round_ * self.num_scenes + scene
 
+    def target_name(self, episode_id: int) -> str:
+        """The object type of episode ``episode_id``'s target."""
+        scene, round_ = episode_id % self.num_scenes, episode_id // self.num_scenes
+        return self.scenes[scene].object_names[self.episodes[scene][round_].target_slot]
+
     def subset(self, num_episodes: int | None, one_world_per_episode: bool = False, first_episode: int = 0
                ) -> tuple[list[Scene], list[list[Episode]], np.ndarray]:
         """The worlds that play episodes ``first_episode .. first_episode + num_episodes - 1``

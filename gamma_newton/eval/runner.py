@@ -18,7 +18,8 @@ from tqdm import tqdm
 from gamma_newton.eval.episodes import EpisodeSet
 from gamma_newton.sim.scene import Episode
 
-__all__ = ["METRICS", "RESULTS_TABLE_HEADER", "EpisodeResults", "grasp_call_diagnosis", "results_row", "run_episodes"]
+__all__ = ["METRICS", "RESULTS_TABLE_HEADER", "EpisodeResults", "grasp_call_diagnosis", "results_by_target", "results_row",
+           "run_episodes"]
 
 METRICS = ("gaze_sr", "grasp_sr", "lift_sr", "success", "episode_steps")
 """Per-episode rates; ``extras["episode_end"]`` may also carry the env's grasp-call diagnosis
@@ -93,6 +94,24 @@ def grasp_call_diagnosis(results: EpisodeResults, max_distance: float, max_angle
                                "position_only": int((miss & ~near & aligned).sum()),
                                "both": int((miss & ~near & ~aligned).sum())}
         out[pre] = entry
+    return out
+
+
+def results_by_target(results: EpisodeResults, episode_set: EpisodeSet) -> dict[str, dict]:
+    """Per target object type (sorted by name): ``episodes`` (finished ones) and the mean of each
+    of the METRICS over them, and ``fused_precision`` (the mean over the calls where the env
+    recorded it; None without). GraspSR follows the fused set's precision object by object, so this
+    table tells which objects the predictor fails on."""
+    done = results["finished"].astype(bool) & (results["blown_up"] < 0.5)
+    names = np.array([episode_set.target_name(int(i)) for i in results["episode_id"]])
+    precision = results.get("fused_precision")
+    out = {}
+    for name in sorted(set(names[done].tolist())):
+        mask = done & (names == name)
+        row = {"episodes": int(mask.sum()), **{k: float(np.mean(results[k][mask])) for k in METRICS}}
+        known = mask & np.isfinite(precision) if precision is not None else None
+        row["fused_precision"] = float(precision[known].mean()) if known is not None and known.any() else None
+        out[name] = row
     return out
 
 

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
+
+from omegaconf import OmegaConf
+
 from gamma_newton.perception.antipodal import AntipodalPredictor
 from gamma_newton.perception.grasps import GraspBatch
 from gamma_newton.perception.oracle import OraclePredictor
 from gamma_newton.perception.roi import RoiExtractor
 from gamma_newton.sensors.depth import pinhole_intrinsics
 
-__all__ = ["PREDICTORS", "antipodal_from_config", "make_predictor", "make_roi", "roi_from_config", "roi_max_range"]
+__all__ = ["PREDICTORS", "antipodal_from_config", "make_predictor", "make_roi", "perception_camera", "roi_from_config", "roi_max_range"]
 
 
 def roi_from_config(num_worlds: int, cam, perception, device: str) -> RoiExtractor:
@@ -40,12 +44,28 @@ def antipodal_from_config(geometry, grasp, device: str) -> AntipodalPredictor:
     )
 
 
-def make_roi(env, perception) -> RoiExtractor:
-    """RoI extractor for ``env``'s ``perception.camera`` (shapes and intrinsics from that camera)."""
+def perception_camera(env, perception):
+    """The camera config the RoI is taken from: ``perception.camera`` of the robot, at
+    ``perception.render_size`` when set (same mount and fields of view)."""
     if env.cameras is None or perception.camera not in env.cameras.names:
         raise ValueError(f"perception.camera={perception.camera!r} needs that depth camera; env cameras: "
                          f"{env.cameras.names if env.cameras else 'off (env.cameras=false)'}")
-    return roi_from_config(env.num_envs, env.cfg.robot.cameras[perception.camera], perception, env.device)
+    cam = env.cfg.robot.cameras[perception.camera]
+    size = perception.get("render_size")
+    if size is None:
+        return cam
+    if len(size) != 2 or min(int(v) for v in size) < 1:
+        raise ValueError(f"perception.render_size={list(size)}; give [width, height] in pixels, or null to take "
+                         f"the RoI from the camera's observation image")
+    if dataclasses.is_dataclass(cam):
+        return dataclasses.replace(cam, width=int(size[0]), height=int(size[1]))
+    return OmegaConf.merge(cam, {"width": int(size[0]), "height": int(size[1])})
+
+
+def make_roi(env, perception) -> RoiExtractor:
+    """RoI extractor for ``env``'s ``perception.camera`` (shapes and intrinsics from
+    :func:`perception_camera`)."""
+    return roi_from_config(env.num_envs, perception_camera(env, perception), perception, env.device)
 
 
 def _oracle(env, grasp, ground_truth=None):

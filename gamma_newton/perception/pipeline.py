@@ -6,11 +6,15 @@ The env, the fusion evaluation (``tools/eval_fusion.py``) and the predictor eval
 
     perception = PerceptionPipeline.from_config(env, cfg.perception, cfg.grasp, fusion=fusion)
     grasps = perception.perceive(env)   # RoI -> predict -> fusion insert; grasps: GraspBatch (N, M)
+
+With ``perception.render_size`` the pipeline renders its camera itself, at that resolution, each
+time it predicts: the RoI's points are then finer than the observation image's (the contacts of
+a silhouette pair, and so the closing axis, are only as precise as the pixel grid).
 """
 
 from __future__ import annotations
 
-from gamma_newton.perception.build import make_predictor, make_roi
+from gamma_newton.perception.build import make_predictor, make_roi, perception_camera
 from gamma_newton.perception.grasps import GraspBatch
 
 __all__ = ["PerceptionPipeline"]
@@ -28,14 +32,17 @@ class PerceptionPipeline:
             rewritten by every :meth:`predict`.
         fusion: the :class:`~gamma_newton.perception.fusion.GraspFusion` that :meth:`perceive`
             inserts into, or None (predictions only).
+        cameras: the pipeline's own :class:`~gamma_newton.sensors.depth.DepthCameras` of that one
+            camera at ``perception.render_size``, or None (the RoI reads the env's image).
     """
 
-    def __init__(self, camera: str, roi, predictor, grasps: GraspBatch, fusion=None):
+    def __init__(self, camera: str, roi, predictor, grasps: GraspBatch, fusion=None, cameras=None):
         self.camera = camera
         self.roi = roi
         self.predictor = predictor
         self.grasps = grasps
         self.fusion = fusion
+        self.cameras = cameras
 
     @classmethod
     def from_config(cls, env, perception, grasp, fusion=None, ground_truth=None) -> PerceptionPipeline:
@@ -43,14 +50,24 @@ class PerceptionPipeline:
         config sections; ``fusion`` (optional) receives the predictions in :meth:`perceive`;
         ``ground_truth`` (optional) is the env's packed ground truth, for a predictor that reads it."""
         roi = make_roi(env, perception)
+        cameras = None
+        if perception.get("render_size") is not None:
+            from gamma_newton.sensors.depth import DepthCameras
+
+            cameras = DepthCameras(env.model, {perception.camera: perception_camera(env, perception)},
+                                   {perception.camera: env.world.layout.camera_body_idx[perception.camera]})
         predictor, grasps = make_predictor(env, grasp, ground_truth)
-        return cls(perception.camera, roi, predictor, grasps, fusion)
+        return cls(perception.camera, roi, predictor, grasps, fusion, cameras)
 
     def predict(self, env) -> GraspBatch:
         """RoI of the camera's current depth image around each world's p_goal, then the predictor on
         it; returns :attr:`grasps` (rewritten in place; score 0 = empty slot). Reads the depth that
-        ``env`` rendered last; allocates nothing."""
+        ``env`` rendered last, or renders :attr:`cameras` at ``env``'s current state first;
+        allocates nothing."""
         cameras = env.cameras
+        if self.cameras is not None:
+            self.cameras.render(env.state_0)
+            cameras = self.cameras
         self.roi.update(cameras.depth_view(self.camera), cameras.transforms_view(self.camera), env.p_goal_wp)
         self.predictor.predict_env(env, self.roi, self.grasps, self.camera)
         return self.grasps
