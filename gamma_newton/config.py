@@ -303,6 +303,13 @@ class AntipodalGraspCfg:
     """[m]"""
     contact_offsets: list[float] = MISSING
     """Contacts' midpoint positions on the approach axis, tried in order until the gripper fits [m]."""
+    crease_angle_deg: float | None = MISSING
+    """Drop pairs whose contact sits next to a flat visible face whose normal is more than this far
+    from perpendicular to the closing axis (a box seen at an angle) [deg]; None: no crease test."""
+    face_radius: float = MISSING
+    """[m] how far from a contact the crease test looks for the flat face's points."""
+    planar_angle_deg: float = MISSING
+    """Two neighbouring face normals within this angle make a flat face [deg]."""
 
 
 @dataclass

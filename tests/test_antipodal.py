@@ -21,7 +21,36 @@ from gamma_newton.sensors.depth import DepthCameras, pinhole_intrinsics
 GEOMETRY = SimpleNamespace(max_opening=0.079, finger_depth=0.079, finger_width=0.072, finger_thickness=0.027,
                            palm_depth=0.077, palm_width=0.069, palm_height=0.082, tip_to_grasp=0.030)
 PARAMS = dict(friction=0.8, num_angles=3, approach_spread_deg=40.0, min_width=0.005, clearance=0.003,
-              contact_offsets=(0.0, 0.01, 0.02))
+              contact_offsets=(0.0, 0.01, 0.02), crease_angle_deg=None, face_radius=0.015, planar_angle_deg=2.0)
+
+
+def adjacent_face_normal_reference(points, normals, count, c, eye, radius, cos_planar):
+    """The kernel's ``_adjacent_face_normal``: the flat visible face next to point ``c``, or None."""
+    near = []
+    for j in range(count):
+        n = normals[j]
+        if j == c or np.linalg.norm(n) < 0.5:
+            continue
+        ray = (points[j] - eye) / np.linalg.norm(points[j] - eye)
+        if abs(n @ ray) < 0.05:  # a contour normal
+            continue
+        d = np.linalg.norm(points[j] - points[c])
+        if d < radius:
+            near.append((d, j))
+    if not near:
+        return None
+    first = min(near)[1]  # the nearest (the lower index among equals)
+    face, q0 = normals[first], points[first]
+    members = [j for _, j in sorted(near, key=lambda t: t[1]) if normals[j] @ face >= cos_planar]
+    if len(members) < 3:
+        return None
+    dist = [np.linalg.norm(points[j] - q0) for j in members]
+    far = members[int(np.argmax(dist))] if max(dist) > 0 else first  # the first of the farthest
+    axis = points[far] - q0
+    length = np.linalg.norm(axis)
+    spread = max((np.linalg.norm(np.cross(points[j] - q0, axis)) / length if length > 1e-9
+                  else np.linalg.norm(points[j] - q0)) for j in members)
+    return face if spread >= radius / 4 else None
 
 
 def antipodal_reference(points, normals, counts, cam_pos, capacity, p=PARAMS, g=GEOMETRY):
@@ -64,6 +93,12 @@ def antipodal_reference(points, normals, counts, cam_pos, capacity, p=PARAMS, g=
             pj = points[w, best]
             wd = np.linalg.norm(pj - pi)
             y = (pj - pi) / wd
+            if p["crease_angle_deg"] is not None:
+                sine = math.sin(math.radians(p["crease_angle_deg"]))
+                faces = [adjacent_face_normal_reference(points[w], normals[w], c, k, cam_pos[w], p["face_radius"],
+                                                        math.cos(math.radians(p["planar_angle_deg"]))) for k in (i, best)]
+                if any(f is not None and abs(f @ y) > sine for f in faces):
+                    continue
             center = (pi + pj) / 2
             view = center - cam_pos[w]
             view /= np.linalg.norm(view)
@@ -113,6 +148,83 @@ def _predict(points, normals, counts, cam_pos, capacity):
     return {k: v.cpu().numpy() for k, v in batch.views().items()}
 
 
+def _predict_with(points, normals, counts, cam_pos, capacity, params):
+    n = points.shape[0]
+    tfs = np.zeros((n, 7), dtype=np.float32)
+    tfs[:, :3] = cam_pos
+    tfs[:, 6] = 1.0
+    batch = GraspBatch.allocate(n, capacity, DEVICE)
+    AntipodalPredictor(GEOMETRY, DEVICE, **params).predict(
+        wp.array(points, dtype=wp.vec3, device=DEVICE), wp.array(normals, dtype=wp.vec3, device=DEVICE),
+        wp.array(counts, dtype=wp.int32, device=DEVICE), wp.array(tfs, dtype=wp.transform, device=DEVICE), batch)
+    return {k: v.cpu().numpy() for k, v in batch.views().items()}
+
+
+def _box_views(rng, n, p_max):
+    """Points of boxes seen from a camera: two visible side faces (exact normals, on a pixel-like grid)
+    and their two silhouette edges with contour normals (perpendicular to the viewing ray), turned by
+    a random yaw so that some views are face-on and some see the box at an angle."""
+    points = np.zeros((n, p_max, 3))
+    normals = np.zeros((n, p_max, 3))
+    counts = np.zeros(n, dtype=np.int32)
+    eye = np.zeros((n, 3))
+    face_on = np.zeros(n, dtype=bool)
+    for w in range(n):
+        yaw = rng.choice([0.0, rng.uniform(0.45, 0.9)])  # at an angle: beyond the 20 deg crease angle
+        face_on[w] = yaw == 0.0
+        rot = np.array([[math.cos(yaw), -math.sin(yaw), 0], [math.sin(yaw), math.cos(yaw), 0], [0, 0, 1]])
+        half = np.array([0.02, 0.025, 0.05])
+        pts, nrm = [], []
+        faces = ((0, -1.0), (1, 1.0)) if yaw else ((0, -1.0),)  # the faces that face the camera at -x
+        for axis, sign in faces:
+            other = 1 - axis
+            for u in np.linspace(-half[other] + 0.002, half[other] - 0.002, 8):  # about 5 mm apart, as pixels
+                for v in np.linspace(-half[2] + 0.01, half[2] - 0.01, 6):
+                    q = np.zeros(3)
+                    q[axis], q[other], q[2] = sign * half[axis], u, v
+                    n_local = np.zeros(3)
+                    n_local[axis] = sign
+                    pts.append(rot @ q)
+                    nrm.append(rot @ n_local)
+        cam = np.array([-0.4, 0.0, 0.0])
+        for side in (-1.0, 1.0):  # the two silhouette edges: extreme points across the view
+            corner_candidates = [rot @ (half * np.array([sx, sy, 1.0])) for sx in (-1, 1) for sy in (-1, 1)]
+            corner = max(corner_candidates, key=lambda c: side * c[1])
+            for v in np.linspace(-half[2] + 0.01, half[2] - 0.01, 4):
+                q = np.array([corner[0], corner[1], v])
+                ray = (q - cam) / np.linalg.norm(q - cam)
+                out = np.array([0.0, side, 0.0])
+                out -= (out @ ray) * ray
+                pts.append(q)
+                nrm.append(out / np.linalg.norm(out))
+        k = len(pts)
+        points[w, :k], normals[w, :k], counts[w] = pts, nrm, k
+        eye[w] = cam
+    return points, normals, counts, eye, face_on
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_crease_test_matches_numpy_reference_on_boxes(seed):
+    rng = np.random.default_rng(seed)
+    points, normals, counts, eye, face_on = _box_views(rng, 6, 128)
+    assert face_on.any() and not face_on.all()
+    params = dict(PARAMS, friction=0.5, crease_angle_deg=20.0)
+    args = (points.astype(np.float32), normals.astype(np.float32), counts, eye.astype(np.float32), 48)
+    got = _predict_with(*args, params)
+    ref_p, ref_frames, ref_w, ref_s = antipodal_reference(points.astype(np.float32).astype(np.float64),
+                                                          normals.astype(np.float32).astype(np.float64), counts, eye, 48, p=params)
+    filled = ref_s > 0
+    np.testing.assert_array_equal(got["score"] > 0, filled)
+    np.testing.assert_allclose(got["position"][filled], ref_p[filled], atol=1e-5)
+    np.testing.assert_allclose(got["score"][filled], ref_s[filled], atol=1e-4)
+    # Face-on views keep their pairs (the visible face is perpendicular to the closing axis); a box
+    # seen at an angle loses the pairs across its edges.
+    without = _predict_with(*args, dict(params, crease_angle_deg=None))
+    kept, before = filled.sum(1), (without["score"] > 0).sum(1)
+    assert before.min() > 0
+    assert (kept[face_on] == before[face_on]).all() and (kept[~face_on] < before[~face_on]).all()
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_antipodal_matches_numpy_reference(seed):
     rng = np.random.default_rng(seed)
@@ -156,8 +268,11 @@ def _render_roi(shape: str, contour: bool):
         builder.add_shape_sphere(-1, xform=xf, radius=0.03)
     elif shape == "cylinder":
         builder.add_shape_cylinder(-1, xform=xf, radius=0.03, half_height=0.06)
-    else:
+    elif shape == "box":
         builder.add_shape_box(-1, xform=xf, hx=0.02, hy=0.03, hz=0.05)
+    else:  # "box_turned": seen at an angle, two side faces in view
+        turned = wp.transform(tuple(center), wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), math.radians(40.0)))
+        builder.add_shape_box(-1, xform=turned, hx=0.02, hy=0.025, hz=0.05)
     builder.end_world()
     model = builder.finalize(device=DEVICE)
     state = model.state()
@@ -173,14 +288,16 @@ def _render_roi(shape: str, contour: bool):
     return roi, cams, center
 
 
+@pytest.mark.parametrize("crease", [None, 20.0])
 @pytest.mark.parametrize("contour", [False, True])
 @pytest.mark.parametrize("shape", ["sphere", "cylinder", "box"])
-def test_grasps_on_rendered_shapes_close_through_antipodal_contacts(shape, contour):
+def test_grasps_on_rendered_shapes_close_through_antipodal_contacts(shape, contour, crease):
     roi, cams, center = _render_roi(shape, contour)
     batch = GraspBatch.allocate(1, 384, DEVICE)
     # Contour normals are accurate enough for the ground truth's mu = 0.5 (the shipped default);
-    # depth-difference normals need a wider cone to find any pair.
-    params = dict(PARAMS, friction=0.5 if contour else 0.8)
+    # depth-difference normals need a wider cone to find any pair. The crease test keeps the
+    # grasps of curved shapes and of a box seen face-on.
+    params = dict(PARAMS, friction=0.5 if contour else 0.8, crease_angle_deg=crease)
     AntipodalPredictor(GEOMETRY, DEVICE, **params).predict(roi._points, roi._normals, roi._counts, cams.transforms_view("g"), batch)
     out = {k: v.cpu().numpy()[0] for k, v in batch.views().items()}
     filled = out["score"] > 0
@@ -229,3 +346,24 @@ def test_empty_roi_gives_no_grasps():
     got = _predict(np.zeros((2, 8, 3), np.float32), np.zeros((2, 8, 3), np.float32), np.zeros(2, np.int32),
                    np.ones((2, 3), np.float32), 12)
     assert np.all(got["score"] == 0)
+
+
+def test_crease_test_keeps_only_face_normal_grasps_of_a_box_seen_at_an_angle():
+    """A box turned 40 deg: without the crease test, silhouette pairs join its vertical edges
+    across the diagonal; with it, the grasps that stay close along a face normal."""
+    roi, cams, _ = _render_roi("box_turned", contour=True)
+    box_axes = np.array([[math.cos(math.radians(40.0)), math.sin(math.radians(40.0)), 0.0],
+                         [-math.sin(math.radians(40.0)), math.cos(math.radians(40.0)), 0.0], [0.0, 0.0, 1.0]])
+
+    def axis_errors(crease):
+        batch = GraspBatch.allocate(1, 384, DEVICE)
+        AntipodalPredictor(GEOMETRY, DEVICE, **dict(PARAMS, friction=0.5, crease_angle_deg=crease)).predict(
+            roi._points, roi._normals, roi._counts, cams.transforms_view("g"), batch)
+        out = {k: v.cpu().numpy()[0] for k, v in batch.views().items()}
+        ys = [quat_to_mat(q)[:, 1] for q in out["quat_xyzw"][out["score"] > 0]]
+        return np.array([np.degrees(np.arccos(min(1.0, np.abs(box_axes @ y).max()))) for y in ys])
+
+    plain, creased = axis_errors(None), axis_errors(20.0)
+    assert len(plain) > 0 and plain.max() > 25.0, plain  # edge-to-edge pairs, far from any face normal
+    assert len(creased) < len(plain)
+    assert (creased <= 20.0).all(), creased

@@ -27,10 +27,16 @@ class AntipodalPredictor:
         clearance: Extra opening on each side and margin of the collision boxes [m].
         contact_offsets: Positions of the contacts' midpoint on the approach axis, tried in order
             per approach direction until the gripper fits [m] (0 = centred on the pads).
+        crease_angle_deg: Drop a pair whose contact lies next to a flat visible face with a normal
+            more than this far from perpendicular to the closing axis (the pair joins a box's
+            edges); None: no crease test.
+        face_radius: How far from a contact the flat face's points are looked for [m].
+        planar_angle_deg: Two neighbouring face normals within this angle make a flat face.
     """
 
     def __init__(self, geometry, device: str, *, friction: float, num_angles: int, approach_spread_deg: float,
-                 min_width: float, clearance: float, contact_offsets=(0.0,)):
+                 min_width: float, clearance: float, contact_offsets=(0.0,), crease_angle_deg: float | None,
+                 face_radius: float, planar_angle_deg: float):
         if friction <= 0 or num_angles < 1:
             raise ValueError(f"antipodal predictor needs friction > 0 and num_angles >= 1 (got {friction}, {num_angles})")
         self.geometry = geometry
@@ -45,6 +51,13 @@ class AntipodalPredictor:
             raise ValueError(f"contact_offsets must be a non-empty list in [0, finger_depth={geometry.finger_depth}) m, "
                              f"got {offsets}")
         self.contact_offsets = wp.array(offsets, dtype=wp.float32, device=device)
+        if crease_angle_deg is not None and not 0.0 < crease_angle_deg < 90.0:
+            raise ValueError(f"crease_angle_deg must lie in (0, 90) degrees, or be null for no crease test; got {crease_angle_deg}")
+        if face_radius <= 0 or not 0.0 < planar_angle_deg < 90.0:
+            raise ValueError(f"face_radius must be > 0 m and planar_angle_deg in (0, 90); got {face_radius}, {planar_angle_deg}")
+        self.crease_sine = 0.0 if crease_angle_deg is None else math.sin(math.radians(crease_angle_deg))
+        self.face_radius = float(face_radius)
+        self.cos_planar = math.cos(math.radians(planar_angle_deg))
 
     def predict(self, points: wp.array2d, normals: wp.array2d, counts: wp.array, camera_transforms: wp.array,
                 out: GraspBatch) -> None:
@@ -57,7 +70,8 @@ class AntipodalPredictor:
             inputs=[points, normals, counts, camera_transforms, self.num_angles, self.cone_half_angle, self.min_width,
                     float(g.max_opening), self.clearance, self.approach_spread, float(g.finger_depth),
                     float(g.finger_width), float(g.finger_thickness), float(g.palm_depth), float(g.palm_width),
-                    float(g.palm_height), float(g.tip_to_grasp), self.contact_offsets],
+                    float(g.palm_height), float(g.tip_to_grasp), self.contact_offsets, self.crease_sine,
+                    self.face_radius, self.cos_planar],
             outputs=[out.position, out.quat, out.width, out.score], device=self.device,
         )
 

@@ -20,6 +20,86 @@ def _box_distance(p: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> float:
     return wp.sqrt(dx * dx + dy * dy + dz * dz)
 
 
+CONTOUR_COSINE = 0.05
+"""A normal within this cosine of perpendicular to its viewing ray is an occluding-contour normal
+(``roi_kernels``: exactly perpendicular by construction); the rest come from depth differences."""
+
+
+@wp.func
+def _is_face_point(points: wp.array2d[wp.vec3], normals: wp.array2d[wp.vec3], w: int, j: int, eye: wp.vec3) -> bool:
+    """RoI point j has a depth-difference normal (not a contour normal, not none)."""
+    n = normals[w, j]
+    if wp.length(n) < 0.5:
+        return False
+    return wp.abs(wp.dot(n, wp.normalize(points[w, j] - eye))) >= CONTOUR_COSINE
+
+
+@wp.func
+def _line_distance(p: wp.vec3, a: wp.vec3, b: wp.vec3) -> float:
+    """Distance of p from the line through a and b (from a when they coincide)."""
+    ab = b - a
+    length = wp.length(ab)
+    if length < 1.0e-9:
+        return wp.length(p - a)
+    return wp.length(wp.cross(p - a, ab)) / length
+
+
+@wp.func
+def _adjacent_face_normal(
+    points: wp.array2d[wp.vec3],
+    normals: wp.array2d[wp.vec3],
+    w: int,
+    count: int,
+    c: int,
+    eye: wp.vec3,
+    radius: float,
+    cos_planar: float,
+) -> wp.vec3:
+    """Normal of the flat visible face next to RoI point ``c``, or zero.
+
+    Face points are the RoI points within ``radius`` of ``c`` whose normals come from depth
+    differences (not contour normals) and lie within the planar angle (``cos_planar``) of the
+    nearest such point's normal. They form a flat face when there are at least 3 of them and they
+    spread over an area, not along a line: one lies at least radius / 4 from the line through the
+    nearest point and the face point farthest from it. A cylinder's points agree along its axis
+    only, a box's across its face; points of another face (a box's top) are not face points."""
+    pc = points[w, c]
+    nearest = int(-1)
+    d_nearest = float(radius)
+    for j in range(count):
+        if j != c and _is_face_point(points, normals, w, j, eye):
+            d = wp.length(points[w, j] - pc)
+            if d < d_nearest:
+                nearest = j
+                d_nearest = d
+    if nearest < 0:
+        return wp.vec3(0.0)
+    face = normals[w, nearest]
+    q0 = points[w, nearest]
+    far = nearest
+    d_far = float(0.0)
+    members = int(0)
+    for j in range(count):
+        if j != c and _is_face_point(points, normals, w, j, eye) and wp.length(points[w, j] - pc) < radius:
+            if wp.dot(normals[w, j], face) >= cos_planar:
+                members += 1
+                d = wp.length(points[w, j] - q0)
+                if d > d_far:
+                    far = j
+                    d_far = d
+    if members < 3:
+        return wp.vec3(0.0)
+    q1 = points[w, far]
+    spread = float(0.0)
+    for j in range(count):
+        if j != c and _is_face_point(points, normals, w, j, eye) and wp.length(points[w, j] - pc) < radius:
+            if wp.dot(normals[w, j], face) >= cos_planar:
+                spread = wp.max(spread, _line_distance(points[w, j], q0, q1))
+    if spread < 0.25 * radius:
+        return wp.vec3(0.0)
+    return face
+
+
 @wp.kernel(enable_backward=False)
 def antipodal_grasps(
     points: wp.array2d[wp.vec3],
@@ -40,6 +120,9 @@ def antipodal_grasps(
     palm_height: float,
     tip_to_grasp: float,
     contact_offsets: wp.array[wp.float32],
+    crease_sine: float,
+    face_radius: float,
+    cos_planar: float,
     out_position: wp.array2d[wp.vec3],
     out_quat: wp.array2d[wp.quat],
     out_width: wp.array2d[wp.float32],
@@ -63,6 +146,14 @@ def antipodal_grasps(
     opened to width + 2 clearance) or the palm. Score
     ``(0.05 + 0.95 margin) (0.5 + 0.5 min(1, gap / 0.01 m))`` with gap the distance from the finger
     and palm boxes to the nearest RoI point outside the closing region. Empty slots have score 0.
+
+    Crease test (``crease_sine`` > 0): a contour contact can sit on the edge of a flat face (a box
+    seen at an angle), where the contour normal, perpendicular to the viewing ray, is not the
+    surface's: the pair then joins two edges of the box. When the flat visible face next to a
+    contact (:func:`_adjacent_face_normal`, within ``face_radius`` [m], planar within
+    ``acos(cos_planar)``) has a normal more than ``asin(crease_sine)`` from perpendicular to the
+    closing axis, the pair is dropped. Seen face-on, the visible face is perpendicular to the
+    closing axis and the pair stays.
     """
     w, s = wp.tid()
     capacity = out_score.shape[1]
@@ -107,8 +198,17 @@ def antipodal_grasps(
     pj = points[w, best]
     width = wp.length(pj - pi)
     y = (pj - pi) / width
+    eye = wp.transform_get_translation(camera_transforms[w])
+    if crease_sine > 0.0:
+        for contact in range(2):
+            c = i
+            if contact == 1:
+                c = best
+            face = _adjacent_face_normal(points, normals, w, count, c, eye, face_radius, cos_planar)
+            if wp.length(face) > 0.5 and wp.abs(wp.dot(face, y)) > crease_sine:
+                return
     center = 0.5 * (pi + pj)
-    view = wp.normalize(center - wp.transform_get_translation(camera_transforms[w]))
+    view = wp.normalize(center - eye)
     base = view - wp.dot(view, y) * y
     if wp.length(base) < 1.0e-6:
         base = wp.cross(y, wp.vec3(0.0, 0.0, 1.0))

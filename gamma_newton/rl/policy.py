@@ -28,6 +28,12 @@ def load_run_config(run: Path) -> tuple[DictConfig, dict]:
         cfg.fusion.cluster_kernel = "auto"
     if "robot" in cfg:
         _add_robot_keys(cfg.robot)
+    if cfg.get("grasp") is not None and cfg.grasp.get("name") == "antipodal" and "crease_angle_deg" not in cfg.grasp:
+        # Runs from before the antipodal predictor's crease test had none (its two sizes matter only with it).
+        current = OmegaConf.load(Path(__file__).resolve().parents[2] / "conf" / "grasp" / "antipodal.yaml")
+        cfg.grasp.crease_angle_deg = None
+        cfg.grasp.face_radius = current.face_radius
+        cfg.grasp.planar_angle_deg = current.planar_angle_deg
     return cfg, json.loads(meta_path.read_text())
 
 
