@@ -136,19 +136,7 @@ def antipodal_reference(points, normals, counts, cam_pos, capacity, p=PARAMS, g=
     return out[..., :3], frames, width, score
 
 
-def _predict(points, normals, counts, cam_pos, capacity):
-    n = points.shape[0]
-    tfs = np.zeros((n, 7), dtype=np.float32)
-    tfs[:, :3] = cam_pos
-    tfs[:, 6] = 1.0
-    batch = GraspBatch.allocate(n, capacity, DEVICE)
-    AntipodalPredictor(GEOMETRY, DEVICE, **PARAMS).predict(
-        wp.array(points, dtype=wp.vec3, device=DEVICE), wp.array(normals, dtype=wp.vec3, device=DEVICE),
-        wp.array(counts, dtype=wp.int32, device=DEVICE), wp.array(tfs, dtype=wp.transform, device=DEVICE), batch)
-    return {k: v.cpu().numpy() for k, v in batch.views().items()}
-
-
-def _predict_with(points, normals, counts, cam_pos, capacity, params):
+def _predict(points, normals, counts, cam_pos, capacity, params=PARAMS):
     n = points.shape[0]
     tfs = np.zeros((n, 7), dtype=np.float32)
     tfs[:, :3] = cam_pos
@@ -210,7 +198,7 @@ def test_crease_test_matches_numpy_reference_on_boxes(seed):
     assert face_on.any() and not face_on.all()
     params = dict(PARAMS, friction=0.5, crease_angle_deg=20.0)
     args = (points.astype(np.float32), normals.astype(np.float32), counts, eye.astype(np.float32), 48)
-    got = _predict_with(*args, params)
+    got = _predict(*args, params)
     ref_p, ref_frames, ref_w, ref_s = antipodal_reference(points.astype(np.float32).astype(np.float64),
                                                           normals.astype(np.float32).astype(np.float64), counts, eye, 48, p=params)
     filled = ref_s > 0
@@ -219,7 +207,7 @@ def test_crease_test_matches_numpy_reference_on_boxes(seed):
     np.testing.assert_allclose(got["score"][filled], ref_s[filled], atol=1e-4)
     # Face-on views keep their pairs (the visible face is perpendicular to the closing axis); a box
     # seen at an angle loses the pairs across its edges.
-    without = _predict_with(*args, dict(params, crease_angle_deg=None))
+    without = _predict(*args, dict(params, crease_angle_deg=None))
     kept, before = filled.sum(1), (without["score"] > 0).sum(1)
     assert before.min() > 0
     assert (kept[face_on] == before[face_on]).all() and (kept[~face_on] < before[~face_on]).all()
