@@ -13,6 +13,7 @@ from gamma_newton.perception.fusion import GraspFusion
 from gamma_newton.perception.grasps import GraspBatch
 
 from conftest import TEST_DEVICE as DEVICE  # noqa: E402
+from helpers import make_fusion  # noqa: E402
 from fusion_reference import FusionReference, quat_mul, rotation_angle, voxel_key  # noqa: E402
 
 
@@ -64,7 +65,7 @@ def _batch(arrays, n, m):
 
 
 def _fusion(n, centers, **kw):
-    fusion = GraspFusion(n, DEVICE, **kw)
+    fusion = make_fusion(n, DEVICE, **kw)
     fusion.reset(wp.array(np.asarray(centers, dtype=np.float32), dtype=wp.vec3, device=DEVICE))
     return fusion
 
@@ -358,22 +359,22 @@ def test_mean_reward_score_divides_by_merged_predictions_in_score_sum_and_dgg():
         assert float(mean.score_sum[w]) < float(paper.score_sum[w])
         assert got[w] == pytest.approx(refs[w].gripper_distance(grip_p[w], grip_q[w], mean=True), rel=1e-5)
     with pytest.raises(ValueError, match="reward_score='max'"):
-        GraspFusion(1, DEVICE, reward_score="max")
+        make_fusion(1, DEVICE, reward_score="max")
 
 
 def test_bad_config_is_rejected_with_the_field_names():
     with pytest.raises(ValueError, match="max_cells=0"):
-        GraspFusion(1, DEVICE, max_cells=0)
+        make_fusion(1, DEVICE, max_cells=0)
     with pytest.raises(ValueError, match="voxel_size=-0.1"):
-        GraspFusion(1, DEVICE, voxel_size=-0.1)
+        make_fusion(1, DEVICE, voxel_size=-0.1)
     with pytest.raises(ValueError, match="cluster_kernel='fast'"):
-        GraspFusion(1, DEVICE, cluster_kernel="fast")
+        make_fusion(1, DEVICE, cluster_kernel="fast")
     with pytest.raises(ValueError, match="shared memory for max_cells=4096"):
-        GraspFusion(1, DEVICE, max_cells=4096, cluster_kernel="block")
+        make_fusion(1, DEVICE, max_cells=4096, cluster_kernel="block")
     with pytest.raises(ValueError, match="cluster_kernel='local' is exact only for cluster_min_count <= 3"):
-        GraspFusion(1, DEVICE, cluster_kernel="local", cluster_min_count=4)
-    assert GraspFusion(1, DEVICE, max_cells=4096).cluster_kernel == "launches"  # auto: too large for a block
-    assert GraspFusion(1, DEVICE).cluster_kernel == "block"
+        make_fusion(1, DEVICE, cluster_kernel="local", cluster_min_count=4)
+    assert make_fusion(1, DEVICE, max_cells=4096).cluster_kernel == "launches"  # auto: too large for a block
+    assert make_fusion(1, DEVICE).cluster_kernel == "block"
 
 
 @pytest.mark.parametrize("cluster_kernel,stages", [("block", {"world", "totals"}),

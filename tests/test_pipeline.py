@@ -27,7 +27,7 @@ def env_and_cfg():
 
 
 def _fusion(env, cfg) -> GraspFusion:
-    fusion = GraspFusion.from_config(env.num_envs, env.device, cfg.fusion, seed=int(cfg.seed))
+    fusion = GraspFusion.from_config(env.num_envs, env.device, cfg.fusion, seed=int(cfg.seed), reward_score=cfg.reward.fused_score)
     fusion.reset(env.p_goal_wp)
     return fusion
 

@@ -15,6 +15,7 @@ from gamma_newton.perception.fusion import GraspFusion
 from gamma_newton.perception.grasps import GraspBatch
 
 from conftest import TEST_DEVICE as DEVICE  # noqa: E402
+from helpers import make_fusion  # noqa: E402
 
 INF = math.inf
 
@@ -89,7 +90,7 @@ def test_discounted_failed_call_equals_the_discounted_slack_it_skips():
 def test_gripper_distance_hand_value():
     """One valid fused grasp (tau_count 1) with score 0.5 at p; the gripper 0.1 m away, turned 90 deg
     about z: D_gg = exp(-0.5) (0.3 * 0.1 + 0.2 * pi / 2)."""
-    fusion = GraspFusion(1, DEVICE, cluster_min_count=1)
+    fusion = make_fusion(1, DEVICE, cluster_min_count=1)
     fusion.reset(wp.array(np.zeros((1, 3), np.float32), dtype=wp.vec3, device=DEVICE))
     batch = GraspBatch.allocate(1, 1, DEVICE)
     batch.views()["position"][:] = torch.tensor([[[0.1, 0.2, 0.3]]])

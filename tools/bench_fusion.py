@@ -76,7 +76,8 @@ def main(cfg: DictConfig) -> None:
     out = run_dir(cfg.out)
     device = resolve_device(cfg.device)
     n, m, steps = int(cfg.num_envs), int(cfg.grasps_per_env), int(cfg.steps)
-    fusion = GraspFusion.from_config(n, device, cfg.fusion, seed=int(cfg.seed))
+    # Timing only: which fused score r_go and D_gg read (reward.fused_score) costs the same.
+    fusion = GraspFusion.from_config(n, device, cfg.fusion, seed=int(cfg.seed), reward_score="sum")
     raw, centers_t = synthetic_batches(n, m, EPISODE_INSERTS, device, int(cfg.seed))
     batches = []
     for p, q, s in raw:

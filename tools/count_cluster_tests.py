@@ -22,13 +22,13 @@ import numpy as np  # noqa: E402
 import warp as wp  # noqa: E402
 
 from bench_fusion import synthetic_batches  # noqa: E402
-from gamma_newton.perception.fusion import GraspFusion  # noqa: E402
+from gamma_newton.perception.fusion import GraspFusion, fusion_defaults  # noqa: E402
 from gamma_newton.perception.grasps import GraspBatch  # noqa: E402
 
 
 def main(inserts: int = 20, worlds: int = 64, grasps: int = 64) -> None:
     batches, centers = synthetic_batches(worlds, grasps, inserts, "cpu", 0)
-    fusion = GraspFusion(worlds, "cpu", cluster_kernel="local")
+    fusion = GraspFusion(worlds, "cpu", **{**fusion_defaults(), "seed": 0, "reward_score": "sum", "cluster_kernel": "local"})
     fusion.reset(wp.from_torch(centers.contiguous(), dtype=wp.vec3))
     batch = GraspBatch.allocate(worlds, grasps, "cpu")
     for p, q, s in batches:

@@ -94,7 +94,8 @@ def main(cfg: DictConfig) -> None:
     ecfg = cfg.eval_fusion
     out = run_dir(ecfg.out)
     env = MobileManipEnv(cfg)
-    fusion = GraspFusion.from_config(env.num_envs, env.device, cfg.fusion, seed=int(cfg.seed))
+    # The fused score's reading (reward.fused_score) only feeds r_go and D_gg, which this tool does not use.
+    fusion = GraspFusion.from_config(env.num_envs, env.device, cfg.fusion, seed=int(cfg.seed), reward_score="sum")
     perception = PerceptionPipeline.from_config(env, cfg.perception, cfg.grasp, fusion=fusion)
     camera = perception.camera
     env.reset()

@@ -28,7 +28,23 @@ from gamma_newton.perception import fusion_kernels as fk
 from gamma_newton.perception import match_kernels as mk
 from gamma_newton.perception.grasps import GraspBatch
 
-__all__ = ["REWARD_SCORES", "GraspFusion"]
+__all__ = ["FUSION_KEYS", "REWARD_SCORES", "GraspFusion", "fusion_defaults"]
+
+FUSION_KEYS = ("enabled", "grid_size", "voxel_size", "max_cells", "grasps_per_cell", "angle_threshold_deg",
+               "cluster_angle_factor", "cluster_min_count", "min_observations", "symmetric_gripper", "num_samples",
+               "dgg_beta_position", "dgg_beta_angle", "cluster_kernel")
+"""The ``fusion`` config keys that :class:`GraspFusion` takes."""
+
+
+def fusion_defaults() -> dict:
+    """:class:`GraspFusion`'s settings as ``conf/fusion/gamma.yaml`` holds them (their one source),
+    for code that builds the module without a composed config (benches, tests)."""
+    from pathlib import Path
+
+    from omegaconf import OmegaConf
+
+    cfg = OmegaConf.load(Path(__file__).resolve().parents[2] / "conf" / "fusion" / "gamma.yaml")
+    return {k: cfg[k] for k in FUSION_KEYS}
 
 REWARD_SCORES = ("sum", "mean")
 ERROR_NAMES = ("min_distance", "angle_within", "min_angle", "distance_within")
@@ -90,22 +106,22 @@ class GraspFusion:
         num_worlds: int,
         device: str,
         *,
-        enabled: bool = True,
-        grid_size: int = 64,
-        voxel_size: float = 0.03,
-        max_cells: int = 256,
-        grasps_per_cell: int = 8,
-        angle_threshold_deg: float = 45.0,
-        cluster_angle_factor: float = 1.5,
-        cluster_min_count: int = 3,
-        min_observations: int = 1,
-        symmetric_gripper: bool = True,
-        num_samples: int = 128,
-        dgg_beta_position: float = 0.3,
-        dgg_beta_angle: float = 0.2,
-        seed: int = 0,
-        reward_score: str = "sum",
-        cluster_kernel: str = "auto",
+        enabled: bool,
+        grid_size: int,
+        voxel_size: float,
+        max_cells: int,
+        grasps_per_cell: int,
+        angle_threshold_deg: float,
+        cluster_angle_factor: float,
+        cluster_min_count: int,
+        min_observations: int,
+        symmetric_gripper: bool,
+        num_samples: int,
+        dgg_beta_position: float,
+        dgg_beta_angle: float,
+        seed: int,
+        reward_score: str,
+        cluster_kernel: str,
     ):
         problems = [f"{name}={value} (must be >= 1)" for name, value in
                     (("grid_size", grid_size), ("max_cells", max_cells), ("grasps_per_cell", grasps_per_cell),
@@ -234,13 +250,10 @@ class GraspFusion:
         self._stage_clock = 0.0
 
     @classmethod
-    def from_config(cls, num_worlds: int, device: str, cfg, seed: int = 0, reward_score: str = "sum") -> GraspFusion:
+    def from_config(cls, num_worlds: int, device: str, cfg, *, seed: int, reward_score: str) -> GraspFusion:
         """From a ``fusion`` config group (see ``conf/fusion/gamma.yaml``); ``reward_score`` comes
         from the reward group (``reward.fused_score``)."""
-        keys = ("enabled", "grid_size", "voxel_size", "max_cells", "grasps_per_cell", "angle_threshold_deg",
-                "cluster_angle_factor", "cluster_min_count", "min_observations", "symmetric_gripper", "num_samples",
-                "dgg_beta_position", "dgg_beta_angle", "cluster_kernel")
-        return cls(num_worlds, device, seed=seed, reward_score=reward_score, **{k: cfg[k] for k in keys})
+        return cls(num_worlds, device, seed=seed, reward_score=reward_score, **{k: cfg[k] for k in FUSION_KEYS})
 
     @property
     def bytes_per_world(self) -> int:
