@@ -9,6 +9,7 @@ every value a user would tune is set in YAML, and ``MISSING`` marks fields YAML 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+from pathlib import Path
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
@@ -17,6 +18,7 @@ from omegaconf import MISSING
 __all__ = [
     "AntipodalGraspCfg",
     "BenchCfg",
+    "CONF_DIR",
     "CameraCfg",
     "Config",
     "EnvCfg",
@@ -36,8 +38,18 @@ __all__ = [
     "TraceCfg",
     "check_section",
     "register_configs",
+    "conf_file",
 ]
 
+
+
+CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+"""The YAML values of every config group (``conf/<group>/<name>.yaml``)."""
+
+
+def conf_file(group: str, name: str) -> Path:
+    """``conf/<group>/<name>.yaml``, for code that reads a group's values without composing a config."""
+    return CONF_DIR / group / f"{name}.yaml"
 
 @dataclass
 class CameraCfg:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 from omegaconf import OmegaConf
 
 from gamma_newton.perception.antipodal import AntipodalPredictor
@@ -58,8 +56,6 @@ def perception_camera(env, perception):
     if len(size) != 2 or min(int(v) for v in size) < 1:
         raise ValueError(f"perception.render_size={list(size)}; give [width, height] in pixels, or null to take "
                          f"the RoI from the camera's observation image")
-    if dataclasses.is_dataclass(cam):
-        return dataclasses.replace(cam, width=int(size[0]), height=int(size[1]))
     return OmegaConf.merge(cam, {"width": int(size[0]), "height": int(size[1])})
 
 

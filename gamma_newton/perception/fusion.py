@@ -39,11 +39,11 @@ FUSION_KEYS = ("enabled", "grid_size", "voxel_size", "max_cells", "grasps_per_ce
 def fusion_defaults() -> dict:
     """:class:`GraspFusion`'s settings as ``conf/fusion/gamma.yaml`` holds them (their one source),
     for code that builds the module without a composed config (benches, tests)."""
-    from pathlib import Path
-
     from omegaconf import OmegaConf
 
-    cfg = OmegaConf.load(Path(__file__).resolve().parents[2] / "conf" / "fusion" / "gamma.yaml")
+    from gamma_newton.config import conf_file
+
+    cfg = OmegaConf.load(conf_file("fusion", "gamma"))
     return {k: cfg[k] for k in FUSION_KEYS}
 
 REWARD_SCORES = ("sum", "mean")

@@ -14,7 +14,7 @@ a silhouette pair, and so the closing axis, are only as precise as the pixel gri
 
 from __future__ import annotations
 
-from gamma_newton.perception.build import make_predictor, make_roi, perception_camera
+from gamma_newton.perception.build import make_predictor, perception_camera, roi_from_config
 from gamma_newton.perception.grasps import GraspBatch
 
 __all__ = ["PerceptionPipeline"]
@@ -49,12 +49,13 @@ class PerceptionPipeline:
         """Build for ``env`` (a MobileManipEnv with cameras) from the ``perception`` and ``grasp``
         config sections; ``fusion`` (optional) receives the predictions in :meth:`perceive`;
         ``ground_truth`` (optional) is the env's packed ground truth, for a predictor that reads it."""
-        roi = make_roi(env, perception)
+        cam = perception_camera(env, perception)
+        roi = roi_from_config(env.num_envs, cam, perception, env.device)
         cameras = None
         if perception.get("render_size") is not None:
             from gamma_newton.sensors.depth import DepthCameras
 
-            cameras = DepthCameras(env.model, {perception.camera: perception_camera(env, perception)},
+            cameras = DepthCameras(env.model, {perception.camera: cam},
                                    {perception.camera: env.world.layout.camera_body_idx[perception.camera]})
         predictor, grasps = make_predictor(env, grasp, ground_truth)
         return cls(perception.camera, roi, predictor, grasps, fusion, cameras)

@@ -9,6 +9,8 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from gamma_newton.config import conf_file
+
 __all__ = ["build_actor", "load_run_config"]
 
 
@@ -30,7 +32,7 @@ def load_run_config(run: Path) -> tuple[DictConfig, dict]:
         _add_robot_keys(cfg.robot)
     if cfg.get("grasp") is not None and cfg.grasp.get("name") == "antipodal" and "crease_angle_deg" not in cfg.grasp:
         # Runs from before the antipodal predictor's crease test had none (its two sizes matter only with it).
-        current = OmegaConf.load(Path(__file__).resolve().parents[2] / "conf" / "grasp" / "antipodal.yaml")
+        current = OmegaConf.load(conf_file("grasp", "antipodal"))
         cfg.grasp.crease_angle_deg = None
         cfg.grasp.face_radius = current.face_radius
         cfg.grasp.planar_angle_deg = current.planar_angle_deg
@@ -46,7 +48,7 @@ def _add_robot_keys(robot: DictConfig) -> None:
     missing = [key for key in _LATER_ROBOT_KEYS if key not in robot]
     if not missing:
         return
-    path = Path(__file__).resolve().parents[2] / "conf" / "robot" / f"{robot.name}.yaml"
+    path = conf_file("robot", robot.name)
     if not path.is_file():
         raise FileNotFoundError(f"the run config's robot {robot.name!r} lacks {missing} and {path} is missing; "
                                 f"add them under robot: in its train_config.yaml")
