@@ -104,7 +104,7 @@ def test_gripper_distance_hand_value():
 
 
 def test_bad_reward_config_names_the_problem():
-    with pytest.raises(ValueError, match=r"unknown reward term 'sucess'.*known terms: failed_call, force, grasp_success, o2g, reach, slack, success"):
+    with pytest.raises(ValueError, match=r"unknown reward term 'sucess'.*known terms: failed_call, force, grasp_success, ground_truth_grasp, o2g, reach, slack, success"):
         make_reward({"sucess": {"weight": 10.0}})
     with pytest.raises(ValueError, match=r"'success' has no parameter 'radus'; its parameters: radius"):
         make_reward({"success": {"weight": 10.0, "params": {"radus": 0.1}}})
@@ -175,6 +175,18 @@ def test_grasp_success_pays_only_calls_on_a_fused_grasp():
     np.testing.assert_allclose(parts["grasp_success"].numpy(), [0.0, 0.0, 0.0])
     with pytest.raises(ValueError, match="angle_deg in"):
         make_reward({"grasp_success": {"weight": 1.0, "params": {"angle_deg": 0.0}}})
+
+
+def test_ground_truth_grasp_pays_only_calls_on_a_ground_truth_grasp():
+    """Called on a ground-truth grasp: 1; called off one: 0; on one without a call: 0; an env
+    without ground truth fails, naming the term."""
+    reward = make_reward({"ground_truth_grasp": {"weight": 10.0}})
+    _, parts = reward(_ctx(ground_truth_match=torch.tensor([True, False, True])))
+    np.testing.assert_allclose(parts["ground_truth_grasp"].numpy(), [10.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="ground_truth_grasp.*ground-truth grasps"):
+        reward(_ctx())
+    with pytest.raises(ValueError, match="has no parameter 'distance'"):
+        make_reward({"ground_truth_grasp": {"weight": 1.0, "params": {"distance": 0.1}}})
 
 
 def test_success_radius_is_set_once_for_the_metric_and_every_reward():

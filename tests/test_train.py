@@ -225,14 +225,14 @@ def test_grasp_sr_counts_at_a_grasp_call_and_never_at_a_time_out():
     """Two worlds end their episode with the gripper exactly on a ground-truth grasp of the target
     (the target is placed there after the physics step): world 0 calls the grasp, world 1 times out.
     GraspSR is 1 for the call and 0 for the time-out; the call's diagnosis reads zero errors and the
-    time-out's reads +inf."""
+    time-out's reads +inf. The ground_truth_grasp reward term pays exactly GraspSR's hits."""
     import warp as wp
 
     from gamma_newton.envs.gamma_env import GammaEnv
     from gamma_newton.utils.quaternions import quat_conjugate, quat_multiply, quat_rotate
 
     cfg = compose(["device=cpu", "env.num_envs=2", "scene=non_cluttered", "env.settle_steps=0",
-                   "task.curriculum.enabled=false"], config_name="train")
+                   "task.curriculum.enabled=false", "+reward.terms.ground_truth_grasp.weight=10.0"], config_name="train")
     env = GammaEnv(cfg)
     sim, gt = env.sim, env.ground_truth.torch_views()
     slots = sim.target_slot.long()
@@ -261,6 +261,7 @@ def test_grasp_sr_counts_at_a_grasp_call_and_never_at_a_time_out():
     end = extras["episode_end"]
     assert dones.tolist() == [1.0, 1.0] and extras["time_outs"].tolist() == [False, True]
     assert end["grasp_sr"].tolist() == [1.0, 0.0]
+    assert float(extras["log"]["Reward/ground_truth_grasp"]) == pytest.approx(10.0 / 2)  # the call's +10, mean of 2
     assert end["gt_min_distance"][0] < 1e-3 and end["gt_angle_within"][0] < 2e-3
     assert torch.isinf(end["gt_min_distance"][1]) and torch.isinf(end["fused_min_distance"][1])
 

@@ -268,21 +268,9 @@ class GammaEnv:
         self._call_mask.copy_(calls & ~blown)
         self._fused_errors_at = None
         timer.begin("rewards")
-        sim.update_contact_sensor()
-        force = torch.linalg.norm(sim.robot_contact_force().sum(dim=1), dim=-1)
-        ctx = RewardContext(episode_step=sim.episode_length_buf, max_episode_steps=self.max_episode_length,
-                            score_sum=self.fusion.score_sum, prev_score_sum=self.prev_score_sum,
-                            gripper_distance=distance, prev_gripper_distance=self.prev_gripper_distance,
-                            grasp_called=grasp_called, ee_target_distance=ee_distance,
-                            prev_ee_target_distance=self.prev_ee_distance, contact_force=force,
-                            fused_match=self._fused_match)
-        reward, parts = self.reward(ctx)
-        # A blown-up world's step is meaningless: no reward, the episode just ends; so is a lift test's.
-        reward = torch.where(blown | lifting, torch.zeros_like(reward), reward)
-        timer.end("rewards")
-        timer.begin("metrics")  # success, GazeSR, GraspSR, the diagnosis, stats and the curriculum
-
-        success = (calls & (ee_distance < float(self.cfg.task.success_radius))).float()
+        # The gripper against the target's ground-truth grasps, in the calling worlds: GraspSR, and the
+        # ground_truth_grasp reward term. GraspSR is measured at a grasp call only: a time-out fails it
+        # (the paper measures "when the grasp action is called").
         tol_d, tol_a = float(self.cfg.task.grasp_sr_tolerance[0]), math.radians(float(self.cfg.task.grasp_sr_tolerance[1]))
         gt = self.ground_truth
         wp.launch(init_errors, dim=self.num_envs, inputs=list(self._gt_errors_wp), device=self.device)
@@ -291,9 +279,23 @@ class GammaEnv:
                           sim.state_0.body_q, self._gripper_wp, self._call_mask_wp, tol_d, tol_a,
                           int(self.fusion.symmetric)],
                   outputs=list(self._gt_errors_wp), device=self.device)
-        # GraspSR is measured at a grasp call only: a time-out fails it (the paper measures "when the
-        # grasp action is called").
-        self._grasp_sr = (self._gt_errors["angle_within"] <= tol_a).float()
+        on_ground_truth = self._gt_errors["angle_within"] <= tol_a
+        self._grasp_sr = on_ground_truth.float()
+        sim.update_contact_sensor()
+        force = torch.linalg.norm(sim.robot_contact_force().sum(dim=1), dim=-1)
+        ctx = RewardContext(episode_step=sim.episode_length_buf, max_episode_steps=self.max_episode_length,
+                            score_sum=self.fusion.score_sum, prev_score_sum=self.prev_score_sum,
+                            gripper_distance=distance, prev_gripper_distance=self.prev_gripper_distance,
+                            grasp_called=grasp_called, ee_target_distance=ee_distance,
+                            prev_ee_target_distance=self.prev_ee_distance, contact_force=force,
+                            fused_match=self._fused_match, ground_truth_match=on_ground_truth)
+        reward, parts = self.reward(ctx)
+        # A blown-up world's step is meaningless: no reward, the episode just ends; so is a lift test's.
+        reward = torch.where(blown | lifting, torch.zeros_like(reward), reward)
+        timer.end("rewards")
+        timer.begin("metrics")  # success, GazeSR, GraspSR, the diagnosis, stats and the curriculum
+
+        success = (calls & (ee_distance < float(self.cfg.task.success_radius))).float()
         if self._fused_errors_at != (tol_d, tol_a):
             self.fusion.gripper_errors(self._gripper_wp, tol_d, tol_a, self._call_mask_wp)
         if self.call_diagnosis:

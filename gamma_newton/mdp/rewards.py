@@ -21,6 +21,13 @@ Not in the paper:
 - ``grasp_success``: 1 when the grasp is called with the gripper within ``distance`` [m] and
   ``angle_deg`` of a valid fused grasp (a position *and* orientation test, as GraspSR is; the
   paper's ``success`` pays for any orientation within 15 cm of the target).
+- ``ground_truth_grasp``: 1 when the grasp is called with the gripper within GraspSR's tolerances
+  (``task.grasp_sr_tolerance``, 10 cm and 10 deg) of a ground-truth grasp of the target: the
+  benchmark's own success, read from the simulator's grasp annotation. The policy never observes the
+  ground truth (its observations are unchanged); the reward alone uses it, as a simulator's privileged
+  success signal, so the policy is paid for calling where its fused grasps are right, not only where
+  they are. ``grasp_success`` pays for any valid fused grasp, whatever its precision
+  (docs/RESULTS.md: GraspSR moves with the fused set's precision at the call).
 - ``failed_call``: the discounted count of the policy steps left in the episode,
   sum_{k=0}^{t_max - t - 1} discount^k, when the grasp is called with the end-effector farther than
   ``radius`` from the target (0 otherwise). With the slack's weight (-1e-2) a missed call pays the
@@ -45,7 +52,8 @@ from typing import Callable
 import torch
 
 __all__ = ["REWARD_TERMS", "TERM_PARTS", "RewardContext", "Reward", "make_reward", "o2g_parts", "o2g_sigma",
-           "gripper_grasp_reward", "graspability_reward", "grasp_success"]
+           "gripper_grasp_reward", "graspability_reward", "grasp_success",
+           "ground_truth_grasp"]
 
 
 @dataclass
@@ -75,6 +83,10 @@ class RewardContext:
     fused_match: Callable[[float, float], torch.Tensor] | None = None
     """``fused_match(distance_m, angle_rad)`` -> (N,) bool: the gripper lies within both of a valid
     fused grasp, in the worlds that call the grasp this step (False elsewhere). None: no fusion."""
+    ground_truth_match: torch.Tensor | None = None
+    """(N,) bool: the gripper lies within GraspSR's tolerances (``task.grasp_sr_tolerance``) of one of
+    the target's ground-truth grasps, in the worlds that call the grasp this step (False elsewhere):
+    GraspSR itself. None where the env has no ground truth."""
 
 
 def o2g_sigma(episode_step: torch.Tensor, max_episode_steps: int) -> torch.Tensor:
@@ -119,6 +131,13 @@ def grasp_success(ctx: RewardContext, distance: float = 0.10, angle_deg: float =
     return (ctx.grasp_called & ctx.fused_match(float(distance), math.radians(float(angle_deg)))).float()
 
 
+def ground_truth_grasp(ctx: RewardContext) -> torch.Tensor:
+    if ctx.ground_truth_match is None:
+        raise ValueError("reward term 'ground_truth_grasp' needs the target's ground-truth grasps, which this env "
+                         "does not provide; drop the term (reward.terms.ground_truth_grasp)")
+    return (ctx.grasp_called & ctx.ground_truth_match).float()
+
+
 def failed_call(ctx: RewardContext, radius: float, discount: float = 1.0) -> torch.Tensor:
     missed = ctx.grasp_called & (ctx.ee_target_distance >= radius)
     left = (ctx.max_episode_steps - ctx.episode_step).clamp(min=0).float()
@@ -143,6 +162,7 @@ REWARD_TERMS: dict[str, Callable[..., torch.Tensor]] = {
     "o2g": o2g,
     "success": success,
     "grasp_success": grasp_success,
+    "ground_truth_grasp": ground_truth_grasp,
     "slack": slack,
     "failed_call": failed_call,
     "force": force,
