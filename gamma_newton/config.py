@@ -484,7 +484,8 @@ class TaskCfg:
 
 @dataclass
 class RewardCfg:
-    """``reward=o2g`` (GAMMA) or ``reward=reach`` (ReachMM): state choice and weighted terms."""
+    """``reward=o2g`` / ``o2g_paper`` (GAMMA) or ``reward=reach`` / ``reach_paper`` (ReachMM): state choice
+    and weighted terms."""
 
     name: str = MISSING
     grasp_observation: str = MISSING

@@ -141,10 +141,33 @@ def test_paper_o2g_config_pins_the_papers_terms():
     np.testing.assert_allclose(parts["o2g"].numpy(), [(1 - s0) * 1.5 + s0 * 0.3, 0.0, 0.0], rtol=1e-6)
     # The default (reward=o2g) is the paper's form paying for the grasp pose at GraspSR's tolerances.
     ours = default.reward.terms
-    assert default.reward.name == "o2g" and ours.grasp_success.weight == 10.0
+    assert default.reward.name == "o2g" and ours.grasp_success.weight == 4.0 and ours.ground_truth_grasp.weight == 10.0
     assert ours.grasp_success.params.distance == 0.10 and ours.grasp_success.params.angle_deg == 10.0
     assert ours.success.weight == 2.0 and ours.o2g.params.gg_scale == 100.0 and ours.o2g.params.sigma_horizon == 100
     assert ours.slack == terms.slack and ours.force == terms.force and ours.failed_call == terms.failed_call
+
+
+def test_reach_paper_is_reachmm_as_published_and_reach_adds_the_non_gamma_terms_of_o2g():
+    """reward=reach_paper: reach progress, +10 within 15 cm, slack, failed_call, force. reward=reach is
+    that with the terms of reward=o2g that do not read the fused grasps, at o2g's weights."""
+    import os
+
+    from hydra import compose, initialize_config_dir
+
+    from gamma_newton.config import register_configs
+
+    register_configs()
+    conf = os.path.join(os.path.dirname(__file__), "..", "conf")
+    with initialize_config_dir(config_dir=os.path.abspath(conf), version_base=None):
+        paper = compose("train", overrides=["reward=reach_paper"]).reward
+        ours = compose("train", overrides=["reward=reach"]).reward
+        o2g = compose("train", overrides=["reward=o2g"]).reward
+    assert paper.grasp_observation == ours.grasp_observation == "reach"
+    assert sorted(paper.terms) == ["failed_call", "force", "reach", "slack", "success"]
+    assert paper.terms.success.weight == 10.0 and paper.terms.reach.weight == 1.0
+    assert sorted(ours.terms) == sorted([*paper.terms, "ground_truth_grasp"])
+    for name in ("success", "ground_truth_grasp", "slack", "failed_call", "force"):
+        assert ours.terms[name] == o2g.terms[name], name
 
 
 def test_o2g_scale_and_sigma_horizon_hand_values():
@@ -201,7 +224,7 @@ def test_success_radius_is_set_once_for_the_metric_and_every_reward():
     register_configs()
     conf = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "conf"))
     with initialize_config_dir(config_dir=conf, version_base=None):
-        for reward in ("o2g", "o2g_paper", "reach"):
+        for reward in ("o2g", "o2g_paper", "reach", "reach_paper"):
             cfg = compose("train", overrides=[f"reward={reward}", "task.success_radius=0.2"])
             terms = cfg.reward.terms
             assert terms.success.params.radius == 0.2, reward

@@ -9,7 +9,8 @@ approach_spread_deg: 45.0
 min_width: 0.005
 clearance: 0.003
 contact_offsets: [0.0, 0.01, 0.02, 0.025]   # as the ground truth: contacts nearer the fingertips for low objects
-crease_angle_deg: null  # [deg] drop pairs across a box's edges (contour contacts next to a flat face not
-                        # perpendicular to the closing axis); null: no crease test
+crease_angle_deg: 20.0  # [deg] drop pairs across a box's edges (contour contacts next to a flat face not
+                        # perpendicular to the closing axis); null: no crease test. The box-like objects'
+                        # precision rises with it, the round ones' holds (docs/PERCEPTION.md)
 face_radius: 0.03       # [m] the crease test's neighbourhood of a contact
 planar_angle_deg: 2.0   # [deg] face normals this close make a flat face (a cylinder at 2 mm per pixel turns 4 deg a pixel)

@@ -1,13 +1,11 @@
-# ReachMM baseline: reach state (S_reach only) and reach-progress reward.
+# ReachMM baseline (the default): the paper's form (reward=reach_paper) with the terms of reward=o2g
+# that are not GAMMA's own, at the same weights, so that the comparison stays fair: a call near the
+# target pays less than a call on a ground-truth grasp. (grasp_success reads the fused grasps, which
+# ReachMM does not have.)
 defaults:
-  - reward_schema
+  - reach_paper
+  - _self_
 name: reach
-grasp_observation: reach
-fused_score: mean          # D_gg and r_go are logged only (the reach reward does not read them)
 terms:
-  reach: {weight: 1.0}                            # decrease of the end-effector-to-target distance [m]
-  success: {weight: 10.0, params: {radius: "${task.success_radius}"}}
-  slack: {weight: -0.01}
-  failed_call: {weight: -0.01, params: {radius: "${task.success_radius}", discount: "${train.runner.algorithm.gamma}"}}  # not in the paper:
-                                                  # a missed call pays the discounted slack of the steps it skips
-  force: {weight: -1.0e-4}
+  success: {weight: 2.0, params: {radius: "${task.success_radius}"}}
+  ground_truth_grasp: {weight: 10.0}

@@ -17,7 +17,7 @@ _TOOL_KEYS = ("device", "seed", "eval", "episodes", "render", "oracle")  # the t
 
 def method_name(cfg) -> str:
     """Results-table name of the run that ``cfg`` trained."""
-    if cfg.reward.name == "reach":
+    if cfg.reward.grasp_observation == "reach":  # reward=reach or reach_paper
         return "ReachMM"
     return "GAMMA" if cfg.fusion.enabled else "GAMMA w/o fusion"
 

@@ -206,6 +206,7 @@ perception:
   contour_normals: true
   camera: gripper
   roi_max_range: 0.7
+  render_size: null
 fusion:
   enabled: true
   grid_size: 64
@@ -236,6 +237,9 @@ grasp:
   - 0.01
   - 0.02
   - 0.025
+  crease_angle_deg: 20.0
+  face_radius: 0.03
+  planar_angle_deg: 2.0
 eval: null
 episodes: null
 checkpoint: null
@@ -297,19 +301,21 @@ reward:
     force:
       weight: -0.0001
     grasp_success:
-      weight: 10.0
+      weight: 4.0
       params:
         distance: 0.1
         angle_deg: 10.0
+    ground_truth_grasp:
+      weight: 10.0
 train:
   max_iterations: 1500
-  resume: /tmp/run/gamma/model_481.pt
-  max_wall_s: 415.0
-  log_dir: /tmp/run/gamma
+  resume: .run/ck/gt1/model_615.pt
+  max_wall_s: 525.0
+  log_dir: /tmp/runs/gt2
   tf32: true
   runner:
     num_steps_per_env: 24
-    save_interval: 10
+    save_interval: 5
     obs_groups:
       actor:
       - state
