@@ -270,3 +270,32 @@ def test_as_jit_is_not_supported():
     obs = make_obs(2, ("state",))
     with pytest.raises(NotImplementedError, match="as_onnx"):
         make_model(obs, ["state"]).as_jit()
+
+
+@pytest.mark.parametrize("std_type", ["scalar", "log"])
+def test_a_resumed_action_std_outside_std_range_is_moved_into_it(std_type):
+    """rsl-rl clamps the std where it uses it: a parameter beyond the range would have no gradient.
+    clamp_action_std moves it in, leaves one inside alone, and action_std reads what is used."""
+    from rsl_rl.modules.distribution import GaussianDistribution
+
+    from gamma_newton.rl.train import action_std, clamp_action_std
+
+    actor = torch.nn.Module()
+    actor.distribution = GaussianDistribution(3, init_std=1.0, std_range=(0.01, 0.5), std_type=std_type)
+    raw = torch.tensor([2.5, 0.3, 0.005])
+    with torch.no_grad():
+        if std_type == "scalar":
+            actor.distribution.std_param.copy_(raw)
+        else:
+            actor.distribution.log_std_param.copy_(raw.log())
+    torch.testing.assert_close(action_std(actor), torch.tensor([0.5, 0.3, 0.01]))
+    note = clamp_action_std(actor)
+    assert note is not None and note.startswith("action std: 2 of 3 moved into std_range [0.01, 0.5]")
+    param = actor.distribution.std_param if std_type == "scalar" else actor.distribution.log_std_param.exp()
+    torch.testing.assert_close(param.detach(), torch.tensor([0.5, 0.3, 0.01]))
+    # At the bound the std has a gradient again (beyond it, it had none).
+    actor.distribution.update(torch.zeros(1, 3))
+    actor.distribution.entropy.sum().backward()
+    grad = actor.distribution.std_param.grad if std_type == "scalar" else actor.distribution.log_std_param.grad
+    assert bool((grad != 0).all())
+    assert clamp_action_std(actor) is None

@@ -36,6 +36,7 @@ def test_train_runs_logs_one_line_per_iteration_and_checkpoints(trained):
     out, stdout = trained
     lines = [line for line in stdout.splitlines() if line.startswith("it ")]
     assert len(lines) == 2 and "env-steps/s" in lines[0] and "GraspSR" in lines[0] and "| level " in lines[0]
+    assert "| action std " in lines[0]
     assert (out / "model_1.pt").is_file()
     ckpt = torch.load(out / "model_1.pt", weights_only=True)
     assert ckpt["iter"] == 1 and "actor_state_dict" in ckpt
@@ -77,10 +78,15 @@ def test_run_configs_from_before_fused_score_and_cluster_kernel_read_as_then(tra
 def test_resume_continues_and_bad_checkpoints_fail_clearly(trained, tmp_path):
     out, _ = trained
     # 50 iterations asked, but a 1 s wall budget (the env build alone takes longer) stops after the first.
+    # A narrower std_range than the checkpoint's std: the std is moved into it (else it would sit at
+    # the bound with no gradient).
     proc = _run("train.py", "device=cpu", "env.num_envs=8", "train.max_iterations=50", "train.max_wall_s=1",
-                f"train.resume={out / 'model_1.pt'}", f"train.log_dir={tmp_path / 'resumed'}")
+                f"train.resume={out / 'model_1.pt'}", f"train.log_dir={tmp_path / 'resumed'}",
+                "train.runner.actor.distribution_cfg.std_range=[0.01,0.5]")
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "resumed from" in proc.stdout and "stopped at iteration 2: train.max_wall_s=1 s reached" in proc.stdout
+    assert "action std: 10 of 10 moved into std_range [0.01, 0.5]" in proc.stdout
+    assert "| action std 0.50" in proc.stdout
     # The curriculum levels travel in the checkpoint's infos and come back on resume.
     assert "curriculum: restored the levels of 8 worlds" in proc.stdout
     assert sorted(p.name for p in (tmp_path / "resumed").glob("model_*.pt")) == ["model_2.pt"]
@@ -232,7 +238,8 @@ def test_grasp_sr_counts_at_a_grasp_call_and_never_at_a_time_out():
     from gamma_newton.utils.quaternions import quat_conjugate, quat_multiply, quat_rotate
 
     cfg = compose(["device=cpu", "env.num_envs=2", "scene=non_cluttered", "env.settle_steps=0",
-                   "task.curriculum.enabled=false", "+reward.terms.ground_truth_grasp.weight=10.0"], config_name="train")
+                   "task.curriculum.enabled=false"], config_name="train")
+    assert cfg.reward.terms.ground_truth_grasp.weight == 10.0  # reward=o2g's
     env = GammaEnv(cfg)
     sim, gt = env.sim, env.ground_truth.torch_views()
     slots = sim.target_slot.long()
@@ -308,7 +315,7 @@ def test_bench_train_times_the_real_iteration_and_every_phase(tmp_path):
 def test_resumed_curriculum_levels_keep_the_saved_distribution_at_another_world_count():
     """A checkpoint's levels carry over as they are for the same world count; for another count
     each world draws a saved level (the mix of levels stays); nothing valid gives None (level 0)."""
-    from gamma_newton.envs.gamma_env import resume_curriculum_levels
+    from gamma_newton.mdp.curriculum import resume_curriculum_levels
 
     gen = torch.Generator().manual_seed(0)
     saved = torch.tensor([0, 4, 4, 4], dtype=torch.int32)

@@ -35,7 +35,10 @@ runner:
     pointnet_dims: [64, 128, 256]
     cnn_channels: [16, 32, 32]
     cnn_latent_dim: 128
-    distribution_cfg: {class_name: GaussianDistribution, init_std: 1.0}
+    # std_range bounds the learned action std (rsl-rl clamps it; a resumed std outside is moved in).
+    # The env clamps actions to [-1, 1], so an std beyond about 1 saturates them: the committed GAMMA
+    # policy's arm-joint std grew to 2.3-2.8 (docs/RESULTS.md).
+    distribution_cfg: {class_name: GaussianDistribution, init_std: 1.0, std_range: [1.0e-6, 1.0e6]}
   critic:
     class_name: gamma_newton.rl.models:GammaModel
     hidden_dims: [256, 128, 64]

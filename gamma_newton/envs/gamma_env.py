@@ -27,6 +27,7 @@ from tensordict import TensorDict
 from gamma_newton.envs.mm_env import MobileManipEnv
 from gamma_newton.mdp.observations import gaze_success, grasp_features, reach_features
 from gamma_newton.mdp.rewards import RewardContext, make_reward
+from gamma_newton.mdp.curriculum import SpawnCurriculum
 from gamma_newton.mdp.stats import EpisodeStats
 from gamma_newton.envs.lift_test import LiftTest
 from gamma_newton.perception.ground_truth import GroundTruthGrasps
@@ -135,7 +136,7 @@ class GammaEnv:
         self._fused_matched = wp.zeros(n, dtype=wp.int32, device=d)
         self.diagnosis_keys = DIAGNOSIS
         """Keys of the grasp-call diagnosis in ``extras["episode_end"]`` (the eval runner records them)."""
-        self.curriculum_levels = self.sim.curriculum_levels
+        self.curriculum = SpawnCurriculum(self.sim.curriculum_level, self.sim.curriculum_levels, int(cfg.seed))
         self.stats = EpisodeStats(at_call + (("lift_sr",) if self.lift_test else ()), int(task.stats_window), d)
         self.extras: dict = {}
         self._blowup_count = wp.to_torch(self.sim._blowup_count)
@@ -155,27 +156,12 @@ class GammaEnv:
         self.sim.episode_length_buf = value
 
     def state_dict(self) -> dict:
-        """Training state beyond the policy, for checkpoints: ``curriculum_level`` (N,) int32 on the CPU."""
-        return {"curriculum_level": self.sim.curriculum_level.cpu().clone()} if self.curriculum_levels > 1 else {}
+        """Training state beyond the policy, for checkpoints: the curriculum's levels."""
+        return self.curriculum.state_dict()
 
     def load_state_dict(self, state: dict) -> str | None:
-        """Restore :meth:`state_dict`; returns a note saying how the curriculum levels were set.
-
-        A checkpoint from another number of worlds gives each world a level drawn from the saved
-        ones (the run goes on at the difficulty it reached, not at level 0); one without levels,
-        or with levels beyond this task's, starts every world at 0.
-        """
-        if self.curriculum_levels < 2:
-            return None
-        generator = torch.Generator().manual_seed(int(self.cfg.seed))
-        level = resume_curriculum_levels(state.get("curriculum_level"), self.num_envs, self.curriculum_levels, generator)
-        if level is None:
-            return "curriculum: the checkpoint holds no levels for this task; every world starts at level 0"
-        self.sim.curriculum_level.copy_(level.to(self.device))
-        saved = state["curriculum_level"].numel()
-        # The running episodes spawned at level 0; the restored levels apply from their next reset.
-        how = "restored" if saved == self.num_envs else f"drew from the {saved} saved worlds"
-        return f"curriculum: {how} the levels of {self.num_envs} worlds (mean {level.float().mean():.2f})"
+        """Restore :meth:`state_dict`; returns a note saying how the curriculum levels were set."""
+        return self.curriculum.load_state_dict(state)
 
     def get_observations(self) -> TensorDict:
         return self._obs
@@ -312,8 +298,7 @@ class GammaEnv:
             self._diagnosis[f"gt_{key}"] = torch.where(at_call, self._gt_errors[key], self._diagnosis[f"gt_{key}"])
             self._diagnosis[f"fused_{key}"] = torch.where(at_call, self.fusion.errors[key],
                                                           self._diagnosis[f"fused_{key}"])
-        level = sim.curriculum_level
-        top = (level == self.curriculum_levels - 1).float()
+        top = self.curriculum.at_top()
         for key, value in (("success", success), ("gaze_sr", self._gaze_success()), ("grasp_sr", self._grasp_sr),
                            ("episode_steps", sim.episode_length_buf.float()), ("top_level", top),
                            ("success_top_level", success * top)):
@@ -326,11 +311,7 @@ class GammaEnv:
 
         ended = done | blown
         timer.end("metrics")
-        if self.curriculum_levels > 1:
-            # A success moves the world one spawn level up, any other episode end one down; the new
-            # level applies to the reset below. A blow-up has no outcome and keeps the level.
-            moved = (level + torch.where(self._at_call["success"] > 0, 1, -1).to(level.dtype)).clamp(0, self.curriculum_levels - 1)
-            level.copy_(torch.where(done, moved, level))
+        self.curriculum.advance(done, self._at_call["success"])  # before the reset below, which spawns at it
         # One render per step: a world that starts a new episode here sees the depth of the frame
         # before its reset in its first observation (one step stale); its fused set starts empty.
         sim.reset_where(done.int(), render=False)
@@ -347,11 +328,7 @@ class GammaEnv:
             self._obs = self._observe()
         means = self.stats.means()
         log = {f"Episode/{k}": v for k, v in means.items() if k not in ("top_level", "success_top_level")}
-        if self.curriculum_levels > 1:
-            log["Curriculum/mean_level"] = level.float().mean()
-            log["Curriculum/top_level_episodes"] = means["top_level"]
-            # Success over the recent episodes that spawned as the task does.
-            log["Curriculum/success_top_level"] = means["success_top_level"] / means["top_level"].clamp(min=1e-6)
+        log.update(self.curriculum.log(means["top_level"], means["success_top_level"]))
         # With o2g's two parts apart: which half pays, the graspability gain or the gripper's approach.
         log.update({f"Reward/{k}": v.mean() for k, v in {**parts, **self.reward.sub_parts}.items()})
         log["Perception/valid_fused_grasps"] = self.fusion.num_valid.float().mean()
@@ -367,20 +344,3 @@ class GammaEnv:
                        "episode_end": {"done": ended, "blown_up": blown, **episode_end}}
         return self._obs, reward, ended.float(), self.extras
 
-
-def resume_curriculum_levels(saved, num_envs: int, num_levels: int, generator: torch.Generator) -> torch.Tensor | None:
-    """Curriculum levels (num_envs,) int32 for a resumed run, from a checkpoint's saved levels.
-
-    ``saved``: (M,) integer levels of the checkpoint's M worlds, or None. The same count is kept as
-    is; another count draws each world's level uniformly from the saved ones (with replacement), so
-    the distribution over levels carries over. None when there is nothing valid to restore (no
-    levels, or one at or beyond ``num_levels``).
-    """
-    if not isinstance(saved, torch.Tensor) or saved.ndim != 1 or saved.numel() == 0:
-        return None
-    saved = saved.to("cpu", torch.int32)
-    if int(saved.min()) < 0 or int(saved.max()) >= num_levels:
-        return None
-    if saved.numel() == num_envs:
-        return saved.clone()
-    return saved[torch.randint(saved.numel(), (num_envs,), generator=generator)]

@@ -16,7 +16,7 @@ from pathlib import Path
 import torch
 from omegaconf import OmegaConf
 
-__all__ = ["dedupe_optimizer_params", "load_checkpoint", "make_runner", "policy_metadata", "set_tf32", "train"]
+__all__ = ["action_std", "clamp_action_std", "dedupe_optimizer_params", "load_checkpoint", "make_runner", "policy_metadata", "set_tf32", "train"]
 
 CHECKPOINT_KEYS = ("actor_state_dict", "critic_state_dict", "optimizer_state_dict", "iter")
 
@@ -104,6 +104,44 @@ def make_runner(cfg, env, log_dir: str | Path | None):
     return runner
 
 
+def action_std(actor) -> torch.Tensor | None:
+    """The policy's action std (num_actions,) as its distribution uses it (clamped to ``std_range``);
+    None for a distribution without a state-independent std."""
+    dist = getattr(actor, "distribution", None)
+    if dist is None or not hasattr(dist, "std_range"):
+        return None
+    if hasattr(dist, "std_param"):
+        return dist.std_param.detach().clamp(*dist.std_range)
+    if hasattr(dist, "log_std_param"):
+        return dist.log_std_param.detach().clamp(*dist.log_std_range).exp()
+    return None
+
+
+def clamp_action_std(actor) -> str | None:
+    """Move a resumed policy's learned action std into its distribution's ``std_range``
+    (``train.runner.actor.distribution_cfg.std_range``). rsl-rl clamps the std where it uses it, so
+    a parameter left outside the range would sit at the bound with no gradient and never move
+    again. Returns a note when it moved, else None."""
+    dist = getattr(actor, "distribution", None)
+    if dist is None or not hasattr(dist, "std_range"):
+        return None
+    if hasattr(dist, "std_param"):
+        param, low, high = dist.std_param, *dist.std_range
+    elif hasattr(dist, "log_std_param"):
+        param, low, high = dist.log_std_param, *dist.log_std_range
+    else:
+        return None
+    before = action_std(actor).clone()
+    outside = (param.detach() < low) | (param.detach() > high)
+    if not bool(outside.any()):
+        return None
+    with torch.no_grad():
+        param.clamp_(low, high)
+    after = action_std(actor)
+    return (f"action std: {int(outside.sum())} of {param.numel()} moved into std_range "
+            f"[{dist.std_range[0]:g}, {dist.std_range[1]:g}] (mean {float(before.mean()):.3f} -> {float(after.mean()):.3f})")
+
+
 def set_tf32(enabled: bool) -> None:
     """TF32 for torch's CUDA matmuls and cuDNN convolutions (process-wide; ``train.tf32``)."""
     torch.backends.cuda.matmul.allow_tf32 = enabled
@@ -136,6 +174,10 @@ def _one_line_progress(runner, env, deadline: float | None = None) -> None:
     original = logger.log
     main = runner.gpu_global_rank == 0  # under torchrun only rank 0 prints
 
+    def std_text() -> str:
+        std = action_std(runner.alg.actor)
+        return "" if std is None else f" | action std {float(std.mean()):.2f}"
+
     def log(**kw):
         extras = {}
         for step in logger.ep_extras:
@@ -155,7 +197,8 @@ def _one_line_progress(runner, env, deadline: float | None = None) -> None:
             print(f"it {kw['it'] + 1:5d}/{kw['total_it']} | {rate:9.0f} env-steps/s (collection {collect_rate:.0f}; "
                   f"{kw['collect_time']:.2f} s + update {kw['learn_time']:.2f} s) | reward {reward:8.3f} | "
                   f"success {mean('Episode/success'):.3f} | GazeSR {mean('Episode/gaze_sr'):.3f} | "
-                  f"GraspSR {mean('Episode/grasp_sr'):.3f} | fused {mean('Perception/valid_fused_grasps'):6.1f}{level}",
+                  f"GraspSR {mean('Episode/grasp_sr'):.3f} | fused {mean('Perception/valid_fused_grasps'):6.1f}{level}"
+                  f"{std_text()}",
                   flush=True)
         if _past_deadline(deadline, runner.is_distributed, env.device):
             raise _WallBudgetReached
@@ -205,9 +248,9 @@ def train(cfg, log_dir: str | Path) -> Path:
     runner = make_runner(cfg, env, log_dir)
     if checkpoint is not None:
         runner.alg.load(checkpoint, None, True)
-        note = env.load_state_dict(checkpoint.get("infos") or {})
-        if note and ranks.is_main:
-            print(note, flush=True)
+        for note in (env.load_state_dict(checkpoint.get("infos") or {}), clamp_action_std(runner.alg.actor)):
+            if note and ranks.is_main:
+                print(note, flush=True)
         # rsl-rl stores the last finished iteration; continue with the next one.
         runner.current_learning_iteration = int(checkpoint["iter"]) + 1
         if ranks.is_main:
