@@ -457,6 +457,8 @@ class TaskCfg:
     """Grasp prediction + fusion period [policy steps] (paper: every 10 frames)."""
     grasp_frame: str = MISSING
     """Frame of S_grasp and of the goal/gripper state: ``base`` (the robot's trunk) or ``world``."""
+    state: list[str] = MISSING
+    """The state vector's terms in order (``gamma_newton/mdp/observations.py: STATE_TERMS``)."""
     reach_score: float = MISSING
     """Score of the S_reach fallback grasps (paper: 0.1)."""
     depth_scale: float = MISSING

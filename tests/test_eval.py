@@ -385,18 +385,20 @@ def test_a_run_config_saved_before_the_robots_gripper_name_and_planner_reads_the
 
 
 def test_a_run_config_saved_before_the_crease_test_plays_without_it():
-    """The committed GAMMA run trained without the antipodal predictor's crease test: its stored
-    grasp section lacks the keys, and it plays as trained (no crease test) unless overridden."""
+    """The committed no-fusion run trained without the antipodal predictor's crease test: its stored
+    grasp section lacks the keys, and it plays as trained (no crease test) unless overridden; the
+    committed GAMMA run trained with it and plays with it."""
     from omegaconf import OmegaConf
 
     from gamma_newton.rl.policy import load_run_config
 
-    run = REPO / "checkpoints" / "b1z1" / "gamma"
+    run = REPO / "checkpoints" / "b1z1" / "nofusion"
     assert "crease_angle_deg" not in OmegaConf.load(run / "train_config.yaml").grasp
     cfg, _ = load_run_config(run)
     assert cfg.grasp.crease_angle_deg is None
     current = OmegaConf.load(REPO / "conf" / "grasp" / "antipodal.yaml")
     assert cfg.grasp.face_radius == current.face_radius and cfg.grasp.planar_angle_deg == current.planar_angle_deg
+    assert load_run_config(REPO / "checkpoints" / "b1z1" / "gamma")[0].grasp.crease_angle_deg == 20.0
 
 
 def test_the_lift_test_rejects_a_lift_without_lift_steps_or_with_negative_phases():

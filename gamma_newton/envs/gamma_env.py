@@ -25,7 +25,8 @@ import warp as wp
 from tensordict import TensorDict
 
 from gamma_newton.envs.mm_env import MobileManipEnv
-from gamma_newton.mdp.observations import gaze_success, grasp_features, reach_features
+from gamma_newton.mdp.observations import (StateContext, check_state_terms, gaze_success, grasp_features,
+                                           reach_features, state_layout, state_observation)
 from gamma_newton.mdp.rewards import RewardContext, make_reward
 from gamma_newton.mdp.curriculum import SpawnCurriculum
 from gamma_newton.mdp.stats import EpisodeStats
@@ -34,7 +35,7 @@ from gamma_newton.perception.ground_truth import GroundTruthGrasps
 from gamma_newton.perception.pipeline import PerceptionPipeline
 from gamma_newton.perception.fusion import ERROR_NAMES, REWARD_SCORES, GraspFusion
 from gamma_newton.perception.match_kernels import fused_grasp_precision, ground_truth_errors, init_errors
-from gamma_newton.utils.quaternions import matrix_from_quat, quat_conjugate, quat_multiply, quat_rotate, uniform_quaternions
+from gamma_newton.utils.quaternions import quat_conjugate, quat_multiply, quat_rotate, uniform_quaternions
 
 __all__ = ["DIAGNOSIS", "GammaEnv"]
 
@@ -89,6 +90,9 @@ class GammaEnv:
         if task.grasp_frame not in ("base", "world"):
             raise ValueError(f"task.grasp_frame={task.grasp_frame!r}; available: base, world")
         self.use_fused = cfg.reward.grasp_observation == "fused"
+        self.state_terms = check_state_terms(task.state)
+        """The state vector's terms in order (``task.state``); :attr:`state_layout` gives their widths."""
+        self.state_widths: list[int] = []
         n, d = self.num_envs, self.device
         self.build_timer = self.sim.build_timer
         self.build_timer.begin("task")
@@ -163,6 +167,11 @@ class GammaEnv:
         """Restore :meth:`state_dict`; returns a note saying how the curriculum levels were set."""
         return self.curriculum.load_state_dict(state)
 
+    @property
+    def state_layout(self) -> list[str]:
+        """``name[k]`` of each state term, in the state vector's order."""
+        return state_layout(self.state_terms, self.state_widths)
+
     def get_observations(self) -> TensorDict:
         return self._obs
 
@@ -219,13 +228,9 @@ class GammaEnv:
         depth = sim.depth.permute(1, 0, 2, 3) / float(self.cfg.task.depth_scale)
         grip_p, grip_q = local_pose(self._gripper[:, :3], self._gripper[:, 3:])
         goal_p, _ = local_pose(sim.p_goal, self._gripper[:, 3:])
-        rot6 = matrix_from_quat(grip_q)[..., :2].transpose(-1, -2).reshape(n, 6)
-        vel = sim.base_velocity()
-        c, s = torch.cos(sim.base_pose()[:, 2]), torch.sin(sim.base_pose()[:, 2])
-        vel_body = torch.stack([c * vel[:, 0] + s * vel[:, 1], -s * vel[:, 0] + c * vel[:, 1], vel[:, 2]], -1)
-        progress = (sim.episode_length_buf.float() / float(self.max_episode_length))[:, None]
-        state = torch.cat([sim.arm_q(), sim.gripper_q()[:, None], vel_body, goal_p, grip_p, rot6, self.prev_actions,
-                           progress], dim=-1)
+        ctx = StateContext(sim=sim, gripper_position=grip_p, gripper_quat=grip_q, goal_position=goal_p,
+                           previous_actions=self.prev_actions, max_episode_length=self.max_episode_length)
+        state, self.state_widths = state_observation(self.state_terms, ctx)
         return TensorDict({"grasp": grasp, "depth": depth.contiguous(), "state": state}, batch_size=[n], device=self.device)
 
     # -------------------------------------------------------------------------------------- #

@@ -36,7 +36,11 @@ def load_run_config(run: Path) -> tuple[DictConfig, dict]:
         cfg.grasp.crease_angle_deg = None
         cfg.grasp.face_radius = current.face_radius
         cfg.grasp.planar_angle_deg = current.planar_angle_deg
-    return cfg, json.loads(meta_path.read_text())
+    meta = json.loads(meta_path.read_text())
+    if "task" in cfg and "state" not in cfg.task:
+        # Runs from before task.state: their state terms, in order, are those of their policy_meta.json.
+        cfg.task.state = [entry.split("[")[0] for entry in meta["state_layout"]]
+    return cfg, meta
 
 
 # Robot keys that describe the robot, not a training choice: a run saved before one existed reads

@@ -69,9 +69,7 @@ def policy_metadata(env) -> dict:
         "robot": cfg.robot.name,
         "observation_groups": {k: list(v.shape[1:]) for k, v in obs.items()},
         "actor_groups": list(cfg.train.runner.obs_groups.actor),
-        "state_layout": ["arm_q[%d]" % len(cfg.robot.arm_joints), "gripper_q[1]", "base_velocity_body[3]",
-                         "goal_in_frame[3]", "gripper_position_in_frame[3]", "gripper_rotation_6d[6]",
-                         "previous_actions[%d]" % env.num_actions, "episode_progress[1]"],
+        "state_layout": env.state_layout,  # task.state's terms (gamma_newton/mdp/observations.py)
         "grasp_layout": "per grasp: position[3] (frame), rotation_6d[6] (x axis, y axis), score[1]",
         "grasp_frame": cfg.task.grasp_frame,
         "depth_cameras": list(env.sim.cameras.names),

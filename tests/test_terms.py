@@ -1,0 +1,51 @@
+"""Adding a reward term or a state-observation term is one registered function and one YAML line:
+both registered here from the test itself, then used by a built env. The default state layout is
+the one the committed checkpoints were trained on."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from conftest import REPO, compose
+
+pytestmark = pytest.mark.slow
+
+
+def test_a_reward_term_and_a_state_term_from_outside_the_package(monkeypatch):
+    from gamma_newton.envs.gamma_env import GammaEnv
+    from gamma_newton.mdp import observations, rewards
+
+    monkeypatch.setitem(rewards.REWARD_TERMS, "called", lambda ctx: ctx.grasp_called.float())
+    monkeypatch.setitem(observations.STATE_TERMS, "goal_distance",
+                        lambda ctx: torch.linalg.norm(ctx.goal_position - ctx.gripper_position, dim=-1)[:, None])
+    default = compose(["device=cpu"], config_name="train").task.state
+    cfg = compose(["device=cpu", "env.num_envs=2", "scene=non_cluttered", "env.settle_steps=0",
+                   "+reward.terms.called.weight=3.0", f"task.state=[{','.join(default)},goal_distance]"],
+                  config_name="train")
+    env = GammaEnv(cfg)
+    assert env.state_layout[-1] == "goal_distance[1]"
+    state = env.get_observations()["state"]
+    assert state.shape[1] == sum(env.state_widths) == 33 + 1  # arm 6, gripper 1, base 3, goal 3, gripper 3 + 6, actions 10, progress 1
+    actions = torch.zeros((2, env.num_actions))
+    actions[0, -1] = 1.0  # world 0 calls the grasp
+    obs, _, _, extras = env.step(actions)
+    assert float(extras["log"]["Reward/called"]) == pytest.approx(3.0 / 2)
+    goal, grip = obs["state"][:, 10:13], obs["state"][:, 13:16]  # goal_in_frame, gripper_position_in_frame
+    torch.testing.assert_close(obs["state"][:, -1], torch.linalg.norm(goal - grip, dim=-1))
+
+
+def test_default_state_layout_is_the_committed_checkpoints_and_bad_names_fail():
+    from gamma_newton.mdp.observations import STATE_TERMS, check_state_terms
+
+    default = list(compose(["device=cpu"], config_name="train").task.state)
+    for method in ("gamma", "reachmm", "nofusion"):
+        meta = json.loads((REPO / "checkpoints" / "b1z1" / method / "policy_meta.json").read_text())
+        assert [entry.split("[")[0] for entry in meta["state_layout"]] == default, method
+    assert set(default) <= set(STATE_TERMS)
+    with pytest.raises(ValueError, match="unknown state term 'arm_qq' in task.state; known: arm_q, "):
+        check_state_terms(["arm_qq"])
+    with pytest.raises(ValueError, match="lists 'arm_q' twice"):
+        check_state_terms(["arm_q", "gripper_q", "arm_q"])
