@@ -29,24 +29,15 @@ from gamma_newton.mdp.observations import (StateContext, check_state_terms, gaze
                                            reach_features, state_layout, state_observation)
 from gamma_newton.mdp.rewards import RewardContext, make_reward
 from gamma_newton.mdp.curriculum import SpawnCurriculum
+from gamma_newton.mdp.grasp_call import DIAGNOSIS, GraspCallTests
 from gamma_newton.mdp.stats import EpisodeStats
 from gamma_newton.envs.lift_test import LiftTest
 from gamma_newton.perception.ground_truth import GroundTruthGrasps
 from gamma_newton.perception.pipeline import PerceptionPipeline
-from gamma_newton.perception.fusion import ERROR_NAMES, REWARD_SCORES, GraspFusion
-from gamma_newton.perception.match_kernels import fused_grasp_precision, ground_truth_errors, init_errors
+from gamma_newton.perception.fusion import REWARD_SCORES, GraspFusion
 from gamma_newton.utils.quaternions import quat_conjugate, quat_multiply, quat_rotate, uniform_quaternions
 
-__all__ = ["DIAGNOSIS", "GammaEnv"]
-
-DIAGNOSIS = (*(f"{pre}_{name}" for pre in ("gt", "fused") for name in ERROR_NAMES), "fused_precision")
-"""The grasp-call diagnosis in ``extras["episode_end"]``: the gripper's errors at the call against the
-target's ground-truth grasps (``gt_``) and the valid fused grasps (``fused_``), each
-``min_distance`` [m], ``angle_within`` (the smallest angle among grasps within GraspSR's distance)
-[rad], ``min_angle`` [rad] and ``distance_within`` (among grasps within GraspSR's angle) [m]; +inf
-where no grasp qualifies and at time-outs. ``fused_precision``: the share of the valid fused grasps
-within GraspSR's tolerances of a ground-truth grasp, with ``task.call_diagnosis`` (NaN without it,
-without valid fused grasps and at time-outs)."""
+__all__ = ["DIAGNOSIS", "GammaEnv"]  # DIAGNOSIS: gamma_newton.mdp.grasp_call's, re-exported
 
 GRASP_OBSERVATIONS = ("fused", "reach")
 
@@ -115,11 +106,8 @@ class GammaEnv:
         self._gripper = torch.zeros((n, 7), device=d)
         self._gripper_wp = wp.from_torch(self._gripper, dtype=wp.transform)
         self._done_wp = wp.zeros(n, dtype=wp.bool, device=d)
-        self._grasp_sr = torch.zeros(n, device=d)
         self._call_mask = torch.zeros(n, dtype=torch.int32, device=d)
         self._call_mask_wp = wp.from_torch(self._call_mask)
-        self._gt_errors_wp = tuple(wp.zeros(n, dtype=wp.float32, device=d) for _ in ERROR_NAMES)
-        self._gt_errors = dict(zip(ERROR_NAMES, (wp.to_torch(a) for a in self._gt_errors_wp)))
         self._fused_errors_at: tuple[float, float] | None = None
         """The tolerances the fused errors of this step were computed with (None: not yet)."""
         self.prev_actions = torch.zeros((n, self.num_actions), device=d)
@@ -134,10 +122,8 @@ class GammaEnv:
         self._not_lifting = torch.zeros(n, dtype=torch.bool, device=d)
         at_call = ("success", "gaze_sr", "grasp_sr", "episode_steps", "top_level", "success_top_level")
         self._at_call = {k: torch.zeros(n, device=d) for k in at_call}
-        self._diagnosis = {k: torch.full((n,), math.inf, device=d) for k in DIAGNOSIS}
-        self._diagnosis["fused_precision"].fill_(math.nan)
-        self.call_diagnosis = bool(task.get("call_diagnosis", False))
-        self._fused_matched = wp.zeros(n, dtype=wp.int32, device=d)
+        self.call_tests = GraspCallTests(self.sim, self.ground_truth, self.fusion, task.grasp_sr_tolerance,
+                                         precision=bool(task.get("call_diagnosis", False)))
         self.diagnosis_keys = DIAGNOSIS
         """Keys of the grasp-call diagnosis in ``extras["episode_end"]`` (the eval runner records them)."""
         self.curriculum = SpawnCurriculum(self.sim.curriculum_level, self.sim.curriculum_levels, int(cfg.seed))
@@ -259,19 +245,9 @@ class GammaEnv:
         self._call_mask.copy_(calls & ~blown)
         self._fused_errors_at = None
         timer.begin("rewards")
-        # The gripper against the target's ground-truth grasps, in the calling worlds: GraspSR, and the
-        # ground_truth_grasp reward term. GraspSR is measured at a grasp call only: a time-out fails it
-        # (the paper measures "when the grasp action is called").
-        tol_d, tol_a = float(self.cfg.task.grasp_sr_tolerance[0]), math.radians(float(self.cfg.task.grasp_sr_tolerance[1]))
-        gt = self.ground_truth
-        wp.launch(init_errors, dim=self.num_envs, inputs=list(self._gt_errors_wp), device=self.device)
-        wp.launch(ground_truth_errors, dim=self.num_envs,
-                  inputs=[gt.position, gt.quat, gt.type_start, gt.slot_type, sim._target_slot, sim._obj_body_idx,
-                          sim.state_0.body_q, self._gripper_wp, self._call_mask_wp, tol_d, tol_a,
-                          int(self.fusion.symmetric)],
-                  outputs=list(self._gt_errors_wp), device=self.device)
-        on_ground_truth = self._gt_errors["angle_within"] <= tol_a
-        self._grasp_sr = on_ground_truth.float()
+        # GraspSR (and the ground_truth_grasp reward term) at a grasp call only: a time-out fails it (the
+        # paper measures "when the grasp action is called").
+        on_ground_truth = self.call_tests.on_ground_truth(self._gripper_wp, self._call_mask_wp)
         sim.update_contact_sensor()
         force = torch.linalg.norm(sim.robot_contact_force().sum(dim=1), dim=-1)
         ctx = RewardContext(episode_step=sim.episode_length_buf, max_episode_steps=self.max_episode_length,
@@ -287,24 +263,12 @@ class GammaEnv:
         timer.begin("metrics")  # success, GazeSR, GraspSR, the diagnosis, stats and the curriculum
 
         success = (calls & (ee_distance < float(self.cfg.task.success_radius))).float()
-        if self._fused_errors_at != (tol_d, tol_a):
-            self.fusion.gripper_errors(self._gripper_wp, tol_d, tol_a, self._call_mask_wp)
-        if self.call_diagnosis:
-            self._fused_matched.zero_()
-            wp.launch(fused_grasp_precision, dim=(self.num_envs, self.fusion.capacity),
-                      inputs=[gt.position, gt.quat, gt.type_start, gt.slot_type, sim._target_slot, sim._obj_body_idx,
-                              sim.state_0.body_q, self.fusion._position, self.fusion._quat, self.fusion._valid,
-                              self._call_mask_wp, tol_d, tol_a, int(self.fusion.symmetric)],
-                      outputs=[self._fused_matched], device=self.device)
-            precision = wp.to_torch(self._fused_matched).float() / self.fusion.num_valid.float()  # NaN: none valid
-            self._diagnosis["fused_precision"] = torch.where(calls & ~blown, precision,
-                                                             torch.where(at_call, math.nan, self._diagnosis["fused_precision"]))
-        for key in ERROR_NAMES:
-            self._diagnosis[f"gt_{key}"] = torch.where(at_call, self._gt_errors[key], self._diagnosis[f"gt_{key}"])
-            self._diagnosis[f"fused_{key}"] = torch.where(at_call, self.fusion.errors[key],
-                                                          self._diagnosis[f"fused_{key}"])
+        tests = self.call_tests
+        if self._fused_errors_at != (tests.distance, tests.angle):
+            self.fusion.gripper_errors(self._gripper_wp, tests.distance, tests.angle, self._call_mask_wp)
+        tests.record(calls & ~blown, at_call, self._call_mask_wp)
         top = self.curriculum.at_top()
-        for key, value in (("success", success), ("gaze_sr", self._gaze_success()), ("grasp_sr", self._grasp_sr),
+        for key, value in (("success", success), ("gaze_sr", self._gaze_success()), ("grasp_sr", on_ground_truth.float()),
                            ("episode_steps", sim.episode_length_buf.float()), ("top_level", top),
                            ("success_top_level", success * top)):
             self._at_call[key] = torch.where(at_call, value, self._at_call[key])
@@ -343,8 +307,7 @@ class GammaEnv:
         # blew up during the lift test keeps those of its call and fails the lift.
         no_call = blown & ~lifting
         episode_end = {k: torch.where(no_call, torch.zeros_like(v), v) for k, v in metrics.items()}
-        episode_end.update({k: torch.where(no_call, torch.full_like(v, math.nan if k == "fused_precision" else math.inf), v)
-                            for k, v in self._diagnosis.items()})
+        episode_end.update(tests.at_episode_end(no_call))
         self.extras = {"time_outs": time_out & ~calls, "log": log,
                        "episode_end": {"done": ended, "blown_up": blown, **episode_end}}
         return self._obs, reward, ended.float(), self.extras

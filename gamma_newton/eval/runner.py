@@ -23,7 +23,7 @@ __all__ = ["METRICS", "RESULTS_TABLE_HEADER", "EpisodeResults", "grasp_call_diag
 
 METRICS = ("gaze_sr", "grasp_sr", "lift_sr", "success", "episode_steps")
 """Per-episode rates; ``extras["episode_end"]`` may also carry the env's grasp-call diagnosis
-(``gamma_newton.envs.gamma_env.DIAGNOSIS``), which is recorded beside them."""
+(``gamma_newton.mdp.grasp_call.DIAGNOSIS``), which is recorded beside them."""
 
 
 RESULTS_TABLE_HEADER = ("| robot | episodes | method | GazeSR | GraspSR | LiftSR | success | n | seed | commit |\n"
