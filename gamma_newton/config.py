@@ -9,6 +9,7 @@ every value a user would tune is set in YAML, and ``MISSING`` marks fields YAML 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +45,28 @@ __all__ = [
 
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+
+
+class GraspFrame(StrEnum):
+    """``task.grasp_frame``: the frame of S_grasp and of the goal and gripper state."""
+
+    base = "base"    # the robot's trunk
+    world = "world"
+
+
+class GraspObservation(StrEnum):
+    """``reward.grasp_observation``: where S_grasp comes from."""
+
+    fused = "fused"  # the fused grasps (S_reach where none is valid): GAMMA
+    reach = "reach"  # always S_reach: ReachMM
+
+
+class FusedScore(StrEnum):
+    """``reward.fused_score``: what r_go and D_gg read of a fused grasp."""
+
+    sum = "sum"      # its fused score (the paper's)
+    mean = "mean"    # that score per merged prediction
+
 """The YAML values of every config group (``conf/<group>/<name>.yaml``)."""
 
 
@@ -455,7 +478,7 @@ class TaskCfg:
 
     grasp_every: int = MISSING
     """Grasp prediction + fusion period [policy steps] (paper: every 10 frames)."""
-    grasp_frame: str = MISSING
+    grasp_frame: GraspFrame = MISSING
     """Frame of S_grasp and of the goal/gripper state: ``base`` (the robot's trunk) or ``world``."""
     state: list[str] = MISSING
     """The state vector's terms in order (``gamma_newton/mdp/observations.py: STATE_TERMS``)."""
@@ -490,9 +513,9 @@ class RewardCfg:
     and weighted terms."""
 
     name: str = MISSING
-    grasp_observation: str = MISSING
+    grasp_observation: GraspObservation = MISSING
     """``fused``: S_grasp from the fused grasps (S_reach where none is valid); ``reach``: always S_reach."""
-    fused_score: str = MISSING
+    fused_score: FusedScore = MISSING
     """What r_go and D_gg read of a fused grasp: ``sum``, its fused score (the paper: it grows with
     every view that merges into the grasp), or ``mean``, that score per merged prediction."""
     terms: dict[str, Any] = MISSING

@@ -110,11 +110,26 @@ def test_unknown_robot_or_reward_lists_the_options(override, listed):
     assert "foo" in proc.stderr and listed in proc.stderr
 
 
-def test_unknown_fused_score_fails_before_the_build_with_the_options():
+@pytest.mark.parametrize("override, options", [("reward.fused_score=max", "[sum, mean]"),
+                                               ("reward.grasp_observation=both", "[fused, reach]"),
+                                               ("task.grasp_frame=trunk", "[base, world]")])
+def test_a_choice_setting_outside_its_options_fails_at_composition_naming_them(override, options):
+    with pytest.raises(Exception) as info:
+        compose(["device=cpu", override], config_name="train")
+    value = override.split("=")[1]
+    assert f"Invalid value '{value}', expected one of {options}" in f"{info.value} {info.value.__cause__}"
+
+
+def test_a_plain_config_with_an_unknown_fused_score_fails_before_the_build_with_the_options():
+    """A config without the schema (a run folder's train_config.yaml, loaded as it is) is checked by the env."""
+    from omegaconf import OmegaConf
+
     from gamma_newton.envs.gamma_env import GammaEnv
 
+    plain = OmegaConf.create(OmegaConf.to_yaml(compose(["device=cpu"], config_name="train")))
+    plain.reward.fused_score = "max"
     with pytest.raises(ValueError, match=r"reward.fused_score='max'; available: sum .* or mean"):
-        GammaEnv(compose(["device=cpu", "reward.fused_score=max"], config_name="train"))
+        GammaEnv(plain)
 
 
 def test_reach_state_is_used_exactly_where_no_fused_grasp_is_valid():

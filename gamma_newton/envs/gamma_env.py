@@ -24,6 +24,7 @@ import torch
 import warp as wp
 from tensordict import TensorDict
 
+from gamma_newton.config import GraspFrame, GraspObservation
 from gamma_newton.envs.mm_env import MobileManipEnv
 from gamma_newton.mdp.observations import (StateContext, check_state_terms, gaze_success, grasp_features,
                                            reach_features, state_layout, state_observation)
@@ -39,7 +40,7 @@ from gamma_newton.utils.quaternions import quat_conjugate, quat_multiply, quat_r
 
 __all__ = ["DIAGNOSIS", "GammaEnv"]  # DIAGNOSIS: gamma_newton.mdp.grasp_call's, re-exported
 
-GRASP_OBSERVATIONS = ("fused", "reach")
+GRASP_OBSERVATIONS = tuple(GraspObservation)
 
 
 class GammaEnv:
@@ -78,8 +79,8 @@ class GammaEnv:
         if self.grasp_every < 1:
             raise ValueError(f"the grasp prediction period must be >= 1 policy step (task.grasp_every, or "
                              f"fusion.predict_every where set), got {self.grasp_every}")
-        if task.grasp_frame not in ("base", "world"):
-            raise ValueError(f"task.grasp_frame={task.grasp_frame!r}; available: base, world")
+        if task.grasp_frame not in tuple(GraspFrame):
+            raise ValueError(f"task.grasp_frame={task.grasp_frame!r}; available: {', '.join(GraspFrame)}")
         self.use_fused = cfg.reward.grasp_observation == "fused"
         self.state_terms = check_state_terms(task.state)
         """The state vector's terms in order (``task.state``); :attr:`state_layout` gives their widths."""

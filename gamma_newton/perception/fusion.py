@@ -24,6 +24,7 @@ import numpy as np
 import torch
 import warp as wp
 
+from gamma_newton.config import FusedScore
 from gamma_newton.perception import fusion_kernels as fk
 from gamma_newton.perception import match_kernels as mk
 from gamma_newton.perception.grasps import GraspBatch
@@ -46,7 +47,7 @@ def fusion_defaults() -> dict:
     cfg = OmegaConf.load(conf_file("fusion", "gamma"))
     return {k: cfg[k] for k in FUSION_KEYS}
 
-REWARD_SCORES = ("sum", "mean")
+REWARD_SCORES = tuple(FusedScore)
 ERROR_NAMES = ("min_distance", "angle_within", "min_angle", "distance_within")
 """The errors of :meth:`GraspFusion.gripper_errors`, in ``match_kernels``' output order."""
 """What r_go and D_gg read of a fused grasp: its fused score (the paper) or that per merged prediction."""
