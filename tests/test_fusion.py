@@ -116,12 +116,12 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("cluster_kernel", ["block", "launches", "local"])
+@pytest.mark.parametrize("cluster_kernel", ["block", "launches"])
 @pytest.mark.parametrize("case", ["default", "small"])
 @pytest.mark.parametrize("kind", ["clean", "bad"])
 def test_fusion_matches_numpy_reference_on_random_streams(case, kind, cluster_kernel):
     """25 worlds = 25 independent streams per case; 100 streams over the four cases, for each of
-    the three cluster passes (on the CPU the block pass runs one lane per block; on CUDA, with
+    the two cluster passes (on the CPU the block pass runs one lane per block; on CUDA, with
     ``GAMMA_TEST_DEVICE=cuda:0``, its lanes race through the shared-memory union-find)."""
     _check_against_reference(case, kind, cluster_kernel)
 
@@ -137,10 +137,10 @@ def test_block_cluster_pass_with_cooperative_cpu_lanes_matches_reference(case, k
 
 
 @pytest.mark.parametrize("min_count", [1, 2])
-def test_local_cluster_pass_matches_reference_for_smaller_min_counts(min_count):
-    """The local pass's neighbour cap is min_count - 1: with 1 every grasp is valid, with 2 every
-    grasp with a neighbour (the default's 3 runs in the test above)."""
-    _check_against_reference("default", "clean", "local", min_count=min_count)
+def test_cluster_pass_matches_reference_for_smaller_min_counts(min_count):
+    """With min_count 1 every grasp is valid, with 2 every grasp with a neighbour (the default's 3
+    runs in the test above)."""
+    _check_against_reference("default", "clean", "block", min_count=min_count)
 
 
 def _check_against_reference(case, kind, cluster_kernel, min_count=3):
@@ -371,15 +371,14 @@ def test_bad_config_is_rejected_with_the_field_names():
         make_fusion(1, DEVICE, cluster_kernel="fast")
     with pytest.raises(ValueError, match="shared memory for max_cells=4096"):
         make_fusion(1, DEVICE, max_cells=4096, cluster_kernel="block")
-    with pytest.raises(ValueError, match="cluster_kernel='local' is exact only for cluster_min_count <= 3"):
-        make_fusion(1, DEVICE, cluster_kernel="local", cluster_min_count=4)
+    with pytest.raises(ValueError, match=r"cluster_kernel='local' \(one of auto, block, launches\)"):
+        make_fusion(1, DEVICE, cluster_kernel="local")
     assert make_fusion(1, DEVICE, max_cells=4096).cluster_kernel == "launches"  # auto: too large for a block
     assert make_fusion(1, DEVICE).cluster_kernel == "block"
 
 
 @pytest.mark.parametrize("cluster_kernel,stages", [("block", {"world", "totals"}),
-                                                   ("launches", {"cells", "union", "count", "mark", "totals"}),
-                                                   ("local", {"neighbours", "links", "mark", "totals"})])
+                                                   ("launches", {"cells", "union", "count", "mark", "totals"})])
 def test_bench_tool_writes_timings_and_the_stages(tmp_path, cluster_kernel, stages):
     import json
     import os
@@ -407,8 +406,7 @@ def test_bench_tool_writes_timings_and_the_stages(tmp_path, cluster_kernel, stag
     assert result["bytes_per_world"] < 2**20  # the issue's bound: at most 1 MB per world
 
 
-@pytest.mark.parametrize("kw", [{"cluster_kernel": "block"}, {"cluster_kernel": "launches"},
-                                {"cluster_kernel": "local"}, {"enabled": False}])
+@pytest.mark.parametrize("kw", [{"cluster_kernel": "block"}, {"cluster_kernel": "launches"}, {"enabled": False}])
 def test_cuda_kernels_name_the_stages_an_insert_and_cluster_pass_run(kw):
     """The kernels the bench reports registers and occupancy for are those the stage timings name:
     a kernel renamed or added without its entry would report a kernel that does not run."""

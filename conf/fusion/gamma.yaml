@@ -15,5 +15,5 @@ num_samples: 128           # K of S_grasp
 dgg_beta_position: 0.3     # beta1
 dgg_beta_angle: 0.2        # beta2
 predict_every: null        # grasp prediction period [policy steps]; null = task.grasp_every (10, the paper's)
-cluster_kernel: auto       # block: a block per world, union-find in shared memory (fits 256 x 8); launches: global memory;
-                           # local: neighbours counted up to tau_count - 1, no union-find (tau_count <= 3)
+cluster_kernel: auto       # block: a block per world, union-find in shared memory (fits 256 x 8); launches: global memory,
+                           # for larger tables; auto: block where it fits. Same results, block the fastest

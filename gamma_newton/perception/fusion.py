@@ -52,13 +52,12 @@ ERROR_NAMES = ("min_distance", "angle_within", "min_angle", "distance_within")
 """The errors of :meth:`GraspFusion.gripper_errors`, in ``match_kernels``' output order."""
 """What r_go and D_gg read of a fused grasp: its fused score (the paper) or that per merged prediction."""
 
-CLUSTER_KERNELS = ("auto", "block", "launches", "local")
+CLUSTER_KERNELS = ("auto", "block", "launches")
 """How the cluster pass runs: ``block``, one block per world with its union-find in shared memory
-(:func:`~gamma_newton.perception.fusion_kernels.cluster_world_tiled`); ``launches``, a chain of
-four launches with the union-find in global memory, for tables too large for a block's shared
-memory; ``local``, no union-find: each grasp counts its neighbours up to ``cluster_min_count - 1``
-and stops there (exact for ``cluster_min_count <= 3``, the paper's setting; docs/FUSION.md);
-``auto``, ``block`` where the table fits."""
+(:func:`~gamma_newton.perception.fusion_kernels.cluster_world_tiled`), the fastest on the GPU;
+``launches``, a chain of four launches with the union-find in global memory, for tables too large
+for a block's shared memory; ``auto``, ``block`` where the table fits. Both give the same results
+(tested against the numpy reference)."""
 
 CLUSTER_BLOCK_DIM = 256
 """Threads per world in the ``block`` cluster pass (on the CPU one lane, or this many as fibers with
@@ -135,9 +134,6 @@ class GraspFusion:
             problems.append(f"reward_score={reward_score!r} (sum: the fused score, mean: per merged prediction)")
         if cluster_kernel not in CLUSTER_KERNELS:
             problems.append(f"cluster_kernel={cluster_kernel!r} (one of {', '.join(CLUSTER_KERNELS)})")
-        elif cluster_kernel == "local" and cluster_min_count > fk.LOCAL_MAX_MIN_COUNT:
-            problems.append(f"cluster_kernel='local' is exact only for cluster_min_count <= {fk.LOCAL_MAX_MIN_COUNT}"
-                            f" (got {cluster_min_count}; use cluster_kernel=auto, block or launches)")
         elif cluster_kernel == "block" and max_cells >= 1 and grasps_per_cell >= 1:
             need = fk.cluster_block_shared_bytes(max_cells, grasps_per_cell)
             if need > fk.CLUSTER_BLOCK_SHARED_LIMIT:
@@ -164,7 +160,7 @@ class GraspFusion:
         self._mean_score = int(reward_score == "mean")  # the kernels' flag
         fits = fk.cluster_block_shared_bytes(self.max_cells, self.grasps_per_cell) <= fk.CLUSTER_BLOCK_SHARED_LIMIT
         self.cluster_kernel = cluster_kernel if cluster_kernel != "auto" else ("block" if fits else "launches")
-        """The cluster pass in use: ``block``, ``launches`` or ``local`` (``auto`` resolved)."""
+        """The cluster pass in use: ``block`` or ``launches`` (``auto`` resolved)."""
 
         n, c, s = self.num_worlds, self.max_cells, self.capacity
         z = lambda shape, dtype: wp.zeros(shape, dtype=dtype, device=device)  # noqa: E731
@@ -179,10 +175,8 @@ class GraspFusion:
         self._cell_valid = z((n, c), wp.int32)
         self._cell_score = z((n, c), wp.float32)
         self._cell_prefix = z((n, c), wp.int32)
-        # The cluster pass's neighbour entries: the 13 forward ones, or all 26 for the local pass.
-        local = self.cluster_kernel == "local"
-        self._neighbours = z((n, c, fk.NUM_NEIGHBOURS if local else fk.NUM_FORWARD), wp.int32)
-        self._link = z((n, s if local else 0), wp.int32)  # the local pass's per-grasp neighbour link
+        # The cluster pass's neighbour entries: the 13 forward ones.
+        self._neighbours = z((n, c, fk.NUM_FORWARD), wp.int32)
         self._position = z((n, s), wp.vec3)
         self._quat = wp.full((n, s), wp.quat_identity(), dtype=wp.quat, device=device)
         self._score = z((n, s), wp.float32)
@@ -322,24 +316,6 @@ class GraspFusion:
         n, c = self.num_worlds, self.max_cells
         self._stage(None)
         cos_half = math.cos(0.5 * self.cluster_angle)
-        if self.cluster_kernel == "local":
-            wp.launch(fk.cluster_local_neighbours, dim=(n, c),
-                      inputs=[self._cell_keys, self._hash_keys, self._hash_entry, self.grid_size],
-                      outputs=[self._neighbours], device=self.device)
-            self._stage("neighbours")
-            wp.launch(fk.cluster_local_links, dim=(n, self.capacity),
-                      inputs=[self._cell_keys, self._cell_count, self._neighbours, self._quat, cos_half, self.symmetric,
-                              self.cluster_min_count],
-                      outputs=[self._link], device=self.device)
-            self._stage("links")
-            wp.launch(fk.cluster_local_mark, dim=(n, c),
-                      inputs=[self._cell_keys, self._cell_count, self._link, self._score, self._observations,
-                              self.min_observations, self._mean_score],
-                      outputs=[self._valid, self._cell_valid, self._cell_score], device=self.device)
-            self._stage("mark")
-            self._totals()
-            self._stage("totals")
-            return
         if self.cluster_kernel == "block":
             wp.launch_tiled(fk.cluster_world_tiled(c, self.grasps_per_cell), dim=n,
                             inputs=[self._cell_keys, self._hash_keys, self._hash_entry, self._cell_count, self._quat,
@@ -378,10 +354,7 @@ class GraspFusion:
         if not self.enabled:
             return {"append": (fk.append_grasps, 256), "totals": (fk.stored_totals, 256)}
         kernels = {"insert": (fk.insert_world, INSERT_BLOCK_DIM)}
-        if self.cluster_kernel == "local":
-            kernels.update(neighbours=(fk.cluster_local_neighbours, 256), links=(fk.cluster_local_links, 256),
-                           mark=(fk.cluster_local_mark, 256))
-        elif self.cluster_kernel == "block":
+        if self.cluster_kernel == "block":
             kernels["world"] = (fk.cluster_world_tiled(self.max_cells, self.grasps_per_cell), CLUSTER_BLOCK_DIM)
         else:
             kernels.update(cells=(fk.cluster_cells, 256), union=(fk.cluster_union, 256), count=(fk.cluster_count, 256),

@@ -25,8 +25,9 @@ def load_run_config(run: Path) -> tuple[DictConfig, dict]:
     if "reward" in cfg and "fused_score" not in cfg.reward:
         # Runs from before reward.fused_score existed trained on the paper's fused scores.
         cfg.reward.fused_score = "sum"
-    if "fusion" in cfg and "cluster_kernel" not in cfg.fusion:
-        # Runs from before fusion.cluster_kernel existed: its choice changes no result, only the speed.
+    if "fusion" in cfg and cfg.fusion.get("cluster_kernel", "local") == "local":
+        # Runs from before fusion.cluster_kernel existed, or from when it had a 'local' pass: the choice
+        # changes no result, only the speed.
         cfg.fusion.cluster_kernel = "auto"
     if "robot" in cfg:
         _add_robot_keys(cfg.robot)
