@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import runpy
 import sys
+from pathlib import Path
 
 from gamma_newton.config import CONF_DIR
 
@@ -52,7 +53,5 @@ def run(command: str, argv: list[str] | None = None) -> None:
 
 
 def main() -> None:
-    """Entry point of every command: the command is the name it was started by."""
-    from pathlib import Path
-
-    run(Path(sys.argv[0]).name)
+    """Entry point of every command: the command is the name it was started by (``.exe`` aside)."""
+    run(Path(sys.argv[0]).stem)

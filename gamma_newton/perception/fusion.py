@@ -48,9 +48,9 @@ def fusion_defaults() -> dict:
     return {k: cfg[k] for k in FUSION_KEYS}
 
 REWARD_SCORES = tuple(FusedScore)
+"""What r_go and D_gg read of a fused grasp: its fused score (the paper) or that per merged prediction."""
 ERROR_NAMES = ("min_distance", "angle_within", "min_angle", "distance_within")
 """The errors of :meth:`GraspFusion.gripper_errors`, in ``match_kernels``' output order."""
-"""What r_go and D_gg read of a fused grasp: its fused score (the paper) or that per merged prediction."""
 
 CLUSTER_KERNELS = ("auto", "block", "launches")
 """How the cluster pass runs: ``block``, one block per world with its union-find in shared memory

@@ -25,7 +25,7 @@ def load_run_config(run: Path) -> tuple[DictConfig, dict]:
     if "reward" in cfg and "fused_score" not in cfg.reward:
         # Runs from before reward.fused_score existed trained on the paper's fused scores.
         cfg.reward.fused_score = "sum"
-    if "fusion" in cfg and cfg.fusion.get("cluster_kernel", "local") == "local":
+    if "fusion" in cfg and cfg.fusion.get("cluster_kernel") in (None, "local"):
         # Runs from before fusion.cluster_kernel existed, or from when it had a 'local' pass: the choice
         # changes no result, only the speed.
         cfg.fusion.cluster_kernel = "auto"

@@ -102,17 +102,28 @@ def make_runner(cfg, env, log_dir: str | Path | None):
     return runner
 
 
-def action_std(actor) -> torch.Tensor | None:
-    """The policy's action std (num_actions,) as its distribution uses it (clamped to ``std_range``);
-    None for a distribution without a state-independent std."""
+def _std_parameter(actor):
+    """``(parameter, low, high, to_std)`` of the actor's state-independent action std: the learnable
+    tensor, its ``std_range`` in the parameter's own space (log for ``std_type: log``) and the map
+    back to the std; None for a distribution without one."""
     dist = getattr(actor, "distribution", None)
     if dist is None or not hasattr(dist, "std_range"):
         return None
     if hasattr(dist, "std_param"):
-        return dist.std_param.detach().clamp(*dist.std_range)
+        return dist.std_param, *dist.std_range, lambda p: p
     if hasattr(dist, "log_std_param"):
-        return dist.log_std_param.detach().clamp(*dist.log_std_range).exp()
+        return dist.log_std_param, *dist.log_std_range, torch.exp
     return None
+
+
+def action_std(actor) -> torch.Tensor | None:
+    """The policy's action std (num_actions,) as its distribution uses it (clamped to ``std_range``);
+    None for a distribution without a state-independent std."""
+    found = _std_parameter(actor)
+    if found is None:
+        return None
+    param, low, high, to_std = found
+    return to_std(param.detach().clamp(low, high))
 
 
 def clamp_action_std(actor) -> str | None:
@@ -120,24 +131,19 @@ def clamp_action_std(actor) -> str | None:
     (``train.runner.actor.distribution_cfg.std_range``). rsl-rl clamps the std where it uses it, so
     a parameter left outside the range would sit at the bound with no gradient and never move
     again. Returns a note when it moved, else None."""
-    dist = getattr(actor, "distribution", None)
-    if dist is None or not hasattr(dist, "std_range"):
+    found = _std_parameter(actor)
+    if found is None:
         return None
-    if hasattr(dist, "std_param"):
-        param, low, high = dist.std_param, *dist.std_range
-    elif hasattr(dist, "log_std_param"):
-        param, low, high = dist.log_std_param, *dist.log_std_range
-    else:
-        return None
-    before = action_std(actor).clone()
+    param, low, high, to_std = found
     outside = (param.detach() < low) | (param.detach() > high)
     if not bool(outside.any()):
         return None
+    before = to_std(param.detach()).mean()
     with torch.no_grad():
         param.clamp_(low, high)
-    after = action_std(actor)
+    std_low, std_high = actor.distribution.std_range
     return (f"action std: {int(outside.sum())} of {param.numel()} moved into std_range "
-            f"[{dist.std_range[0]:g}, {dist.std_range[1]:g}] (mean {float(before.mean()):.3f} -> {float(after.mean()):.3f})")
+            f"[{std_low:g}, {std_high:g}] (mean {float(before):.3f} -> {float(action_std(actor).mean()):.3f})")
 
 
 def set_tf32(enabled: bool) -> None:
