@@ -18,25 +18,18 @@ from omegaconf import MISSING
 
 __all__ = [
     "AntipodalGraspCfg",
-    "BenchCfg",
     "CONF_DIR",
     "CameraCfg",
     "Config",
     "EnvCfg",
-    "EvalCfg",
-    "EvalPredictorCfg",
     "GripperGeometryCfg",
     "LiftCfg",
     "CurriculumCfg",
-    "MakeEpisodesCfg",
     "OracleGraspCfg",
     "PerceptionCfg",
-    "RenderCfg",
     "RobotCfg",
-    "RolloutCfg",
     "SceneCfg",
     "SimCfg",
-    "TraceCfg",
     "check_section",
     "register_configs",
     "conf_file",
@@ -267,20 +260,6 @@ class EnvCfg:
     """Render the depth cameras every policy step."""
 
 
-@dataclass
-class RolloutCfg:
-    steps: int = MISSING
-    """Policy steps of random actions."""
-    out: str | None = None
-    """Output folder; null uses the Hydra run folder."""
-    image_worlds: int = MISSING
-    """Worlds whose gripper and head depth are written as PNG."""
-    image_every: int = MISSING
-    """Write images every this many steps (and at the last one)."""
-    policy: str = MISSING
-    """``random`` (uniform actions) or ``approach`` (scripted: face and drive up to the target)."""
-    image_max_depth: float = MISSING
-    """Depth drawn as the far end of the colour ramp in PNGs [m] (capped at each sensor's range)."""
 
 
 @dataclass
@@ -385,55 +364,10 @@ class FusionCfg:
     "GAMMA without fusion" predicts every frame (1): it has only the current frame's grasps."""
 
 
-@dataclass
-class BenchFusionConfig:
-    """``tools/bench_fusion.py``: timing of the fusion module on synthetic grasp streams."""
-
-    device: str = MISSING
-    seed: int = MISSING
-    num_envs: int = MISSING
-    grasps_per_env: int = MISSING
-    """New grasps per world per insert."""
-    steps: int = MISSING
-    """Timed inserts."""
-    warmup: int = MISSING
-    profile: bool = MISSING
-    """Also time each stage of the cluster pass (synchronised after every launch)."""
-    out: str | None = None
-    fusion: FusionCfg = MISSING
 
 
-@dataclass
-class EvalPredictorCfg:
-    views: int = MISSING
-    """Views to evaluate (rounds of num_envs views each, rounded up)."""
-    out: str | None = None
-    distance: list[float] = MISSING
-    """[min, max] distance of the robot base from the target [m]."""
-    heading_noise_deg: float = MISSING
-    """Standard deviation of the base heading around facing the target [deg]."""
-    arm_noise: float = MISSING
-    """Uniform +- perturbation of the arm joints around arm_init [rad]."""
-    facing_angle_deg: float = MISSING
-    """Ground truth whose approach axis is within this angle of the camera ray counts for coverage."""
-    paper_tolerance: list[float] = MISSING
-    """[distance m, angle deg] of GraspSR (0.10, 10)."""
-    strict_tolerance: list[float] = MISSING
-    """[distance m, angle deg] (0.02, 20)."""
 
 
-@dataclass
-class EvalFusionCfg:
-    steps: int = MISSING
-    """Policy steps of the scripted approach."""
-    grasp_every: int = MISSING
-    """Prediction period [policy steps] (paper: 10)."""
-    standoff: float = MISSING
-    """Base-to-target distance where the approach stops [m]."""
-    out: str | None = None
-    facing_angle_deg: float = MISSING
-    paper_tolerance: list[float] = MISSING
-    strict_tolerance: list[float] = MISSING
 
 
 @dataclass
@@ -487,7 +421,9 @@ class TaskCfg:
     depth_scale: float = MISSING
     """Depth observations are divided by this [m]."""
     grasp_action_threshold: float = MISSING
-    """A gripper action above this calls the grasp and ends the episode."""
+    """A gripper action above this calls the grasp (the ``grasp_call`` termination)."""
+    terminations: list[str] = MISSING
+    """The terms that end an episode (``gamma_newton/mdp/terminations.py: TERMINATION_TERMS``)."""
     success_radius: float = MISSING
     """Success: the grasp is called with the end-effector this close to the target's current centre [m] (paper: 0.15)."""
     gaze_distance: float = MISSING
@@ -541,83 +477,14 @@ class TrainCfg:
     """The rsl-rl 5.5.1 runner config (num_steps_per_env, save_interval, obs_groups, algorithm, actor, critic, logger)."""
 
 
-@dataclass
-class BenchCfg:
-    steps: int = MISSING
-    """Timed policy steps per mode."""
-    warmup: int = MISSING
-    """Untimed steps before each mode (graph warm-up)."""
-    out: str | None = None
 
 
-@dataclass
-class MakeEpisodesCfg:
-    """``tools/make_episodes.py``: the fixed evaluation episode sets."""
-
-    sets: list[str] = MISSING
-    """Sets to write; each is made with ``conf/scene/<set>.yaml``."""
-    set_seeds: dict[str, int] = MISSING
-    """Scene-generator seed of each set (apart from the training seeds)."""
-    num_scenes: int = MISSING
-    """Scenes per set (= worlds an evaluation of the whole set builds)."""
-    num_rounds: int = MISSING
-    """Episodes per scene."""
 
 
-@dataclass
-class EvalCfg:
-    """``tools/eval.py``: a policy on a fixed episode set."""
-
-    num_episodes: int | None = None
-    """Evaluate N episodes of the set from ``first_episode`` on (null = to the end)."""
-    first_episode: int = 0
-    """Index of the first episode played: with ``num_episodes`` a shard of the set, for jobs that
-    split it (their JSON files hold ``per_episode.episode_id``)."""
-    out: str | None = None
-    """Folder of the JSON result and the markdown row (null = the Hydra run folder)."""
-    method: str | None = None
-    """Name in the results row (null = from the run: gamma, reachmm, gamma_no_fusion, or oracle)."""
-    max_steps: int | None = None
-    """Stop after this many policy steps even if episodes remain (null = until all are done)."""
-    max_wall_s: float | None = None
-    """Stop after this many seconds of play even if episodes remain, and write what finished
-    (``complete: false`` in the JSON; null = until all are done)."""
-    one_world_per_episode: bool | None = None
-    """Give every episode a world of its own (N worlds, one round) instead of one world per scene
-    playing its rounds in turn: the same episodes and results, in a quarter of the steps for a full
-    set. null = on a CUDA device only (on a CPU the extra worlds cost as much as the steps saved)."""
-    run_overrides: list[str] = field(default_factory=list)
-    """``key=value`` changes to a checkpoint's own run config for this evaluation, e.g.
-    ``'eval.run_overrides=["perception.roi_max_range=0.7"]'`` on the command line: the trained policy under another perception or task setting.
-    Each key must exist in this tool's config (a typo fails before the build)."""
 
 
-@dataclass
-class RenderCfg:
-    """``tools/render.py``: figures and a video of one evaluation episode."""
-
-    episode: int = MISSING
-    """Episode index in the set."""
-    compare: str | None = None
-    """A second checkpoint (e.g. ReachMM) drawn beside the main policy in the figure."""
-    out: str | None = None
-    max_steps: int = MISSING
-    """Stop the episode after this many policy steps."""
-    frame_every: int = MISSING
-    """Policy steps per video frame."""
-    fps: int = MISSING
 
 
-@dataclass
-class TraceCfg:
-    """``tools/trace_fused_scores.py``: fused-score scale and D_gg along the oracle's approaches."""
-
-    steps: int = MISSING
-    """Policy steps to play (the trace stops earlier when the first episode ends)."""
-    every: int = MISSING
-    """Record every this many steps."""
-    out: str = MISSING
-    """JSON file of the trace."""
 
 
 @dataclass
@@ -631,7 +498,7 @@ class Config:
     env: EnvCfg = MISSING
     perception: PerceptionCfg = MISSING
     fusion: FusionCfg = MISSING
-    rollout: RolloutCfg | None = None
+    rollout: Any = None
     grasp: Any = None
     eval: Any = None
     """Each tool's own section, validated by the tool: EvalPredictorCfg (eval_predictor), EvalCfg (eval)."""
@@ -641,22 +508,41 @@ class Config:
     """A trained policy, ``model_<it>.pt`` in its run folder (``tools/eval.py``, ``tools/render.py``)."""
     policy: str | None = None
     """A scripted policy in place of a checkpoint: ``oracle`` (``tools/eval.py``, ``tools/render.py``)."""
-    make_episodes: MakeEpisodesCfg | None = None
+    make_episodes: Any = None
     oracle: Any = None
     """The scripted oracle policy's section (``OraclePolicyCfg``), validated where it is built."""
     render: Any = None
     """``tools/render.py``'s section (RenderCfg), validated by the tool."""
     trace: Any = None
     """``tools/trace_fused_scores.py``'s section (TraceCfg), validated by the tool."""
-    eval_fusion: EvalFusionCfg | None = None
+    eval_fusion: Any = None
     task: TaskCfg | None = None
     reward: RewardCfg | None = None
     train: TrainCfg | None = None
-    bench: BenchCfg | None = None
+    bench: Any = None
     bench_train: Any = None
     """``tools/bench_train.py``'s section (its ``BenchTrainCfg``, beside the tool), validated there."""
     bench_update: Any = None
     """``tools/bench_update.py``'s section (its ``BenchUpdateCfg``, beside the tool), validated there."""
+
+
+def check_gamma_task(cfg) -> int:
+    """Check what the GAMMA task reads of a composed config (also one loaded without the schema, such
+    as a run's ``train_config.yaml``); returns the grasp prediction period [policy steps]
+    (``fusion.predict_every`` where set, else ``task.grasp_every``). ValueError names the problem."""
+    if cfg.get("reward") is None or cfg.get("task") is None or cfg.get("grasp") is None:
+        raise ValueError("GammaEnv needs the reward, task and grasp config groups (e.g. reward=o2g grasp=antipodal)")
+    for key, value, enum in (("reward.grasp_observation", cfg.reward.grasp_observation, GraspObservation),
+                             ("reward.fused_score", cfg.reward.fused_score, FusedScore),
+                             ("task.grasp_frame", cfg.task.grasp_frame, GraspFrame)):
+        if value not in tuple(enum):
+            raise ValueError(f"{key}={value!r}; available: {', '.join(enum)}")
+    every = cfg.fusion.get("predict_every")
+    period = int(cfg.task.grasp_every if every is None else every)
+    if period < 1:
+        raise ValueError(f"the grasp prediction period must be >= 1 policy step (task.grasp_every, or "
+                         f"fusion.predict_every where set), got {period}")
+    return period
 
 
 def check_section(cfg, key: str, schema: type) -> None:
@@ -685,7 +571,6 @@ def register_configs() -> None:
     cs.store(group="sim", name="sim_schema", node=SimCfg)
     cs.store(group="perception", name="perception_schema", node=PerceptionCfg)
     cs.store(group="fusion", name="fusion_schema", node=FusionCfg)
-    cs.store(name="bench_fusion_schema", node=BenchFusionConfig)
     cs.store(group="task", name="task_schema", node=TaskCfg)
     cs.store(group="reward", name="reward_schema", node=RewardCfg)
     cs.store(group="train", name="train_schema", node=TrainCfg)

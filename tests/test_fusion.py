@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 import warp as wp
 
-from gamma_newton.perception.fusion import GraspFusion
 from gamma_newton.perception.grasps import GraspBatch
 
 from conftest import TEST_DEVICE as DEVICE  # noqa: E402

@@ -11,7 +11,6 @@ import warp as wp
 
 from gamma_newton.mdp.rewards import (RewardContext, gripper_grasp_reward, graspability_reward, make_reward,
                                       o2g_parts, o2g_sigma)
-from gamma_newton.perception.fusion import GraspFusion
 from gamma_newton.perception.grasps import GraspBatch
 
 from conftest import TEST_DEVICE as DEVICE  # noqa: E402

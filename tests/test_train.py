@@ -128,7 +128,7 @@ def test_a_plain_config_with_an_unknown_fused_score_fails_before_the_build_with_
 
     plain = OmegaConf.create(OmegaConf.to_yaml(compose(["device=cpu"], config_name="train")))
     plain.reward.fused_score = "max"
-    with pytest.raises(ValueError, match=r"reward.fused_score='max'; available: sum .* or mean"):
+    with pytest.raises(ValueError, match=r"reward.fused_score='max'; available: sum, mean"):
         GammaEnv(plain)
 
 
@@ -153,7 +153,7 @@ def test_reach_state_is_used_exactly_where_no_fused_grasp_is_valid():
     batch.views()["score"][0] = 0.8
     env.fusion.insert(batch)
     assert env.fusion.num_valid.tolist() == [3, 0]
-    obs = env._observe()["grasp"]
+    obs = env.observations(env.gripper.pose, env.prev_actions)["grasp"]
     assert torch.all(obs[0, :, 9] > 0.1) and torch.all(obs[1, :, 9] == 0.1)
     np.testing.assert_allclose(obs[1].numpy(), reach[1].numpy(), atol=1e-6)
     # World 0 sees its fused grasps: orientation identity in the world -> base-frame rotation of the trunk.
@@ -173,7 +173,7 @@ def test_curriculum_starts_near_moves_up_on_success_and_down_on_failure():
     np.testing.assert_allclose(sim.base_pose().numpy(), bank[:, 0, 0], atol=1e-4)
     actions = torch.zeros((2, env.num_actions))
     actions[:, -1] = 1.0  # both call the grasp
-    env.cfg.task.success_radius = 100.0  # every call succeeds
+    env.metrics.success_radius = 100.0  # every call succeeds
     env.step(actions)
     assert sim.curriculum_level.tolist() == [1, 1]
     np.testing.assert_allclose(sim.base_pose().numpy(), bank[:, 1, 1], atol=1e-4)  # episode 1 at level 1
@@ -183,13 +183,13 @@ def test_curriculum_starts_near_moves_up_on_success_and_down_on_failure():
     assert float(env.extras["log"]["Curriculum/mean_level"]) == 2.0
     log = env.extras["log"]  # o2g's two halves are logged apart, and add up to the term
     assert float(log["Reward/o2g.r_go"] + log["Reward/o2g.r_gg"]) == pytest.approx(float(log["Reward/o2g"]), abs=1e-6)
-    env.cfg.task.success_radius = 0.0  # every call fails
+    env.metrics.success_radius = 0.0  # every call fails
     for expected in (1, 0, 0):
         env.step(actions)
         assert sim.curriculum_level.tolist() == [expected, expected]
     # A world that does not end its episode keeps its level.
     actions[1, -1] = -1.0
-    env.cfg.task.success_radius = 100.0
+    env.metrics.success_radius = 100.0
     env.step(actions)
     assert sim.curriculum_level.tolist() == [1, 0]
     # Off: one level, the episodes' own spawns.
@@ -267,10 +267,10 @@ def test_grasp_sr_counts_at_a_grasp_call_and_never_at_a_time_out():
     def step_then_place_target(*args, **kw):
         step(*args, **kw)
         body_q = wp.to_torch(sim.state_0.body_q)
-        env._update_gripper()
+        env.gripper.update()
         for w in range(2):
             g = int(starts[types[w]])  # the target type's first ground-truth grasp, in the object frame
-            grip_p, grip_q = env._gripper[w, :3], env._gripper[w, 3:]
+            grip_p, grip_q = env.gripper.pose[w, :3], env.gripper.pose[w, 3:]
             obj_q = quat_multiply(grip_q[None], quat_conjugate(gt_q[g][None]))[0]
             body_q[bodies[w], 3:] = obj_q
             body_q[bodies[w], :3] = grip_p - quat_rotate(obj_q[None], gt_p[g][None])[0]
@@ -298,8 +298,8 @@ def test_gamma_without_fusion_predicts_every_frame_and_gamma_every_tenth():
                       config_name="train")
         env = GammaEnv(cfg)
         seen = []
-        perceive = env._perceive
-        env._perceive = lambda: (seen.append(env.common_step), perceive())
+        perceive = env.perception.perceive
+        env.perception.perceive = lambda sim: (seen.append(env.common_step), perceive(sim))
         for _ in range(12):
             env.step(torch.zeros((2, env.num_actions)) - 1.0)
         assert seen == expected, fusion

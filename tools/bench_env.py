@@ -12,22 +12,33 @@ from __future__ import annotations
 import json
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import hydra  # noqa: E402
 import torch  # noqa: E402
-from omegaconf import DictConfig  # noqa: E402
+from omegaconf import MISSING, DictConfig  # noqa: E402
 
-from gamma_newton.config import register_configs  # noqa: E402
+from gamma_newton.config import check_section, register_configs  # noqa: E402
 from gamma_newton.utils.runs import run_dir, synchronize  # noqa: E402
 
 register_configs()
 
 
+@dataclass
+class BenchCfg:
+    steps: int = MISSING
+    """Timed policy steps per mode."""
+    warmup: int = MISSING
+    """Untimed steps before each mode (graph warm-up)."""
+    out: str | None = None
+
+
 @hydra.main(version_base=None, config_path="../conf", config_name="bench")
 def main(cfg: DictConfig) -> None:
+    check_section(cfg, "bench", BenchCfg)
     from gamma_newton.envs.mm_env import MobileManipEnv
 
     out = run_dir(cfg.bench.out)

@@ -19,6 +19,7 @@ import json
 import math
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -26,12 +27,34 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import hydra  # noqa: E402
 import torch  # noqa: E402
 import warp as wp  # noqa: E402
-from omegaconf import DictConfig, OmegaConf  # noqa: E402
+from hydra.core.config_store import ConfigStore  # noqa: E402
+from omegaconf import MISSING, DictConfig, OmegaConf  # noqa: E402
 
-from gamma_newton.config import register_configs  # noqa: E402
+from gamma_newton.config import FusionCfg, register_configs  # noqa: E402
 from gamma_newton.utils.runs import run_dir, synchronize  # noqa: E402
 
 register_configs()
+
+
+@dataclass
+class BenchFusionConfig:
+    """``tools/bench_fusion.py``: timing of the fusion module on synthetic grasp streams."""
+
+    device: str = MISSING
+    seed: int = MISSING
+    num_envs: int = MISSING
+    grasps_per_env: int = MISSING
+    """New grasps per world per insert."""
+    steps: int = MISSING
+    """Timed inserts."""
+    warmup: int = MISSING
+    profile: bool = MISSING
+    """Also time each stage of the cluster pass (synchronised after every launch)."""
+    out: str | None = None
+    fusion: FusionCfg = MISSING
+
+
+ConfigStore.instance().store(name="bench_fusion_schema", node=BenchFusionConfig)
 
 EPISODE_INSERTS = 20
 

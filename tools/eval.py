@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -21,9 +22,37 @@ import hydra  # noqa: E402
 import numpy as np  # noqa: E402
 from omegaconf import DictConfig, OmegaConf, open_dict  # noqa: E402
 
-from gamma_newton.config import EvalCfg, check_section, register_configs  # noqa: E402
+from gamma_newton.config import check_section, register_configs  # noqa: E402
 
 register_configs()
+
+
+@dataclass
+class EvalCfg:
+    """``tools/eval.py``: a policy on a fixed episode set."""
+
+    num_episodes: int | None = None
+    """Evaluate N episodes of the set from ``first_episode`` on (null = to the end)."""
+    first_episode: int = 0
+    """Index of the first episode played: with ``num_episodes`` a shard of the set, for jobs that
+    split it (their JSON files hold ``per_episode.episode_id``)."""
+    out: str | None = None
+    """Folder of the JSON result and the markdown row (null = the Hydra run folder)."""
+    method: str | None = None
+    """Name in the results row (null = from the run: gamma, reachmm, gamma_no_fusion, or oracle)."""
+    max_steps: int | None = None
+    """Stop after this many policy steps even if episodes remain (null = until all are done)."""
+    max_wall_s: float | None = None
+    """Stop after this many seconds of play even if episodes remain, and write what finished
+    (``complete: false`` in the JSON; null = until all are done)."""
+    one_world_per_episode: bool | None = None
+    """Give every episode a world of its own (N worlds, one round) instead of one world per scene
+    playing its rounds in turn: the same episodes and results, in a quarter of the steps for a full
+    set. null = on a CUDA device only (on a CPU the extra worlds cost as much as the steps saved)."""
+    run_overrides: list[str] = field(default_factory=list)
+    """``key=value`` changes to a checkpoint's own run config for this evaluation, e.g.
+    ``'eval.run_overrides=["perception.roi_max_range=0.7"]'`` on the command line: the trained policy under another perception or task setting.
+    Each key must exist in this tool's config (a typo fails before the build)."""
 
 
 def oracle_misses(results) -> dict:

@@ -27,6 +27,7 @@ import math
 import sys
 import time
 from collections import defaultdict
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -34,14 +35,28 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import hydra  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
-from omegaconf import DictConfig, OmegaConf  # noqa: E402
+from omegaconf import MISSING, DictConfig, OmegaConf  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from gamma_newton.config import register_configs  # noqa: E402
+from gamma_newton.config import check_section, register_configs  # noqa: E402
 from gamma_newton.utils.quaternions import quat_rotate  # noqa: E402
 from gamma_newton.utils.runs import run_dir  # noqa: E402
 
 register_configs()
+
+
+@dataclass
+class EvalFusionCfg:
+    steps: int = MISSING
+    """Policy steps of the scripted approach."""
+    grasp_every: int = MISSING
+    """Prediction period [policy steps] (paper: 10)."""
+    standoff: float = MISSING
+    """Base-to-target distance where the approach stops [m]."""
+    out: str | None = None
+    facing_angle_deg: float = MISSING
+    paper_tolerance: list[float] = MISSING
+    strict_tolerance: list[float] = MISSING
 
 SETS = ("raw", "fused_all", "fused", "last_frame")
 
@@ -84,6 +99,7 @@ def plot_fused(path: Path, points: np.ndarray, pos: np.ndarray, quat: np.ndarray
 
 @hydra.main(version_base=None, config_path="../conf", config_name="eval_fusion")
 def main(cfg: DictConfig) -> None:
+    check_section(cfg, "eval_fusion", EvalFusionCfg)
     from gamma_newton.envs.mm_env import MobileManipEnv
     from gamma_newton.envs.scripted import approach_actions
     from gamma_newton.perception.pipeline import PerceptionPipeline

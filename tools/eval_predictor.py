@@ -20,6 +20,7 @@ import math
 import sys
 import time
 from collections import defaultdict
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -27,15 +28,34 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import hydra  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
-from omegaconf import DictConfig, OmegaConf  # noqa: E402
+from omegaconf import MISSING, DictConfig, OmegaConf  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 import newton  # noqa: E402
-from gamma_newton.config import EvalPredictorCfg, check_section, register_configs  # noqa: E402
+from gamma_newton.config import check_section, register_configs  # noqa: E402
 from gamma_newton.utils.quaternions import quat_rotate  # noqa: E402
 from gamma_newton.utils.runs import run_dir, synchronize  # noqa: E402
 
 register_configs()
+
+
+@dataclass
+class EvalPredictorCfg:
+    views: int = MISSING
+    """Views to evaluate (rounds of num_envs views each, rounded up)."""
+    out: str | None = None
+    distance: list[float] = MISSING
+    """[min, max] distance of the robot base from the target [m]."""
+    heading_noise_deg: float = MISSING
+    """Standard deviation of the base heading around facing the target [deg]."""
+    arm_noise: float = MISSING
+    """Uniform +- perturbation of the arm joints around arm_init [rad]."""
+    facing_angle_deg: float = MISSING
+    """Ground truth whose approach axis is within this angle of the camera ray counts for coverage."""
+    paper_tolerance: list[float] = MISSING
+    """[distance m, angle deg] of GraspSR (0.10, 10)."""
+    strict_tolerance: list[float] = MISSING
+    """[distance m, angle deg] (0.02, 20)."""
 
 
 

@@ -10,6 +10,7 @@ with the same seeds reproduces them bit for bit as long as the scene generator i
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -17,15 +18,30 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import hydra  # noqa: E402
 import numpy as np  # noqa: E402
 from hydra import compose  # noqa: E402
-from omegaconf import DictConfig  # noqa: E402
+from omegaconf import MISSING, DictConfig  # noqa: E402
 
-from gamma_newton.config import register_configs  # noqa: E402
+from gamma_newton.config import check_section, register_configs  # noqa: E402
 
 register_configs()
 
 
+@dataclass
+class MakeEpisodesCfg:
+    """``tools/make_episodes.py``: the fixed evaluation episode sets."""
+
+    sets: list[str] = MISSING
+    """Sets to write; each is made with ``conf/scene/<set>.yaml``."""
+    set_seeds: dict[str, int] = MISSING
+    """Scene-generator seed of each set (apart from the training seeds)."""
+    num_scenes: int = MISSING
+    """Scenes per set (= worlds an evaluation of the whole set builds)."""
+    num_rounds: int = MISSING
+    """Episodes per scene."""
+
+
 @hydra.main(version_base=None, config_path="../conf", config_name="make_episodes")
 def main(cfg: DictConfig) -> None:
+    check_section(cfg, "make_episodes", MakeEpisodesCfg)
     from gamma_newton.assets import load_object_index, resolve_object_pool
     from gamma_newton.eval.episodes import EPISODE_SETS, episode_set_path, generate_episode_set
     from gamma_newton.utils.git import commit_id

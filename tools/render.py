@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -23,11 +24,27 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import hydra  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
-from omegaconf import DictConfig, OmegaConf, open_dict  # noqa: E402
+from omegaconf import MISSING, DictConfig, OmegaConf, open_dict  # noqa: E402
 
-from gamma_newton.config import RenderCfg, check_section, register_configs  # noqa: E402
+from gamma_newton.config import check_section, register_configs  # noqa: E402
 
 register_configs()
+
+
+@dataclass
+class RenderCfg:
+    """``tools/render.py``: figures and a video of one evaluation episode."""
+
+    episode: int = MISSING
+    """Episode index in the set."""
+    compare: str | None = None
+    """A second checkpoint (e.g. ReachMM) drawn beside the main policy in the figure."""
+    out: str | None = None
+    max_steps: int = MISSING
+    """Stop the episode after this many policy steps."""
+    frame_every: int = MISSING
+    """Policy steps per video frame."""
+    fps: int = MISSING
 
 
 def record_episode(cfg: DictConfig, checkpoint: str | None, policy_name: str | None, frames: bool) -> dict:
@@ -68,7 +85,7 @@ def record_episode(cfg: DictConfig, checkpoint: str | None, policy_name: str | N
                 series["frames"].append({
                     "depth": env.sim.depth[:, 0].cpu().numpy().copy(), "cameras": list(env.sim.cameras.names),
                     "grasps": f.position[0].cpu().numpy()[keep], "scores": f.score[0].cpu().numpy()[keep],
-                    "valid": (f.valid[0] > 0).cpu().numpy()[keep], "gripper": env._gripper[0, :3].cpu().numpy().copy(),
+                    "valid": (f.valid[0] > 0).cpu().numpy()[keep], "gripper": env.gripper.pose[0, :3].cpu().numpy().copy(),
                     "target": env.sim.object_poses()[0, target_slot, :3].cpu().numpy().copy(),
                     "step": len(series["valid_fused"]), "lifting": bool(env.lift is not None and env.lift.step[0] > 0),
                 })

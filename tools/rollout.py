@@ -11,24 +11,42 @@ from __future__ import annotations
 import json
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import hydra  # noqa: E402
 import torch  # noqa: E402
-from omegaconf import DictConfig, OmegaConf  # noqa: E402
+from omegaconf import MISSING, DictConfig, OmegaConf  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from gamma_newton.config import register_configs  # noqa: E402
+from gamma_newton.config import check_section, register_configs  # noqa: E402
 from gamma_newton.utils.images import save_depth_png  # noqa: E402
 from gamma_newton.utils.runs import run_dir, synchronize  # noqa: E402
 
 register_configs()
 
 
+@dataclass
+class RolloutCfg:
+    steps: int = MISSING
+    """Policy steps of random actions."""
+    out: str | None = None
+    """Output folder; null uses the Hydra run folder."""
+    image_worlds: int = MISSING
+    """Worlds whose gripper and head depth are written as PNG."""
+    image_every: int = MISSING
+    """Write images every this many steps (and at the last one)."""
+    policy: str = MISSING
+    """``random`` (uniform actions) or ``approach`` (scripted: face and drive up to the target)."""
+    image_max_depth: float = MISSING
+    """Depth drawn as the far end of the colour ramp in PNGs [m] (capped at each sensor's range)."""
+
+
 @hydra.main(version_base=None, config_path="../conf", config_name="rollout")
 def main(cfg: DictConfig) -> None:
+    check_section(cfg, "rollout", RolloutCfg)
     from gamma_newton.envs.mm_env import MobileManipEnv
 
     out = run_dir(cfg.rollout.out)

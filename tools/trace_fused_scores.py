@@ -14,17 +14,30 @@ from __future__ import annotations
 
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import hydra  # noqa: E402
 import torch  # noqa: E402
-from omegaconf import DictConfig, OmegaConf, open_dict  # noqa: E402
+from omegaconf import MISSING, DictConfig, OmegaConf, open_dict  # noqa: E402
 
-from gamma_newton.config import TraceCfg, check_section, register_configs  # noqa: E402
+from gamma_newton.config import check_section, register_configs  # noqa: E402
 
 register_configs()
+
+
+@dataclass
+class TraceCfg:
+    """``tools/trace_fused_scores.py``: fused-score scale and D_gg along the oracle's approaches."""
+
+    steps: int = MISSING
+    """Policy steps to play (the trace stops earlier when the first episode ends)."""
+    every: int = MISSING
+    """Record every this many steps."""
+    out: str = MISSING
+    """JSON file of the trace."""
 
 
 @hydra.main(version_base=None, config_path="../conf", config_name="trace_fused_scores")

@@ -8,6 +8,7 @@ state: [arm_q, gripper_q, base_velocity_body, goal_in_frame, gripper_position_in
 reach_score: 0.1           # S_reach fallback score (paper)
 depth_scale: 4.0           # depth observations in units of 4 m
 grasp_action_threshold: 0.0  # gripper action > 0 calls the grasp
+terminations: [grasp_call, time_out]   # what ends an episode (mdp/terminations.py): the grasp call, t_max
 success_radius: 0.15       # success: end-effector within 0.15 m of the target's current centre at the grasp call (paper)
 gaze_distance: 0.15        # GazeSR (paper)
 gaze_angle_deg: 10.0

@@ -176,7 +176,7 @@ class OracleArmPolicy:
         sim = env.sim
         d = self.device = env.device
         n = self.num_envs = env.num_envs
-        self.kin = env.kinematics or ArmKinematics.from_model(sim.model, sim.world.layout, env.cfg.robot, d)
+        self.kin = env.lift.kinematics if env.lift is not None else ArmKinematics.from_model(sim.model, sim.world.layout, env.cfg.robot, d)
         self.arm_ik = GraphedCall(self._solve_arm, "oracle arm IK", enabled=bool(cfg.cuda_graph))
         """The per-step arm IK (:meth:`_solve_arm`), replayed as a CUDA graph on CUDA when ``cuda_graph`` is set."""
         gt = env.ground_truth.torch_views()
@@ -601,7 +601,7 @@ class OracleArmPolicy:
                            quat_multiply(pose[:, 3:], self.grasp_local[:, 3:])], -1)
         approach = matrix_from_quat(grasp[:, 3:])[..., :, 0]
         base, arm_q = sim.base_pose(), sim.arm_q()
-        gripper = env._gripper
+        gripper = env.gripper.pose
         up = torch.tensor([0.0, 0.0, 1.0], device=self.device)
 
         def arm_goal(phase, steps):

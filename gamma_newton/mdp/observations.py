@@ -12,11 +12,13 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 import torch
+from tensordict import TensorDict
 
-from gamma_newton.utils.quaternions import matrix_from_quat, quat_rotate, rotation_6d
+from gamma_newton.utils.quaternions import (matrix_from_quat, quat_conjugate, quat_multiply, quat_rotate, rotation_6d,
+                                            uniform_quaternions)
 
-__all__ = ["STATE_TERMS", "StateContext", "check_state_terms", "gaze_success", "grasp_features", "reach_features",
-           "state_layout", "state_observation"]
+__all__ = ["STATE_TERMS", "StateContext", "TaskObservations", "check_state_terms", "gaze_success", "grasp_features",
+           "reach_features", "state_layout", "state_observation"]
 
 
 def grasp_features(position: torch.Tensor, quat: torch.Tensor, score: torch.Tensor, to_frame) -> torch.Tensor:
@@ -41,7 +43,8 @@ def gaze_success(camera_pose: torch.Tensor, target: torch.Tensor, max_distance: 
     axis within ``max_angle_deg`` of the camera-to-target ray, else 0."""
     to_target = target - camera_pose[:, :3]
     dist = torch.linalg.norm(to_target, dim=-1)
-    minus_z = torch.tensor([0.0, 0.0, -1.0], dtype=camera_pose.dtype, device=camera_pose.device).expand(camera_pose.shape[0], 3)
+    minus_z = torch.zeros_like(to_target)  # filled on the device: a host tensor here would be a copy and a sync
+    minus_z[:, 2] = -1.0
     axis = quat_rotate(camera_pose[:, 3:], minus_z)
     cos = (axis * to_target).sum(-1) / dist.clamp_min(1e-9)
     return ((dist <= max_distance) & (cos >= math.cos(math.radians(max_angle_deg)))).float()
@@ -110,3 +113,54 @@ def state_observation(names: list[str], ctx: StateContext) -> tuple[torch.Tensor
 def state_layout(names: list[str], widths: list[int]) -> list[str]:
     """``name[k]`` per term: the policy metadata's ``state_layout``."""
     return [f"{name}[{width}]" for name, width in zip(names, widths)]
+
+
+class TaskObservations:
+    """The policy's observations of every world, built from the task config: ``grasp`` (N, K, 10)
+    S_grasp (the fused grasps, S_reach where none is valid or with ``grasp_observation=reach``),
+    ``depth`` (N, 2, H, W) both depth images in units of ``task.depth_scale``, ``state`` (N, D) the
+    ``task.state`` terms. Poses are in ``task.grasp_frame``: the robot's trunk (``base``) or the world."""
+
+    def __init__(self, sim, task, fusion, use_fused: bool, num_samples: int, seed: int):
+        self.sim = sim
+        self._base_body = torch.as_tensor(sim.world.layout.base_body_idx, dtype=torch.long, device=sim.device)
+        self.terms = check_state_terms(task.state)
+        """The state vector's terms in order (``task.state``); :attr:`layout` gives their widths."""
+        self.widths: list[int] = []
+        self.fusion, self.use_fused = fusion, bool(use_fused)
+        self.in_base_frame = task.grasp_frame == "base"
+        self.reach_score, self.depth_scale = float(task.reach_score), float(task.depth_scale)
+        self.reach_quats = uniform_quaternions(num_samples, seed=seed, device=sim.device)
+
+    @property
+    def layout(self) -> list[str]:
+        """``name[k]`` of each state term, in the state vector's order."""
+        return state_layout(self.terms, self.widths)
+
+    def __call__(self, gripper: torch.Tensor, previous_actions: torch.Tensor) -> TensorDict:
+        """Observations of the step: ``gripper`` (N, 7) the grasp frames in the world (xyz + quat xyzw),
+        ``previous_actions`` (N, A)."""
+        sim = self.sim
+        base_pose = sim.body_q[self._base_body]
+        base_inv_q = quat_conjugate(base_pose[:, 3:])
+
+        def local_pose(p, q):
+            if not self.in_base_frame:
+                return p, q
+            rel = p - base_pose[:, None, :3] if p.dim() == 3 else p - base_pose[:, :3]
+            bq = base_inv_q[:, None].expand(-1, p.shape[1], 4) if p.dim() == 3 else base_inv_q
+            return quat_rotate(bq, rel), quat_multiply(bq, q)
+
+        grasp = reach_features(sim.p_goal, self.reach_quats, self.reach_score, local_pose)
+        if self.use_fused:
+            sample = self.fusion.sample()
+            fused = grasp_features(sample["position"], sample["quat_xyzw"], sample["score"], local_pose)
+            grasp = torch.where((self.fusion.num_valid > 0)[:, None, None], fused, grasp)
+        depth = sim.depth.permute(1, 0, 2, 3) / self.depth_scale
+        grip_p, grip_q = local_pose(gripper[:, :3], gripper[:, 3:])
+        goal_p, _ = local_pose(sim.p_goal, gripper[:, 3:])
+        ctx = StateContext(sim=sim, gripper_position=grip_p, gripper_quat=grip_q, goal_position=goal_p,
+                           previous_actions=previous_actions, max_episode_length=sim.max_episode_length)
+        state, self.widths = state_observation(self.terms, ctx)
+        return TensorDict({"grasp": grasp, "depth": depth.contiguous(), "state": state},
+                          batch_size=[sim.num_envs], device=sim.device)

@@ -37,6 +37,9 @@ def load_run_config(run: Path) -> tuple[DictConfig, dict]:
         cfg.grasp.crease_angle_deg = None
         cfg.grasp.face_radius = current.face_radius
         cfg.grasp.planar_angle_deg = current.planar_angle_deg
+    if "task" in cfg and "terminations" not in cfg.task:
+        # Runs from before task.terminations ended their episodes at the grasp call and at t_max.
+        cfg.task.terminations = ["grasp_call", "time_out"]
     meta = json.loads(meta_path.read_text())
     if "task" in cfg and "state" not in cfg.task:
         # Runs from before task.state: their state terms, in order, are those of their policy_meta.json.
