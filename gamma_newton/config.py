@@ -233,6 +233,9 @@ class SimCfg:
     """MuJoCo contacts per world."""
     iterations: int = MISSING
     ls_iterations: int = MISSING
+    print_iteration_limits: bool = MISSING
+    """Let MuJoCo-Warp print a line per world and substep that stops at ``iterations`` or
+    ``ls_iterations``; false counts them instead (``Sim/iteration_limit_worlds`` per step)."""
     multiccd: bool = MISSING
     """Several contact points per convex-convex pair (MuJoCo multiccd); one point lets objects rock."""
     contact_gap: float = MISSING

@@ -11,6 +11,7 @@ import math
 import numpy as np
 import pytest
 import torch
+import warp as wp
 
 from conftest import compose
 from gamma_newton.envs.mm_env import MobileManipEnv
@@ -269,3 +270,18 @@ def test_steel_solver_is_selectable_and_steps():
     d = env.base_pose()[:, :2] - start[:, :2]
     forward = d[:, 0] * torch.cos(yaw) + d[:, 1] * torch.sin(yaw)
     assert torch.all(forward > 0.05), forward
+
+
+def test_solver_iteration_limits_are_counted_not_printed(capfd):
+    """With one line-search iteration the MuJoCo solve stops at its limit in most worlds: the env counts
+    them per step (``solver_overflow_counts``) and MuJoCo-Warp prints nothing, unless asked to."""
+    overrides = ["env.num_envs=2", "scene=non_cluttered", "env.cameras=false", "sim.ls_iterations=1", "sim.iterations=1"]
+    for printed in (False, True):
+        env = _env(overrides + [f"sim.print_iteration_limits={str(printed).lower()}"])
+        capfd.readouterr()
+        env.step(torch.rand((2, env.num_actions), generator=torch.Generator().manual_seed(0)) * 2 - 1)
+        wp.synchronize()
+        out = capfd.readouterr().out
+        limits, capacity = env.solver_overflow_counts.tolist()
+        assert 1 <= limits <= 2 and capacity == 0, (limits, capacity)
+        assert ("iterations limit reached" in out) == printed

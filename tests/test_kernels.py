@@ -210,3 +210,22 @@ def test_update_episodes_and_clear_match_numpy():
     assert 0 < expect_mask.sum() < n
     wp.launch(kernels.clear_masked_lengths, dim=n, inputs=[mask], outputs=[arr_len], device=DEVICE)
     np.testing.assert_array_equal(arr_len.numpy(), np.where(expect_mask != 0, 0, expect_len))
+
+
+def test_solver_overflow_collect_and_count_match_numpy():
+    """Substep bitmasks OR into the step's; a step's worlds are counted once per kind (iteration limit,
+    capacity), whatever their number of substeps or bits."""
+    from gamma_newton.envs.mm_env import ITERATION_LIMIT_BITS
+
+    rng = np.random.default_rng(11)
+    n, substeps = 64, 5
+    bits = rng.choice([0, 1, 2, 4, 512, 1024, 65536, 131072], size=(substeps, n), p=[0.6] + [0.4 / 7] * 7).astype(np.int32)
+    step = wp.zeros(n, dtype=wp.int32, device=DEVICE)
+    for s in range(substeps):
+        wp.launch(kernels.collect_solver_overflow, dim=n, inputs=[_arr(bits[s], wp.int32)], outputs=[step], device=DEVICE)
+    ored = np.bitwise_or.reduce(bits, axis=0)
+    np.testing.assert_array_equal(step.numpy(), ored)
+    counts = wp.zeros(2, dtype=wp.int32, device=DEVICE)
+    wp.launch(kernels.count_solver_overflow, dim=n, inputs=[step, ITERATION_LIMIT_BITS], outputs=[counts], device=DEVICE)
+    expected = [int(((ored & ITERATION_LIMIT_BITS) != 0).sum()), int(((ored & ~ITERATION_LIMIT_BITS) != 0).sum())]
+    assert counts.numpy().tolist() == expected and min(expected) > 0

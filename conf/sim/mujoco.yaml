@@ -6,7 +6,9 @@ decimation: 5         # 50 Hz policy rate
 njmax: 320             # nconmax 64 contacts x 4 rows (pyramidal cones, condim 3) + joint limits: 200 overflowed in cluttered worlds
 nconmax: 64
 iterations: 20
-ls_iterations: 15     # 10 hits the line-search limit in a few cluttered worlds per step (mujoco_warp warns)
+ls_iterations: 15     # 10 hits the line-search limit in a few cluttered worlds per step
+print_iteration_limits: false   # counted (Sim/iteration_limit_worlds), not printed per world and substep:
+                                # printed, they bury the training progress lines
 multiccd: true        # mesh-on-box contacts need several points, or resting objects rock
 contact_gap: 0.01     # Newton's 0.1 m default costs ~17% physics speed (STACK.md)
 cuda_graph: true

@@ -15,6 +15,7 @@ import numpy as np
 import torch
 import warp as wp
 
+import mujoco_warp
 import newton
 from gamma_newton.assets import load_object_index
 from gamma_newton.config import Config
@@ -24,6 +25,10 @@ from gamma_newton.sim import kernels
 from gamma_newton.sim.world import BuiltWorld, build_world
 from gamma_newton.utils.runs import resolve_device
 from gamma_newton.utils.timing import PhaseTimer
+
+ITERATION_LIMIT_BITS = int(mujoco_warp.OverflowType.ITERATIONS | mujoco_warp.OverflowType.LS_ITERATIONS)
+"""MuJoCo-Warp's overflow bits of a solve that stopped at ``sim.iterations`` or ``sim.ls_iterations``
+(the step goes on with the last iterate); every other bit is a dropped contact or constraint row."""
 
 __all__ = ["MobileManipEnv", "resolve_num_envs"]
 
@@ -117,6 +122,12 @@ class MobileManipEnv:
         self._reset_mask = wp.zeros(n, dtype=wp.int32, device=d)
         self._blown_up = wp.zeros(n, dtype=wp.int32, device=d)
         self._blowup_count = wp.zeros(1, dtype=wp.int32, device=d)
+        self._step_overflow = wp.zeros(n, dtype=wp.int32, device=d)
+        self._solver_overflow_counts = wp.zeros(2, dtype=wp.int32, device=d)
+        self.solver_overflow_counts = wp.to_torch(self._solver_overflow_counts)
+        """(2,) int32 of the latest policy step: worlds whose MuJoCo solver hit its iteration or
+        line-search limit in a substep, and worlds that overflowed a capacity (contacts or constraint
+        rows dropped). Zero with a solver that reports none (``sim=steel``)."""
         self._articulation_mask = wp.zeros(model.articulation_count, dtype=wp.bool, device=d)
         self._solver_world_mask = wp.zeros(n + 1, dtype=wp.bool, device=d)
 
@@ -200,6 +211,11 @@ class MobileManipEnv:
                 cone="elliptic", impratio=10.0, enable_multiccd=sim.multiccd,
             )
             max_contacts = self.solver.get_max_contact_count()
+            if not sim.print_iteration_limits:
+                # MuJoCo-Warp prints a line per world and substep at an iteration limit (thousands per
+                # training iteration in cluttered worlds); they are counted instead (solver_overflow_counts).
+                opt = self.solver.mjw_model.opt
+                opt.warn_overflow = int(opt.warn_overflow) & ~ITERATION_LIMIT_BITS
         elif sim.solver == "steel":
             self.solver = newton.solvers.SolverSteel(model, articulation_constraint_max=128)
             max_contacts = None
@@ -217,16 +233,27 @@ class MobileManipEnv:
             model, sensing_bodies=[int(b) for b in self.world.layout.robot_body_idx.ravel()], measure_total=True,
             request_contact_attributes=False,
         )
-        self.observables = self.solver.observables(contacts=self.contacts, kinds=self.contact_sensor.solver_observable_kinds)
+        kinds = set(self.contact_sensor.solver_observable_kinds)
+        if sim.solver == "mujoco":
+            kinds.add(newton.solvers.SolverMuJoCo.ObservableKind.OVERFLOW)
+        self.observables = self.solver.observables(contacts=self.contacts, kinds=kinds)
+        self._overflow = getattr(self.observables, "overflow", None)
 
     # ----------------------------------------------------------------------------------------- #
     def _physics(self) -> None:
+        self._step_overflow.zero_()
+        self._solver_overflow_counts.zero_()
         for i in range(self.decimation):
             self.state_0.clear_forces()
             if self._uses_newton_contacts:
                 self.collision_pipeline.collide(self.state_0, self.contacts)
             self.solver.step(self.state_0, self.state_1, self.control, self.contacts, self.physics_dt, observables=self.observables)
+            if self._overflow is not None:  # reset by the solver at every substep
+                wp.launch(kernels.collect_solver_overflow, dim=self.num_envs, inputs=[self._overflow],
+                          outputs=[self._step_overflow])
             self.state_0, self.state_1 = self.state_1, self.state_0
+        wp.launch(kernels.count_solver_overflow, dim=self.num_envs, inputs=[self._step_overflow, ITERATION_LIMIT_BITS],
+                  outputs=[self._solver_overflow_counts])
         if self.decimation % 2 == 1:
             # Graph replay needs the same buffers to be "current" after every step.
             self.state_1.assign(self.state_0)

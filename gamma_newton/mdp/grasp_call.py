@@ -159,14 +159,18 @@ class CallMetrics:
     def log(self, reward_parts: dict, reward_sub_parts: dict) -> dict[str, torch.Tensor]:
         """rsl-rl's log of the step (device scalars): ``Episode/*`` means, the curriculum's, each
         weighted reward term's (and, with o2g, its two parts: which half pays, the graspability gain or
-        the approach), the mean count of valid fused grasps and the worlds reset after a numeric
-        blow-up since the start (a device counter; a blow-up never ends a run)."""
+        the approach), the mean count of valid fused grasps, the worlds reset after a numeric
+        blow-up since the start (a device counter; a blow-up never ends a run), and this step's
+        worlds whose MuJoCo solve stopped at an iteration limit or dropped contacts or rows."""
         means = self.stats.means()
         log = {f"Episode/{k}": v for k, v in means.items() if k not in ("top_level", "success_top_level")}
         log.update(self.curriculum.log(means["top_level"], means["success_top_level"]))
         log.update({f"Reward/{k}": v.mean() for k, v in {**reward_parts, **reward_sub_parts}.items()})
         log["Perception/valid_fused_grasps"] = self.tests.fusion.num_valid.float().mean()
         log["Sim/blow_up_resets"] = self._blowup_count.float()
+        overflow = self.sim.solver_overflow_counts
+        log["Sim/iteration_limit_worlds"] = overflow[0].float()
+        log["Sim/capacity_overflow_worlds"] = overflow[1].float()
         return log
 
     def episode_end(self, metrics: dict[str, torch.Tensor], no_call: torch.Tensor) -> dict[str, torch.Tensor]:

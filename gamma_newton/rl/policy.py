@@ -37,6 +37,9 @@ def load_run_config(run: Path) -> tuple[DictConfig, dict]:
         cfg.grasp.crease_angle_deg = None
         cfg.grasp.face_radius = current.face_radius
         cfg.grasp.planar_angle_deg = current.planar_angle_deg
+    if "sim" in cfg and "print_iteration_limits" not in cfg.sim:
+        # Runs from before the solver's iteration limits were counted (only a logging choice).
+        cfg.sim.print_iteration_limits = OmegaConf.load(conf_file("sim", "mujoco")).print_iteration_limits
     if "task" in cfg and "terminations" not in cfg.task:
         # Runs from before task.terminations ended their episodes at the grasp call and at t_max.
         cfg.task.terminations = ["grasp_call", "time_out"]

@@ -13,7 +13,9 @@ import warp as wp
 __all__ = [
     "apply_actions",
     "check_worlds",
+    "collect_solver_overflow",
     "compose_mount_transforms",
+    "count_solver_overflow",
     "depth_valid_range",
     "reset_worlds",
     "update_episodes",
@@ -118,6 +120,27 @@ def check_worlds(
     blown_up[w] = bad
     if bad != 0:
         wp.atomic_add(blowup_count, 0, 1)
+
+
+@wp.kernel(enable_backward=False)
+def collect_solver_overflow(overflow: wp.array[wp.int32], step_overflow: wp.array[wp.int32]):
+    """OR one substep's per-world overflow bitmask (MuJoCo-Warp's ``OverflowType`` bits, as
+    SolverMuJoCo reports them) into ``step_overflow``. Launch dim: worlds."""
+    w = wp.tid()
+    step_overflow[w] = step_overflow[w] | overflow[w]
+
+
+@wp.kernel(enable_backward=False)
+def count_solver_overflow(step_overflow: wp.array[wp.int32], limit_bits: wp.int32, counts: wp.array[wp.int32]):
+    """Count the worlds of a policy step whose solver hit an iteration limit (any of ``limit_bits``)
+    into ``counts[0]`` and those that overflowed a capacity (any other bit: contacts or constraint
+    rows dropped) into ``counts[1]``. Launch dim: worlds."""
+    w = wp.tid()
+    bits = step_overflow[w]
+    if (bits & limit_bits) != 0:
+        wp.atomic_add(counts, 0, 1)
+    if (bits & ~limit_bits) != 0:
+        wp.atomic_add(counts, 1, 1)
 
 
 @wp.kernel(enable_backward=False)
