@@ -14,6 +14,7 @@ from typing import Any, Callable
 import torch
 from tensordict import TensorDict
 
+from gamma_newton.mdp.terms import check_term_names
 from gamma_newton.utils.quaternions import (matrix_from_quat, quat_conjugate, quat_multiply, quat_rotate, rotation_6d,
                                             uniform_quaternions)
 
@@ -92,16 +93,7 @@ in ``task.state``."""
 
 def check_state_terms(names) -> list[str]:
     """``task.state`` as a list, or ValueError naming an unknown or repeated term and the known ones."""
-    names = list(names)
-    if not names:
-        raise ValueError(f"task.state is empty; known state terms: {', '.join(STATE_TERMS)}")
-    for name in names:
-        if name not in STATE_TERMS:
-            raise ValueError(f"unknown state term {name!r} in task.state; known: {', '.join(STATE_TERMS)}")
-    repeated = sorted({n for n in names if names.count(n) > 1})
-    if repeated:
-        raise ValueError(f"task.state lists {repeated[0]!r} twice")
-    return names
+    return check_term_names(names, STATE_TERMS, "task.state", "state term")
 
 
 def state_observation(names: list[str], ctx: StateContext) -> tuple[torch.Tensor, list[int]]:

@@ -22,6 +22,8 @@ from typing import Callable
 
 import torch
 
+from gamma_newton.mdp.terms import check_term_names
+
 __all__ = ["Ending", "TERMINATION_TERMS", "TerminationContext", "Terminations", "TerminationTerm", "make_terminations"]
 
 
@@ -82,13 +84,7 @@ class Terminations:
 def make_terminations(names) -> Terminations:
     """``task.terminations`` checked against the registry: ValueError naming an unknown or repeated
     term (and the known ones), or a list without the grasp call."""
-    names = list(names)
-    for name in names:
-        if name not in TERMINATION_TERMS:
-            raise ValueError(f"unknown termination term {name!r} in task.terminations; known: {', '.join(TERMINATION_TERMS)}")
-    repeated = sorted({n for n in names if names.count(n) > 1})
-    if repeated:
-        raise ValueError(f"task.terminations lists {repeated[0]!r} twice")
+    names = check_term_names(names, TERMINATION_TERMS, "task.terminations", "termination term")
     if not any(TERMINATION_TERMS[n].ending == Ending.CALL for n in names):
         raise ValueError("task.terminations needs the grasp call (grasp_call): GraspSR and success are measured there")
     return Terminations(names)
