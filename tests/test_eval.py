@@ -124,20 +124,24 @@ def _run(tool: str, *args: str, timeout: int = 900) -> subprocess.CompletedProce
 
 
 def test_eval_tool_rejects_bad_input(tmp_path):
-    both = _run("eval.py", "policy=oracle", f"checkpoint={tmp_path / 'model_1.pt'}")
-    assert both.returncode != 0 and "exactly one of checkpoint=PATH" in both.stderr
-    unknown = _run("eval.py", "policy=human")
-    assert unknown.returncode != 0 and "available: oracle" in unknown.stderr
-    missing = _run("eval.py", f"checkpoint={tmp_path / 'model_1.pt'}")
-    assert missing.returncode != 0 and "train_config.yaml" in missing.stderr
-    bad_set = _run("eval.py", "policy=oracle", "episodes=kitchen")
-    assert bad_set.returncode != 0 and "available: non_cluttered, cluttered" in bad_set.stderr
+    """What the tool checks itself, through the tool; what it asks the package, in process."""
+    from gamma_newton.eval.policies import task_config
+
     typo = _run("eval.py", "policy=oracle", "+eval.num_episode=3")
     assert typo.returncode != 0 and "num_episode" in typo.stderr and "known keys of eval" in typo.stderr
-    too_many = _run("eval.py", "policy=oracle", "eval.num_episodes=5000")
-    assert too_many.returncode != 0 and "has 1000 episodes" in too_many.stderr
     no_time = _run("eval.py", "policy=oracle", "eval.max_wall_s=-5")
     assert no_time.returncode != 0 and "eval.max_wall_s=-5" in no_time.stderr and "must be > 0" in no_time.stderr
+    cfg = compose(["device=cpu"], config_name="eval")
+    with pytest.raises(ValueError, match="exactly one of checkpoint=PATH"):
+        task_config(cfg, str(tmp_path / "model_1.pt"), "oracle")
+    with pytest.raises(ValueError, match="available: oracle"):
+        task_config(cfg, None, "human")
+    with pytest.raises(FileNotFoundError, match="train_config.yaml"):
+        task_config(cfg, str(tmp_path / "model_1.pt"), None)
+    with pytest.raises(ValueError, match="available: non_cluttered, cluttered"):
+        load_episode_set("b1z1", "kitchen")
+    with pytest.raises(ValueError, match="has 1000 episodes"):
+        load_episode_set("b1z1", "non_cluttered").subset(5000, one_world_per_episode=False)
 
 
 @pytest.mark.slow
