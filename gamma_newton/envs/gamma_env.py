@@ -57,6 +57,7 @@ class GammaEnv:
         self.grasp_every = check_gamma_task(cfg)
         self.reward = make_reward(cfg.reward.terms)
         self.terminations = make_terminations(cfg.task.terminations)
+        self._grasp_action_threshold = float(cfg.task.grasp_action_threshold)
         self.sim = MobileManipEnv(cfg, device=device, episodes=episodes, curriculum=cfg.task.get("curriculum"))
         if self.sim.cameras is None:
             raise ValueError("the GAMMA task needs the depth cameras (env.cameras=true)")
@@ -77,7 +78,6 @@ class GammaEnv:
                                              int(cfg.fusion.num_samples), int(cfg.seed))
         self.gripper = GraspFramePoses(self.sim, cfg.robot.grasp_offset)
         """The grasp frame of every gripper (world), ``pose`` (N, 7) xyz + quat xyzw."""
-
         # Per-step buffers (reused; rsl-rl reads them).
         self.prev_actions = torch.zeros((n, self.num_actions), device=d)
         self.prev_score_sum = torch.zeros(n, device=d)
@@ -173,7 +173,7 @@ class GammaEnv:
             distance = self.fusion.gripper_distance(self.gripper.pose_wp)
             ee_distance = self.gripper.distance_to(sim.target_centre())  # a pushed target moves its goal
         ends = self.terminations(TerminationContext(actions, sim.episode_length_buf, self.max_episode_length,
-                                                    float(self.cfg.task.grasp_action_threshold), sim))
+                                                    self._grasp_action_threshold, sim))
         calls, time_out, failed = (ends[e] & ~lifting for e in (Ending.CALL, Ending.TIME_OUT, Ending.FAILURE))
         at_call = (calls | time_out | failed) & ~blown  # measured: a call, or the end without one
         tests.begin(calls & ~blown)  # the grasp-pose tests look at the worlds that call only

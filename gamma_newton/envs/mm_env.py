@@ -241,8 +241,9 @@ class MobileManipEnv:
 
     # ----------------------------------------------------------------------------------------- #
     def _physics(self) -> None:
-        self._step_overflow.zero_()
-        self._solver_overflow_counts.zero_()
+        if self._overflow is not None:
+            self._step_overflow.zero_()
+            self._solver_overflow_counts.zero_()
         for i in range(self.decimation):
             self.state_0.clear_forces()
             if self._uses_newton_contacts:
@@ -252,8 +253,9 @@ class MobileManipEnv:
                 wp.launch(kernels.collect_solver_overflow, dim=self.num_envs, inputs=[self._overflow],
                           outputs=[self._step_overflow])
             self.state_0, self.state_1 = self.state_1, self.state_0
-        wp.launch(kernels.count_solver_overflow, dim=self.num_envs, inputs=[self._step_overflow, ITERATION_LIMIT_BITS],
-                  outputs=[self._solver_overflow_counts])
+        if self._overflow is not None:
+            wp.launch(kernels.count_solver_overflow, dim=self.num_envs, inputs=[self._step_overflow, ITERATION_LIMIT_BITS],
+                      outputs=[self._solver_overflow_counts])
         if self.decimation % 2 == 1:
             # Graph replay needs the same buffers to be "current" after every step.
             self.state_1.assign(self.state_0)
