@@ -124,16 +124,18 @@ def test_check_worlds_matches_numpy():
 
 
 def test_reset_worlds_matches_numpy_and_leaves_others_untouched():
-    """Masked worlds get their next bank episode, the robot at the world's curriculum level."""
+    """Masked worlds get their next bank episode, the robot at the world's curriculum level, and a
+    finger that mimics the gripper joint starts at the gripper's opening."""
     rng = np.random.default_rng(6)
     n, e, k, n_arm = 4, 3, 2, 6
-    q_per, qd_per = 3 + n_arm + 1 + 7 * k, 3 + n_arm + 1 + 6 * k
+    q_per, qd_per = 3 + n_arm + 2 + 7 * k, 3 + n_arm + 2 + 6 * k
     q_ws = (np.arange(n + 1) * q_per).astype(np.int32)
     qd_ws = (np.arange(n + 1) * qd_per).astype(np.int32)
     base_q = np.stack([q_ws[:-1] + i for i in range(3)], 1).astype(np.int32)
     arm_q = np.stack([q_ws[:-1] + 3 + i for i in range(n_arm)], 1).astype(np.int32)
     grip_q = (q_ws[:-1] + 3 + n_arm).astype(np.int32)
-    obj_q = np.stack([q_ws[:-1] + 4 + n_arm + 7 * i for i in range(k)], 1).astype(np.int32)
+    mimic_q = (q_ws[:-1] + 4 + n_arm).astype(np.int32)[:, None]  # (N, 1): one follower finger
+    obj_q = np.stack([q_ws[:-1] + 5 + n_arm + 7 * i for i in range(k)], 1).astype(np.int32)
     levels = 3
     bank_robot = rng.normal(size=(n, e, levels, 3)).astype(np.float32)  # a spawn per curriculum level
     level = np.array([2, 1, 0, 1], dtype=np.int32)
@@ -160,6 +162,7 @@ def test_reset_worlds_matches_numpy_and_leaves_others_untouched():
         rtq[arm_q[w]] = arm_init
         rq[grip_q[w]] = -1.2
         rtq[grip_q[w]] = -1.2
+        rq[mimic_q[w]] = -1.2  # the follower's position only: its drive target is not the gripper's
         for o in range(k):
             rq[obj_q[w, o] : obj_q[w, o] + 7] = bank_obj[w, kk, o]
         rqd[qd_ws[w] : qd_ws[w + 1]] = 0
@@ -172,7 +175,7 @@ def test_reset_worlds_matches_numpy_and_leaves_others_untouched():
     wp.launch(
         kernels.reset_worlds, dim=n,
         inputs=[_arr(mask, wp.int32), e, _arr(base_q, wp.int32), _arr(arm_q, wp.int32), _arr(grip_q, wp.int32),
-                _arr(obj_q, wp.int32), _arr(qd_ws, wp.int32), _arr(bank_robot, wp.float32), _arr(bank_obj, wp.float32),
+                _arr(mimic_q, wp.int32), _arr(obj_q, wp.int32), _arr(qd_ws, wp.int32), _arr(bank_robot, wp.float32), _arr(bank_obj, wp.float32),
                 _arr(bank_goal, wp.float32), _arr(bank_target, wp.int32), _arr(arm_init, wp.float32), -1.2,
                 _arr(level, wp.int32), arrs["slot"]],
         outputs=[arrs["q"], arrs["qd"], arrs["tq"], arrs["tqd"], arrs["goal"], arrs["ts"]], device=DEVICE,

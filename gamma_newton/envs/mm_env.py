@@ -90,6 +90,7 @@ class MobileManipEnv:
         self._base_qd_idx = i32(lay.base_qd_idx)
         self._arm_q_idx = i32(lay.arm_q_idx)
         self._grip_q_idx = i32(lay.grip_q_idx)
+        self._grip_mimic_q_idx = i32(lay.grip_mimic_q_idx)
         self._obj_q_idx = i32(lay.obj_q_idx)
         self._obj_body_idx = i32(lay.obj_body_idx)
         self._q_world_start = i32(lay.q_world_start)
@@ -374,7 +375,7 @@ class MobileManipEnv:
         wp.launch(
             kernels.reset_worlds, dim=self.num_envs,
             inputs=[self._reset_mask, self._bank_size, self._base_q_idx, self._arm_q_idx, self._grip_q_idx,
-                    self._obj_q_idx, self._qd_world_start, self._bank_robot, self._bank_objects, self._bank_goal,
+                    self._grip_mimic_q_idx, self._obj_q_idx, self._qd_world_start, self._bank_robot, self._bank_objects, self._bank_goal,
                     self._bank_target, self._arm_init, float(self.cfg.robot.gripper_open), self._curriculum_level,
                     self._episode_slot],
             outputs=[self.state_0.joint_q, self.state_0.joint_qd, self.control.joint_target_q,

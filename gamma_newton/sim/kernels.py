@@ -151,6 +151,7 @@ def reset_worlds(
     base_q_idx: wp.array2d[wp.int32],
     arm_q_idx: wp.array2d[wp.int32],
     grip_q_idx: wp.array[wp.int32],
+    grip_mimic_q_idx: wp.array2d[wp.int32],
     obj_q_idx: wp.array2d[wp.int32],
     qd_world_start: wp.array[wp.int32],
     bank_robot: wp.array4d[wp.float32],
@@ -171,7 +172,9 @@ def reset_worlds(
     """Start the next pre-generated episode in every world with ``reset_mask[w] != 0``.
 
     Launch dim: worlds. ``episode_slot[w]`` advances to ``(slot + 1) % episode_bank_size`` and the
-    world's joint state, drive targets, ``p_goal`` and ``target_slot`` are written from the bank
+    world's joint state (``grip_mimic_q_idx`` [N, M]: finger coordinates that follow the driven
+    gripper joint, set to its opening; M may be 0), drive targets, ``p_goal`` and ``target_slot`` are
+    written from the bank
     (``bank_robot`` [N, E, L, 3] x/y/yaw per spawn level, read at ``curriculum_level[w]``;
     ``bank_objects`` [N, E, K, 7] pose xyz + quat xyzw, ``bank_goal`` [N, E, 3], ``bank_target``
     [N, E]). All velocities in the world are zeroed.
@@ -189,6 +192,10 @@ def reset_worlds(
         joint_target_q[arm_q_idx[w, j]] = arm_init[j]
     joint_q[grip_q_idx[w]] = grip_open
     joint_target_q[grip_q_idx[w]] = grip_open
+    # Fingers that mimic the driven one start where the constraint will hold them, not where the
+    # last episode left them (a mismatch would be a constraint violation the solver snaps out).
+    for j in range(grip_mimic_q_idx.shape[1]):
+        joint_q[grip_mimic_q_idx[w, j]] = grip_open
     for o in range(obj_q_idx.shape[1]):
         start = obj_q_idx[w, o]
         for j in range(7):
