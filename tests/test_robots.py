@@ -8,7 +8,10 @@ Small on purpose (three non-cluttered worlds, tens of steps per test).
 
 from __future__ import annotations
 
+import json
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -29,6 +32,11 @@ MOTION_STEPS = 10  # 0.2 s at the 50 Hz policy rate
 LIMIT_TOLERANCE = 0.03  # [rad] how far a joint may stand past its limit at rest (soft limit constraint)
 LIMIT_OVERSHOOT = 0.08  # [rad] how far a joint may swing past its limit where its target stops there
 LIMIT_REACHED = 0.10  # [rad] how close to its limit a joint driven there must come (gravity sag)
+SIGHT_STANDOFF = 1.4  # [m] base to target: near, yet far enough that the arm at its start pose and the
+# receptacle's edge leave the target in both views (at 0.85 m neither B1's trunk camera nor Spot's sees it)
+SIGHT_TARGET_HEIGHT = 0.7  # [m] targets whose centre is lower: on table-height receptacles (a target on a
+# 1 m shelf is below the start pose's gripper camera and above the trunk cameras' view; the policy must look)
+MIN_TARGET_PIXELS = 4  # of 64 x 64 (a 10 cm object 1.4 m away covers a few dozen pixels at best)
 
 
 def _robot_cfg(robot: str):
@@ -198,6 +206,47 @@ def test_gripper_closes_and_opens(env3):
     for _ in range(2 * MOTION_STEPS):
         env3.step(actions, auto_reset=False)
     np.testing.assert_allclose(fingers().numpy(), robot.gripper_open, atol=atol)
+    for _ in range(2 * MOTION_STEPS):  # closed again, then a reset: every finger starts the episode open
+        env3.step(-actions, auto_reset=False)
+    env3.reset()
+    np.testing.assert_allclose(fingers().numpy(), robot.gripper_open, atol=1e-6)
+
+
+def test_both_cameras_see_the_target_when_facing_it(env3):
+    """The base put SIGHT_STANDOFF from a table-height target and facing it, the arm at
+    ``robot.arm_init``: in each camera, taking the target out of the world changes at least
+    MIN_TARGET_PIXELS of depth, and where it changes the target was the nearer surface."""
+    import newton
+
+    env3.reset()
+    rows = torch.arange(env3.num_envs)
+    centre = env3.target_centre()
+    on_table = centre[:, 2] < SIGHT_TARGET_HEIGHT
+    assert on_table.any(), f"no table-height target among the test's episodes (centres at {centre[:, 2].tolist()} m)"
+    base = env3.base_pose()
+    bearing = torch.atan2(centre[:, 1] - base[:, 1], centre[:, 0] - base[:, 0])
+    q = env3.joint_q
+    base_q = torch.as_tensor(env3.world.layout.base_q_idx, dtype=torch.long)
+    q[base_q[:, 0]] = centre[:, 0] - SIGHT_STANDOFF * torch.cos(bearing)
+    q[base_q[:, 1]] = centre[:, 1] - SIGHT_STANDOFF * torch.sin(bearing)
+    q[base_q[:, 2]] = bearing
+
+    def depth_now() -> torch.Tensor:  # (camera, N, H, W)
+        newton.eval_fk(env3.model, env3.state_0.joint_q, env3.state_0.joint_qd, env3.state_0)
+        env3.cameras.render(env3.state_0)
+        return env3.cameras.depth.clone()
+
+    with_target = depth_now()
+    target_q = torch.as_tensor(env3.world.layout.obj_q_idx, dtype=torch.long)[rows, env3.target_slot.long()]
+    q[target_q] += 50.0  # 50 m away in x: out of every sensor's range
+    without = depth_now()
+    env3.reset()  # the next test finds an episode's start, not a teleported robot
+    for c, name in enumerate(env3.cameras.names):
+        changed = (with_target[c] - without[c]).abs() > 1e-3
+        seen = changed.flatten(1).sum(1)
+        assert torch.all(seen[on_table] >= MIN_TARGET_PIXELS), f"{name} camera: target pixels per world {seen.tolist()}"
+        nearer = (with_target[c] > 0) & ((without[c] == 0) | (with_target[c] < without[c]))
+        assert torch.all(nearer[changed]), f"{name} camera: the target is behind something it replaced"
 
 
 def test_grasp_frame_kinematics_match_the_simulator(env3):
@@ -232,3 +281,33 @@ def test_grasp_frame_kinematics_match_the_simulator(env3):
 
 def test_random_actions_stay_finite(env3):
     assert_random_steps_stay_finite(env3, 60, check_each_step=True)
+
+
+def test_two_training_iterations_and_an_onnx_export_for_every_robot(tmp_path):
+    """``train.py -m robot=<every robot>``: GAMMA (reward=o2g) trains two iterations per robot, each
+    job in its own folder, then ``tools/export_onnx.py -m`` exports every actor; the ONNX file names
+    the robot and its action layout, and onnxruntime matches torch."""
+    def run(script: str, *overrides: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, str(REPO / script), "-m", *overrides], cwd=REPO, capture_output=True,
+                              text=True, timeout=1200)
+
+    trained = run("train.py", f"robot={','.join(ROBOTS)}", "reward=o2g", "device=cpu", "env.num_envs=2",
+                  "env.settle_steps=50", "train.max_iterations=2", "train.runner.num_steps_per_env=4",
+                  f"hydra.sweep.dir={tmp_path}")
+    assert trained.returncode == 0, trained.stdout[-2000:] + trained.stderr[-3000:]
+    jobs = [tmp_path / str(i) for i in range(len(ROBOTS))]
+    assert sum(line.startswith("it ") for line in trained.stdout.splitlines()) == 2 * len(ROBOTS)
+    exported = run("tools/export_onnx.py", "checkpoint=" + ",".join(str(job / "model_1.pt") for job in jobs),
+                   f"hydra.sweep.dir={tmp_path / 'export'}")
+    assert exported.returncode == 0, exported.stderr[-3000:]
+    errors = [float(part.split()[0]) for part in exported.stdout.split("largest |onnxruntime - torch| = ")[1:]]
+    assert len(errors) == len(ROBOTS) and max(errors) < 1e-4, errors
+    import onnx
+
+    for robot, job in zip(ROBOTS, jobs):
+        meta = json.loads((job / "policy_meta.json").read_text())
+        assert meta["robot"] == robot
+        props = {p.key: p.value for p in onnx.load(job / "policy.onnx").metadata_props}
+        assert props["robot"] == robot and json.loads(props["action_layout"]) == meta["action_layout"]
+        arm = _robot_cfg(robot).arm_joints
+        assert json.loads(props["arm_joints"]) == list(arm), f"{robot}: {props['arm_joints']}"

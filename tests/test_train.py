@@ -27,7 +27,7 @@ def _run(script: str, *overrides: str) -> subprocess.CompletedProcess:
 def trained(tmp_path_factory):
     out = tmp_path_factory.mktemp("train")
     proc = _run("train.py", "robot=b1z1", "reward=o2g", "device=cpu", "env.num_envs=8", "train.max_iterations=2",
-                f"train.log_dir={out}")
+                "train.runner.num_steps_per_env=8", f"train.log_dir={out}")
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
     return out, proc.stdout
 
@@ -88,6 +88,7 @@ def test_resume_continues_and_bad_checkpoints_fail_clearly(trained, tmp_path):
     # A narrower std_range than the checkpoint's std: the std is moved into it (else it would sit at
     # the bound with no gradient).
     proc = _run("train.py", "device=cpu", "env.num_envs=8", "train.max_iterations=50", "train.max_wall_s=1",
+                "train.runner.num_steps_per_env=8",
                 f"train.resume={out / 'model_1.pt'}", f"train.log_dir={tmp_path / 'resumed'}",
                 "train.runner.actor.distribution_cfg.std_range=[0.01,0.5]")
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -207,15 +208,6 @@ def test_curriculum_starts_near_moves_up_on_success_and_down_on_failure():
         GammaEnv(compose(base[:-1] + ["task.curriculum.levels=1"], config_name="train"))
 
 
-def test_sweep_runs_each_job_in_its_own_folder(tmp_path):
-    proc = _run("train.py", "-m", "reward=o2g,reach", "device=cpu", "env.num_envs=4", "train.max_iterations=1",
-                f"hydra.sweep.dir={tmp_path}")
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    for job, reward in (("0", "o2g"), ("1", "reach")):
-        assert (tmp_path / job / "model_0.pt").is_file()
-        assert f"name: {reward}" in (tmp_path / job / "train_config.yaml").read_text()
-
-
 def test_rank_settings_for_torchrun():
     from omegaconf import OmegaConf
 
@@ -240,13 +232,16 @@ def test_rank_settings_for_torchrun():
 
 
 def test_train_under_torchrun_with_one_process(tmp_path):
-    """The torchrun launch path (rendezvous, rank variables) end to end; WORLD_SIZE=1 runs on the CPU."""
+    """The torchrun launch path (rendezvous, rank variables) end to end; WORLD_SIZE=1 runs on the CPU.
+    ReachMM's reward (``reward=reach``) here; GAMMA's trains in ``trained`` and for every robot in
+    tests/test_robots.py (a multirun, each job in its own folder)."""
     proc = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=1",
-                           str(REPO / "train.py"), "device=cpu", "env.num_envs=4", "train.max_iterations=1", "seed=3",
-                           f"train.log_dir={tmp_path}"], cwd=REPO, capture_output=True, text=True, timeout=900)
+                           str(REPO / "train.py"), "device=cpu", "reward=reach", "env.num_envs=4", "train.max_iterations=1",
+                           "seed=3", f"train.log_dir={tmp_path}"], cwd=REPO, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
     assert "built 4 worlds on cpu" in proc.stdout and "seed=3" in proc.stdout
     assert (tmp_path / "model_0.pt").is_file() and (tmp_path / "policy_meta.json").is_file()
+    assert "name: reach" in (tmp_path / "train_config.yaml").read_text()
 
 
 def test_grasp_sr_counts_at_a_grasp_call_and_never_at_a_time_out():
