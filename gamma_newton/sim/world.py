@@ -213,8 +213,10 @@ def build_world(cfg: Config, num_envs: int, device: str,
         # Each world is assembled in its own builder and merged whole: a static shape added to
         # the main builder is checked against every body jointed to the world frame so far (all
         # earlier worlds' objects and robots), which made the build quadratic in the world count.
+        # No register_custom_attributes here: the robot's builder brings MuJoCo's attributes
+        # along (the finalized model is the same array for array), and registering them costs
+        # 4 ms a world on the CPU machine, 7 % of the build.
         world = newton.ModelBuilder()
-        newton.solvers.SolverMuJoCo.register_custom_attributes(world)
         world.rigid_gap = cfg.sim.contact_gap
         _add_world_contents(world, robot_builder, scene, episodes[w][0], mass_props, meshes,
                             object_cfg, static_cfg, max_obstacles)
