@@ -60,6 +60,7 @@ oracle:                   # the scripted IK oracle (policy=oracle); gamma_newton
   stall_progress: 0.01    # [m]
   stall_distance: 0.05    # [m] ... while farther than this from it
   replan_exclusion: 0.05  # [m] candidates this near a stalled grasp (target frame) rank after all others
+  retreat: [0.15, 0.10]   # [m, m] after a stall the gripper backs out along its approach and rises, then the arm folds
   height_cost: 10.0       # [1/m] plan cost of grasp height above the target's middle
   base_gain: 2.0          # [1/s]
   arm_gain: 0.5

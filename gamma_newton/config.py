@@ -123,6 +123,12 @@ class RobotPlannerCfg:
     """The robot's parts as boxes in the base frame, each [front, rear, half width, bottom, top] [m]
     (x from ``-rear`` to ``front``, z above the floor): checked against the receptacle's real
     collision boxes (a table's top and legs, a shelf's sides and board) at the planned base pose."""
+    arm_link_radius: float | None = None
+    """Radius [m] of a tube around the arm's links (joint to joint, up to ``finger_depth`` short of
+    the grasp point, where the fingers begin; those are checked against the top on their own): a
+    plan is feasible only if the tube stays clear of the receptacle's collision boxes at the grasp
+    and at the pre-grasp. null: the arm is not checked (a robot whose arm reaches down from above
+    the receptacle; older run configs read as null)."""
 
 
 @dataclass

@@ -168,7 +168,8 @@ def test_eval_tool_with_the_oracle_writes_json_and_row(tmp_path):
     misses = record["oracle_misses"]
     assert misses["misses"] == round(2 * (1 - record["grasp_sr"])) == sum(misses["first_timed_out_phase"].values())
     shares = [record["per_episode"][f"oracle_plan_{name}"] for name in ("clear_of_top", "ik_converged", "pregrasp_reached",
-                                                                        "off_receptacle", "footprint_off_obstacles", "entry_found")]
+                                                                        "off_receptacle", "footprint_off_obstacles", "entry_found",
+                                                                        "arm_off_receptacle")]
     assert all(0.0 <= v <= 1.0 for share in shares for v in share)
     # A feasible plan has at least one candidate passing every check.
     feasible = np.asarray(record["per_episode"]["oracle_feasible"]) > 0.5

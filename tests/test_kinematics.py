@@ -86,6 +86,31 @@ def test_forward_matches_newton_eval_fk(setup):
     np.testing.assert_allclose(torch.linalg.norm(pose[:, 3:], dim=-1).numpy(), 1.0, atol=1e-6)
 
 
+def test_chain_points_are_the_arm_joints_anchors_of_newton_eval_fk(setup):
+    """chain_points: each arm joint's anchor (its child body's pose times the joint's child frame,
+    from Newton's eval_fk), in chain order, then the grasp point of forward()."""
+    cfg, world, kin = setup
+    model, lay = world.model, world.layout
+    base, arm = _random_configs(kin, 2, seed=3)
+    points = kin.chain_points(base, arm)
+    assert points.shape == (2, kin.num_arm + 1, 3)
+    torch.testing.assert_close(points[:, -1], kin.forward(base, arm)[:, :3], atol=1e-6, rtol=0)
+    q = model.joint_q.numpy().copy()
+    for w in range(2):
+        q[lay.base_q_idx[w]] = base[w].numpy()
+        q[lay.arm_q_idx[w]] = arm[w].numpy()
+    state = model.state()
+    newton.eval_fk(model, wp.array(q, dtype=wp.float32, device="cpu"), model.joint_qd, state)
+    body_q = torch.as_tensor(state.body_q.numpy(), dtype=torch.float64)
+    x_c = torch.as_tensor(model.joint_X_c.numpy(), dtype=torch.float64)
+    child = model.joint_child.numpy()
+    q_start = model.joint_q_start.numpy()
+    for w in range(2):
+        joints = [int(np.flatnonzero(q_start[:-1] == c)[0]) for c in lay.arm_q_idx[w]]
+        anchors = torch.stack([body_q[child[j], :3] + quat_rotate(body_q[child[j], 3:], x_c[j, :3]) for j in joints])
+        torch.testing.assert_close(points[w, :-1].double(), anchors, atol=1e-4, rtol=0)
+
+
 def test_jacobian_matches_float64_finite_differences(setup):
     cfg, world, kin = setup
     kin64 = ArmKinematics.from_model(world.model, world.layout, cfg.robot, "cpu", dtype=torch.float64)

@@ -126,3 +126,36 @@ def test_distance_to_the_top():
     world = lambda x, y: (c * x - s * y, s * x + c * y)  # noqa: E731
     points = torch.tensor([[world(0.1, 0.1), world(SX / 2 + 0.3, 0.0), world(SX / 2 + 0.3, -(SY / 2 + 0.4))]])
     assert torch.allclose(policy._top_distance(torch.tensor([0]), points), torch.tensor([[0.0, 0.3, 0.5]]), atol=1e-5)
+
+
+class _PolylineKinematics:
+    """Stands in for ArmKinematics: the "arm" argument already holds the chain's points (M x 3, flat)."""
+
+    @staticmethod
+    def chain_points(base: torch.Tensor, arm: torch.Tensor) -> torch.Tensor:
+        return arm.view(arm.shape[0], -1, 3)
+
+
+def test_arm_links_near_the_receptacle_fail_and_the_fingers_alone_may_reach_the_top():
+    """``robot.planner.arm_link_radius``: a link through the table top, or within the radius above
+    it, fails; one higher passes; the last ``finger_depth`` before the grasp point is not checked."""
+    policy = _policy([("table", 0.9)])
+    policy.kin, policy._arm_link_radius, policy._finger_depth = _PolylineKinematics(), 0.06, 0.06
+
+    def arm_at(heights, last_x=0.25) -> torch.Tensor:  # an arm over the top's middle, shoulder to grasp point
+        xs = [-0.45, -0.25, -0.05, 0.15, last_x]
+        return torch.tensor([[x, 0.0, z] for x, z in zip(xs, heights)]).view(1, 1, -1)
+
+    cases = {  # (heights of the 5 points, x of the grasp point): hits
+        "through the top slab": (([0.88] * 5, 0.25), True),
+        "3 cm above the top (inside the radius)": (([0.93] * 5, 0.25), True),
+        "10 cm above the top": (([1.0] * 5, 0.25), False),
+        "only the fingers (the last 6 cm, pointing down) near the top": (([1.0, 1.0, 1.0, 1.0, 0.92], 0.15), False),
+        "the wrist down at the top": (([1.0, 1.0, 1.0, 0.92, 0.92], 0.25), True),
+    }
+    for name, ((heights, last_x), expected) in cases.items():
+        arm = arm_at(heights, last_x)
+        hit = policy._arm_hits_receptacle(torch.tensor([0]), torch.zeros((1, 1, 3)), arm)
+        assert hit.shape == (1, 1) and bool(hit[0, 0]) is expected, name
+    far = arm_at([0.88] * 5) + torch.tensor([3.0, 0.0, 0.0]).repeat(5)  # the same arm 3 m away in x
+    assert not bool(policy._arm_hits_receptacle(torch.tensor([0]), torch.zeros((1, 1, 3)), far)[0, 0])

@@ -35,6 +35,7 @@ planner:
   # collision shapes at the standing pose with the arm stowed (docs/ASSETS.md): trunk + legs (to the hips' top,
   # 0.540), and the arm's column up from the Z1 base (stowed arm x 0.01-0.40, y -0.04..0.10, up to 1.12).
   robot_boxes: [[0.42, 0.67, 0.24, 0.03, 0.545], [0.41, 0.0, 0.11, 0.545, 2.0]]
+  arm_link_radius: null   # not checked: the Z1 reaches down onto the top from the trunk
 # Grasp frame (shared by the robot's gripper pose and every grasp pose): origin at grasp_offset in
 # grasp_body, x = approach axis (fingers point along +x), y = closing axis, z = x cross y.
 gripper_geometry:

@@ -43,6 +43,7 @@ planner:
   # collision shapes with the arm stowed (docs/ASSETS.md): the round base (r 0.28, up to 0.35), and over it the
   # torso (x -0.207..0.023), the tilted head (to x 0.22, up to 1.31) and the tucked arm (|y| <= 0.23).
   robot_boxes: [[0.28, 0.28, 0.28, 0.03, 0.35], [0.23, 0.21, 0.23, 0.35, 1.31]]
+  arm_link_radius: 0.06   # [m] the arm links' radius (0.05-0.06 m): the arm reaches in from a shoulder below many tops
 # Grasp frame (shared by the robot's gripper pose and every grasp pose): origin at grasp_offset in
 # grasp_body, x = approach axis (fingers point along +x), y = closing axis, z = x cross y.
 gripper_geometry:

@@ -12,7 +12,8 @@ solves two IKs from there: whole-body (base x, y, yaw + arm) and arm alone. A so
 when the IK converges, the arm alone reaches the pre-grasp pose from that base, the robot's parts
 (``robot.planner.robot_boxes``: trunk and legs, the arm's column) stay clear of the receptacle's real collision
 boxes at the base pose and along the drive's straight last leg to it (so the body may stand under a
-table top higher than itself, between the legs), and the floor rectangle (``robot.planner.footprint``) swept along
+table top higher than itself, between the legs), where ``robot.planner.arm_link_radius`` is set the arm's
+links at the grasp and at the pre-grasp stay that far from those boxes too, and the floor rectangle (``robot.planner.footprint``) swept along
 that leg misses the floor obstacles. The feasible whole-body solution of lowest cost wins, else the feasible arm-only
 one (base travel, plus penalties for driving through a floor obstacle and for grasps high above the
 target's middle, which tip tall objects over). Then, every step:
@@ -42,7 +43,8 @@ A pre-grasp or approach whose gripper stops coming closer (``stall_steps`` steps
 ``stall_progress``, farther than ``stall_distance`` from its goal) has met an obstacle the plan does not
 model (a table edge, a shelf board, the target's side). The episode then plans again from where the
 base stands, up to ``max_replans`` times: candidates within ``replan_exclusion`` of a stalled grasp rank
-after all others, and the base waits until the arm is folded before it drives. On 8 traced misses of
+after all others, the gripper first backs out along its approach axis and rises (``retreat``), and the
+base waits until the arm is folded before it drives. On 8 traced misses of
 the whole-set run at 6871b50 (5 approach, 3 pre-grasp stalls; one world each) this grasped 7 against 3.
 
 The grasp is held in the target's frame, so a target that shifts is followed. Planning runs only
@@ -67,7 +69,10 @@ from gamma_newton.utils.graphs import GraphedCall
 __all__ = ["OracleArmPolicy", "OraclePolicyCfg"]
 
 DRIVE, TRANSIT, PREGRASP, APPROACH, CALL = 0, 1, 2, 3, 4
-PLAN_CHECKS = ("clear_of_top", "ik_converged", "pregrasp_reached", "off_receptacle", "footprint_off_obstacles", "entry_found")
+PLAN_CHECKS = ("clear_of_top", "ik_converged", "pregrasp_reached", "off_receptacle", "footprint_off_obstacles", "entry_found",
+               "arm_off_receptacle")
+ARM_SAMPLES_PER_LINK = 8
+"""Points per link (joint to joint) where the arm's tube (``robot.planner.arm_link_radius``) is checked."""
 """The feasibility checks of a candidate (see the module docstring), in the order they are made."""
 
 
@@ -140,6 +145,9 @@ class OraclePolicyCfg:
     """[m] a gripper closer than this to the phase's goal (the approach: the grasp) never counts as stalled."""
     replan_exclusion: float = MISSING
     """[m] a new plan ranks candidates within this of a stalled grasp (in the target's frame) after all others."""
+    retreat: list[float] = MISSING
+    """[m, m] after a stall the gripper first backs out this far along its approach axis and rises
+    this much, then the arm folds (straight to the stow pose it can sweep a receptacle it is under)."""
     height_cost: float = MISSING
     """Plan cost per metre of grasp height above the target's middle (tall objects topple) [1/m]."""
     base_gain: float = MISSING
@@ -204,6 +212,9 @@ class OracleArmPolicy:
         self.planner = env.cfg.robot.planner
         """The robot's ``footprint`` and ``robot_boxes`` (``robot.planner``)."""
         self._robot_boxes = torch.tensor(list(map(list, self.planner.robot_boxes)), device=d)
+        radius = self.planner.arm_link_radius
+        self._arm_link_radius = None if radius is None else float(radius)
+        self._finger_depth = float(env.cfg.robot.gripper_geometry.finger_depth)
         k = max([len(s.obstacles) for s in scenes] + [1])
         obstacles = np.zeros((n, k, 5), dtype=np.float32)
         obstacles[:, :, 2:4] = -1.0  # padding: negative half sizes never overlap
@@ -231,6 +242,8 @@ class OracleArmPolicy:
         self._entered = torch.zeros(n, dtype=torch.bool, device=d)
         """(N,) the base reached the entry at the planned heading: it drives straight to the plan."""
         self.arm_plan = self._arm_init.expand(n, -1).clone()
+        self.pregrasp_arm_plan = self._arm_init.expand(n, -1).clone()
+        """(N, n_arm) the plan's arm solution at the pre-grasp (IK from ``arm_plan``)."""
         """(N, n_arm) the plan's arm solution at the grasp: the IK seed of every later step, which
         keeps the arm on the plan's branch (a seed at the current joints can end on a joint limit)."""
         self._boxes = torch.cat([self._obstacles, torch.cat([self._top_center, self._top_half, self._top_yaw[:, None]], -1)[:, None]], 1)
@@ -261,6 +274,10 @@ class OracleArmPolicy:
         """(N,) the gripper's closest distance to its phase's goal so far (the approach: to the grasp) [m]."""
         self._since_progress = torch.zeros(n, dtype=torch.long, device=d)
         """(N,) steps since the gripper last came ``stall_progress`` closer."""
+        self._retreat_goal = torch.zeros((n, 7), device=d)
+        """(N, 7) after a stall: the grasp-frame pose the gripper backs out to before the arm folds."""
+        self._retreating = torch.zeros(n, dtype=torch.bool, device=d)
+        """(N,) the gripper is backing out to ``_retreat_goal`` (the drive waits)."""
         self._stalled = torch.zeros(n, dtype=torch.bool, device=d)
         """(N,) the arm stalled on the last step: the next call plans again (up to ``max_replans``)."""
 
@@ -357,6 +374,28 @@ class OracleArmPolicy:
         flat = _rectangles_overlap(centre, half, b[..., 2], rec[..., :2], rec[..., 2:4], rec[..., 4])
         tall = (rec[..., 5] < top[:, None] + m) & (rec[..., 6] > bottom[:, None] - m)  # (W, ..., P, B)
         return (flat & tall).flatten(-2).any(-1)
+
+    def _arm_hits_receptacle(self, worlds: torch.Tensor, base: torch.Tensor, arm: torch.Tensor) -> torch.Tensor:
+        """(W, C) bool: with the base at ``base`` (W, C, 3) and the arm at ``arm`` (W, C, n_arm), a
+        point of the arm's links (:data:`ARM_SAMPLES_PER_LINK` per link, those farther than
+        ``finger_depth`` from the grasp point) lies within ``robot.planner.arm_link_radius`` of one of
+        the receptacle's collision boxes of its world."""
+        w_count, c = base.shape[:2]
+        r = self._arm_link_radius
+        points = self.kin.chain_points(base.reshape(-1, 3), arm.reshape(w_count * c, -1)).view(w_count, c, -1, 3)
+        t = torch.arange(ARM_SAMPLES_PER_LINK, device=self.device, dtype=points.dtype) / ARM_SAMPLES_PER_LINK
+        start, end = points[:, :, :-1, None], points[:, :, 1:, None]
+        samples = (start + t[:, None] * (end - start)).flatten(2, 3)  # (W, C, P, 3)
+        fingers = (samples - points[:, :, -1:]).norm(dim=-1) <= self._finger_depth
+        rec = self._receptacle[worlds][:, None, None]  # (W, 1, 1, B, 7)
+        rel = samples[..., None, :2] - rec[..., :2]
+        cos, sin = torch.cos(rec[..., 4]), torch.sin(rec[..., 4])
+        local_x = (cos * rel[..., 0] + sin * rel[..., 1]).abs()
+        local_y = (-sin * rel[..., 0] + cos * rel[..., 1]).abs()
+        z = samples[..., None, 2]
+        inside = ((local_x <= rec[..., 2] + r) & (local_y <= rec[..., 3] + r)
+                  & (z >= rec[..., 5] - r) & (z <= rec[..., 6] + r))  # (W, C, P, B)
+        return (inside.any(-1) & ~fingers).any(-1)
 
     def _top_distance(self, worlds: torch.Tensor, point: torch.Tensor) -> torch.Tensor:
         """(W, ...) distance [m] of points (W, ..., 2) from the receptacle top's rectangle (0 inside)."""
@@ -457,17 +496,26 @@ class OracleArmPolicy:
         # Where it is out of reach, the shorter short_pregrasp_offset is tried (a grasp from above at
         # the height of a counter leaves the Z1's wrist at its limit, 20 cm higher it cannot point down).
         flat_n = w_count * c2
-        reached = []
+        reached, pre_arms = [], []
         for offset in (cfg.pregrasp_offset, cfg.short_pregrasp_offset):
             pre = torch.cat([world[..., :3] - offset * approach, world[..., 3:]], -1)
-            _, _, pre_pos, pre_ang = self.kin.solve(pre.reshape(flat_n, 7), base.reshape(flat_n, 3), arm.reshape(flat_n, -1),
-                                                    move_base=False, iterations=30)
+            _, pre_arm, pre_pos, pre_ang = self.kin.solve(pre.reshape(flat_n, 7), base.reshape(flat_n, 3), arm.reshape(flat_n, -1),
+                                                          move_base=False, iterations=30)
             reached.append(((pre_pos < cfg.ik_tolerance[0]) & (pre_ang < math.radians(cfg.ik_tolerance[1]))).view(w_count, c2))
+            pre_arms.append(pre_arm.view(w_count, c2, -1))
         pre_reached = reached[0] | reached[1]
-        pre_offset = torch.where(reached[0] | ~reached[1], cfg.pregrasp_offset, cfg.short_pregrasp_offset)
-        feasible = ok & converged & pre_reached & ~hits_receptacle & ~hits_obstacle & has_entry
+        long_pre = reached[0] | ~reached[1]
+        pre_offset = torch.where(long_pre, cfg.pregrasp_offset, cfg.short_pregrasp_offset)
+        # An arm that reaches in low (Fetch's, from a shoulder below many tops) can lay its wrist on
+        # the receptacle's edge with the fingers clear of the top: its links are checked too.
+        arm_clear = torch.ones_like(ok)
+        pre_arm = torch.where(long_pre[..., None], pre_arms[0], pre_arms[1])
+        if self._arm_link_radius is not None:
+            arm_clear = ~self._arm_hits_receptacle(worlds, base, arm) & ~self._arm_hits_receptacle(worlds, base, pre_arm)
+        feasible = ok & converged & pre_reached & ~hits_receptacle & ~hits_obstacle & has_entry & arm_clear
         checks = {"clear_of_top": ok, "ik_converged": converged, "pregrasp_reached": pre_reached,
-                  "off_receptacle": ~hits_receptacle, "footprint_off_obstacles": ~hits_obstacle, "entry_found": has_entry}
+                  "off_receptacle": ~hits_receptacle, "footprint_off_obstacles": ~hits_obstacle, "entry_found": has_entry,
+                  "arm_off_receptacle": arm_clear}
         for name, passed in checks.items():
             self.plan_checks[name][worlds] = passed.float().mean(1)
         travel = (base[..., :2] - base_now[:, None, :2]).norm(dim=-1) + 0.3 * _wrap(base[..., 2] - base_now[:, None, 2]).abs()
@@ -503,6 +551,7 @@ class OracleArmPolicy:
         self.base_goal[worlds] = base[rows, best]
         self.base_entry[worlds] = entry[rows, best]
         self.arm_plan[worlds] = arm[rows, best]
+        self.pregrasp_arm_plan[worlds] = pre_arm[rows, best]
         self.pregrasp_offset[worlds] = pre_offset[rows, best]
         self.feasible[worlds] = feasible[rows, best]
         # The drive to the entry: a disc of the turning radius among the top and the floor obstacles.
@@ -530,6 +579,7 @@ class OracleArmPolicy:
         if worlds.numel() == 0:
             return
         self.replans[worlds] = 0
+        self._retreating[worlds] = False
         self._stalled_grasps[worlds] = 1e3
         self.timed_out[worlds] = 0
         self._start_plan(worlds)
@@ -554,6 +604,13 @@ class OracleArmPolicy:
         slot = self.replans[worlds].clamp(max=self._stalled_grasps.shape[1] - 1)
         self._stalled_grasps[worlds, slot] = self.grasp_local[worlds, :3]
         self.replans[worlds] += 1
+        gripper = self.env.gripper.pose[worlds]
+        back, up = (float(v) for v in self.cfg.retreat)
+        approach = matrix_from_quat(gripper[:, 3:])[..., :, 0]
+        lift = torch.zeros_like(approach)
+        lift[:, 2] = up
+        self._retreat_goal[worlds] = torch.cat([gripper[:, :3] - back * approach + lift, gripper[:, 3:]], -1)
+        self._retreating[worlds] = True
         self._start_plan(worlds)
 
     def episode_info(self) -> dict[str, torch.Tensor]:
@@ -586,10 +643,11 @@ class OracleArmPolicy:
         return self.kin.solve(target, base, arm_seed, move_base=False, iterations=10)[1]
 
     def _arm_targets(self, target: torch.Tensor, base: torch.Tensor, arm_q: torch.Tensor, arm_target: torch.Tensor,
-                     scale: float) -> torch.Tensor:
-        """(N, n_arm) arm actions towards the grasp-frame pose ``target`` (IK from the measured state)."""
+                     scale: float, seed: torch.Tensor) -> torch.Tensor:
+        """(N, n_arm) arm actions towards the grasp-frame pose ``target`` (IK from ``seed``, the plan's
+        joints for this phase)."""
         cfg = self.cfg
-        q_des = self.arm_ik(target, base, self.arm_plan)
+        q_des = self.arm_ik(target, base, seed)
         # The target integrates the joint error (it absorbs the PD's sag under gravity) but never
         # leads the measured joint by more than arm_lead, so a blocked arm does not push ever harder.
         wanted = arm_target + cfg.arm_gain * (q_des - arm_q)
@@ -685,15 +743,26 @@ class OracleArmPolicy:
         lin = lin / lin.norm(dim=-1, keepdim=True).clamp_min(1.0)  # keep the direction when saturating
         yaw_rate = (cfg.base_gain * yaw_err / float(robot.base_max_yaw_rate)).clamp(-1.0, 1.0)
         # After a stall the arm is out over the receptacle: the base waits until it is folded.
+        retreat_pos = (self._retreat_goal[:, :3] - gripper[:, :3]).norm(dim=-1)
+        retreat_ang = self.kin.angle_between(self._retreat_goal[:, 3:], gripper[:, 3:], symmetric=True)
+        backed_out = (retreat_pos < cfg.transit_tolerance[0]) & (retreat_ang < math.radians(cfg.transit_tolerance[1]))
+        self._retreating &= (self.phase == DRIVE) & ~backed_out & (self.phase_steps < self._phase_timeout[TRANSIT])
         wait = ((self.phase == DRIVE) & (self.replans > 0) & ~stowed)
         lin = torch.where(wait[:, None], torch.zeros_like(lin), lin)
         yaw_rate = torch.where(wait, torch.zeros_like(yaw_rate), yaw_rate)
 
         # Arm: folding while driving, then IK towards the phase's goal.
-        goal, _ = arm_goal(self.phase, self.phase_steps)
+        goal, progress = arm_goal(self.phase, self.phase_steps)
         scale = float(robot.arm_action_scale)
-        arm = self._arm_targets(goal, base, arm_q, sim.arm_target(), scale)
+        # The IK starts from the plan's joints at the pre-grasp up to it, and then from a blend that
+        # reaches the plan's joints at the grasp: a redundant arm (Fetch's 7 joints) then keeps the
+        # plan's branch instead of swinging its elbow over to another one next to the target.
+        blend = torch.where(self.phase == APPROACH, progress, (self.phase > APPROACH).float())[:, None]
+        seed = self.pregrasp_arm_plan + blend * (self.arm_plan - self.pregrasp_arm_plan)
+        arm = self._arm_targets(goal, base, arm_q, sim.arm_target(), scale, seed)
         stow = ((self._arm_stow - sim.arm_target()) / scale).clamp(-1.0, 1.0)
+        retreat = self._arm_targets(self._retreat_goal, base, arm_q, sim.arm_target(), scale, arm_q)
+        stow = torch.where(self._retreating[:, None], retreat, stow)
         arm = torch.where((self.phase == DRIVE)[:, None], stow, arm)
         ones = torch.ones(n, device=self.device)
         gripper_action = torch.where(self.phase == CALL, ones, -ones)

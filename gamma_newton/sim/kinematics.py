@@ -272,6 +272,32 @@ class ArmKinematics:
             columns[v] = col
         return pose, torch.stack(columns, -1)
 
+    def chain_points(self, base: torch.Tensor, arm_q: torch.Tensor) -> torch.Tensor:
+        """(N, M, 3) world positions [m] along the arm: the origin of every arm joint's frame, in
+        chain order, then the grasp point. Consecutive points bound the links (a polyline of the
+        arm). Inputs as in :meth:`forward`."""
+        z = self._variables(base, arm_q)
+        n = z.shape[0]
+        p = torch.zeros((n, 3), dtype=z.dtype, device=z.device)
+        q = torch.zeros((n, 4), dtype=z.dtype, device=z.device)
+        q[:, 3] = 1.0
+        points = []
+        for s in self._steps:
+            if s.kind == "fixed":
+                p = p + quat_rotate(q, s.pos.expand(n, 3))
+                q = quat_multiply(q, s.quat)
+                continue
+            value = z[:, s.var : s.var + 1]
+            if s.var >= NUM_BASE:
+                points.append(p)
+            if s.kind == "prismatic":
+                p = p + quat_rotate(q, s.axis * value)
+            else:
+                half = 0.5 * value
+                q = quat_multiply(q, torch.cat([s.axis * torch.sin(half), torch.cos(half)], -1))
+        points.append(p)
+        return torch.stack(points, 1)
+
     def forward(self, base: torch.Tensor, arm_q: torch.Tensor) -> torch.Tensor:
         """Grasp-frame pose in the world.
 
