@@ -218,6 +218,7 @@ def test_both_cameras_see_the_target_when_facing_it(env3):
     MIN_TARGET_PIXELS of depth, and where it changes the target was the nearer surface."""
     import newton
 
+    env3._episode_slot.zero_()  # the same episodes (the bank's second) whatever the tests before reset
     env3.reset()
     rows = torch.arange(env3.num_envs)
     centre = env3.target_centre()
