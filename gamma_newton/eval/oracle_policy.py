@@ -759,11 +759,13 @@ class OracleArmPolicy:
         # plan's branch instead of swinging its elbow over to another one next to the target.
         blend = torch.where(self.phase == APPROACH, progress, (self.phase > APPROACH).float())[:, None]
         seed = self.pregrasp_arm_plan + blend * (self.arm_plan - self.pregrasp_arm_plan)
+        # A retreating world (always driving) backs out by the same IK, from its measured joints.
+        retreating = self._retreating[:, None]
+        goal = torch.where(retreating, self._retreat_goal, goal)
+        seed = torch.where(retreating, arm_q, seed)
         arm = self._arm_targets(goal, base, arm_q, sim.arm_target(), scale, seed)
         stow = ((self._arm_stow - sim.arm_target()) / scale).clamp(-1.0, 1.0)
-        retreat = self._arm_targets(self._retreat_goal, base, arm_q, sim.arm_target(), scale, arm_q)
-        stow = torch.where(self._retreating[:, None], retreat, stow)
-        arm = torch.where((self.phase == DRIVE)[:, None], stow, arm)
+        arm = torch.where(((self.phase == DRIVE) & ~self._retreating)[:, None], stow, arm)
         ones = torch.ones(n, device=self.device)
         gripper_action = torch.where(self.phase == CALL, ones, -ones)
         return torch.cat([lin, yaw_rate[:, None], arm, gripper_action[:, None]], -1)

@@ -238,8 +238,10 @@ class ArmKinematics:
     def _variables(self, base: torch.Tensor, arm_q: torch.Tensor) -> torch.Tensor:
         return torch.cat([base, arm_q], -1).to(device=self.device, dtype=self.dtype)
 
-    def _chain(self, z: torch.Tensor, with_jacobian: bool) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """Pose (N, 7) of the grasp frame for variables z (N, 9), and the (N, 6, 9) Jacobian if asked."""
+    def _chain(self, z: torch.Tensor, with_jacobian: bool, arm_points: list[torch.Tensor] | None = None
+               ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Pose (N, 7) of the grasp frame for variables z (N, 9), and the (N, 6, 9) Jacobian if asked.
+        ``arm_points``, if given, receives each arm joint's frame origin (N, 3) in chain order."""
         n = z.shape[0]
         p = torch.zeros((n, 3), dtype=z.dtype, device=z.device)
         q = torch.zeros((n, 4), dtype=z.dtype, device=z.device)
@@ -252,6 +254,8 @@ class ArmKinematics:
                 q = quat_multiply(q, s.quat)
                 continue
             value = z[:, s.var : s.var + 1]
+            if arm_points is not None and s.var >= NUM_BASE:
+                arm_points.append(p)
             if with_jacobian:
                 motions.append((s.var, quat_rotate(q, s.axis.expand(n, 3)), p, s.kind == "revolute"))
             if s.kind == "prismatic":
@@ -276,27 +280,9 @@ class ArmKinematics:
         """(N, M, 3) world positions [m] along the arm: the origin of every arm joint's frame, in
         chain order, then the grasp point. Consecutive points bound the links (a polyline of the
         arm). Inputs as in :meth:`forward`."""
-        z = self._variables(base, arm_q)
-        n = z.shape[0]
-        p = torch.zeros((n, 3), dtype=z.dtype, device=z.device)
-        q = torch.zeros((n, 4), dtype=z.dtype, device=z.device)
-        q[:, 3] = 1.0
-        points = []
-        for s in self._steps:
-            if s.kind == "fixed":
-                p = p + quat_rotate(q, s.pos.expand(n, 3))
-                q = quat_multiply(q, s.quat)
-                continue
-            value = z[:, s.var : s.var + 1]
-            if s.var >= NUM_BASE:
-                points.append(p)
-            if s.kind == "prismatic":
-                p = p + quat_rotate(q, s.axis * value)
-            else:
-                half = 0.5 * value
-                q = quat_multiply(q, torch.cat([s.axis * torch.sin(half), torch.cos(half)], -1))
-        points.append(p)
-        return torch.stack(points, 1)
+        points: list[torch.Tensor] = []
+        pose, _ = self._chain(self._variables(base, arm_q), False, arm_points=points)
+        return torch.stack([*points, pose[:, :3]], 1)
 
     def forward(self, base: torch.Tensor, arm_q: torch.Tensor) -> torch.Tensor:
         """Grasp-frame pose in the world.
