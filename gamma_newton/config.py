@@ -433,6 +433,9 @@ class TaskCfg:
     """Frame of S_grasp and of the goal/gripper state: ``base`` (the robot's trunk), ``world`` or
     ``gripper`` (the gripper's current grasp frame, each grasp turned by the gripper's half-turn
     symmetry to its nearer form)."""
+    grasp_relative_features: bool = MISSING
+    """Each S_grasp point also holds its grasp in the gripper's grasp frame (position 3, 6D rotation 6,
+    as ``task.grasp_frame=gripper``) after its 10 features in ``grasp_frame``: (K, 19) per world."""
     state: list[str] = MISSING
     """The state vector's terms in order (``gamma_newton/mdp/observations.py: STATE_TERMS``)."""
     reach_score: float = MISSING
@@ -484,6 +487,10 @@ class TrainCfg:
     max_iterations: int = MISSING
     resume: str | None = None
     """Checkpoint (``model_*.pt``) to continue from."""
+    resume_widen_inputs: bool = MISSING
+    """Resume a checkpoint whose layers take fewer inputs than the model (an observation grew, e.g.
+    ``task.grasp_relative_features``): the new inputs' weights start at 0, so the policy starts as
+    the checkpoint's. False: a shape mismatch is an error."""
     max_wall_s: float | None = None
     """Stop after the first iteration that ends past this many seconds since start (env build included) and
     save a checkpoint there; null = run all ``max_iterations``. For time-limited jobs (a 10-minute slot)."""

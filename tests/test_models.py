@@ -23,10 +23,11 @@ SMALL_MODEL = {"hidden_dims": [32, 32], "pointnet_dims": [16, 32], "cnn_channels
 """Narrow layers keep the tests fast; the structure is the default one."""
 
 
-def make_obs(batch: int, groups: tuple[str, ...] = ("state", "grasp", "depth"), seed: int = 0) -> TensorDict:
-    """Random observations: state (B, 30), grasp (B, 128, 10), depth (B, 2, 64, 64) in metres (0..3 m)."""
+def make_obs(batch: int, groups: tuple[str, ...] = ("state", "grasp", "depth"), seed: int = 0,
+             grasp_dim: int = GRASP_DIM) -> TensorDict:
+    """Random observations: state (B, 30), grasp (B, 128, grasp_dim), depth (B, 2, 64, 64) in metres (0..3 m)."""
     gen = torch.Generator().manual_seed(seed)
-    shapes = {"state": (STATE_DIM,), "grasp": (NUM_GRASPS, GRASP_DIM), "depth": DEPTH_SHAPE}
+    shapes = {"state": (STATE_DIM,), "grasp": (NUM_GRASPS, grasp_dim), "depth": DEPTH_SHAPE}
     data = {name: torch.randn(batch, *shapes[name], generator=gen) for name in groups}
     if "depth" in data:
         data["depth"] = 3.0 * torch.rand(batch, *DEPTH_SHAPE, generator=gen)
@@ -115,8 +116,9 @@ class NullLogWriter(LogWriter):
 class FakeEnv:
     """The attributes and methods OnPolicyRunner uses of an rsl-rl VecEnv, with random observations."""
 
-    def __init__(self, num_envs: int = 4) -> None:
+    def __init__(self, num_envs: int = 4, grasp_dim: int = GRASP_DIM) -> None:
         self.num_envs = num_envs
+        self.grasp_dim = grasp_dim
         self.num_actions = NUM_ACTIONS
         self.max_episode_length = 8
         self.device = "cpu"
@@ -125,7 +127,7 @@ class FakeEnv:
         self.steps = 0
 
     def get_observations(self) -> TensorDict:
-        return make_obs(self.num_envs, seed=self.steps)
+        return make_obs(self.num_envs, seed=self.steps, grasp_dim=self.grasp_dim)
 
     def step(self, actions: torch.Tensor):
         assert actions.shape == (self.num_envs, self.num_actions)
@@ -185,6 +187,46 @@ def test_on_policy_runner_learns_saves_and_loads(tmp_path):
 
     # The runner's own loader accepts the checkpoint too.
     OnPolicyRunner(FakeEnv(), runner_cfg(), log_dir=None, device="cpu").load(str(checkpoint))
+
+
+def test_a_checkpoint_resumes_into_wider_grasp_points_computing_what_it_did(tmp_path):
+    """``train.resume_widen_inputs``: a checkpoint trained on 10 features per grasp, resumed into a
+    model of 19 (``task.grasp_relative_features``), gives the same actions and values whatever the
+    new features hold, and trains on (its Adam moments widened too)."""
+    from rsl_rl.runners import OnPolicyRunner
+
+    from gamma_newton.rl.train import widen_checkpoint_inputs
+
+    old = OnPolicyRunner(FakeEnv(), runner_cfg(), log_dir=str(tmp_path), device="cpu")
+    old.learn(num_learning_iterations=2)
+    checkpoint = torch.load(tmp_path / "model_1.pt", weights_only=True)
+    new = OnPolicyRunner(FakeEnv(grasp_dim=19), runner_cfg(), log_dir=None, device="cpu")
+    with pytest.raises(ValueError, match="train.resume_widen_inputs=true"):
+        widen_checkpoint_inputs(checkpoint, new.alg, allow=False)
+    widened, notes = widen_checkpoint_inputs(checkpoint, new.alg)
+    assert notes == [f"{m} pointnets.grasp.point_mlp.0.weight: 10 -> 19 inputs (new weights 0)"
+                     for m in ("actor", "critic")]
+    new.alg.load(widened, None, True)
+    obs = make_obs(5, seed=7)
+    wide = make_obs(5, seed=8, grasp_dim=19)
+    wide["grasp"][..., :GRASP_DIM] = obs["grasp"]
+    wide["state"], wide["depth"] = obs["state"], obs["depth"]
+    old.alg.actor.load_state_dict(checkpoint["actor_state_dict"])
+    old.alg.critic.load_state_dict(checkpoint["critic_state_dict"])
+    for model in (old.alg.actor, old.alg.critic, new.alg.actor, new.alg.critic):
+        model.eval()
+    with torch.no_grad():
+        torch.testing.assert_close(new.alg.actor(wide), old.alg.actor(obs), rtol=0, atol=1e-6)
+        torch.testing.assert_close(new.alg.critic(wide), old.alg.critic(obs), rtol=0, atol=1e-6)
+    weight = new.alg.actor.pointnets["grasp"].point_mlp[0].weight
+    assert torch.count_nonzero(weight[:, GRASP_DIM:]) == 0
+    new.alg.actor.train(), new.alg.critic.train()
+    new.learn(num_learning_iterations=1)
+    assert torch.count_nonzero(weight[:, GRASP_DIM:]) > 0  # the new inputs' weights learn
+    bad = dict(checkpoint, actor_state_dict={**checkpoint["actor_state_dict"],
+                                             "mlp.0.bias": checkpoint["actor_state_dict"]["mlp.0.bias"][:3]})
+    with pytest.raises(ValueError, match="actor mlp.0.bias: the checkpoint holds"):
+        widen_checkpoint_inputs(bad, new.alg)
 
 
 def test_share_cnn_encoders_hands_actor_cnns_to_critic():

@@ -6,6 +6,7 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
@@ -80,7 +81,7 @@ def test_task_observations_in_the_gripper_frame_hold_the_gripper_relative_reach_
     sim = SimpleNamespace(world=SimpleNamespace(layout=SimpleNamespace(base_body_idx=list(range(n)))), device="cpu",
                           body_q=body_q, p_goal=goal, depth=torch.zeros(2, n, 4, 4), num_envs=n, max_episode_length=100)
     task = SimpleNamespace(state=["goal_in_frame", "gripper_position_in_frame"], grasp_frame="gripper", reach_score=0.1,
-                           depth_scale=4.0)
+                           depth_scale=4.0, grasp_relative_features=False)
     obs = TaskObservations(sim, task, fusion=None, use_fused=False, num_samples=16, seed=0)
     gripper = torch.as_tensor(np.concatenate(_poses(rng, (n,)), -1), dtype=torch.float32)
     out = obs(gripper, torch.zeros(n, 2))
@@ -89,3 +90,41 @@ def test_task_observations_in_the_gripper_frame_hold_the_gripper_relative_reach_
     assert (out["grasp"][..., 7] >= 0).all()  # the closing axis' component along the gripper's y
     torch.testing.assert_close(out["state"][:, :3], rel_p[:, 0])
     torch.testing.assert_close(out["state"][:, 3:], torch.zeros(n, 3), atol=1e-6, rtol=0)  # the gripper at its own origin
+
+
+def _stand_in_sim(rng, n):
+    goal = torch.as_tensor(rng.normal(0.0, 1.0, (n, 3)))
+    body_q = torch.as_tensor(np.concatenate(_poses(rng, (n,)), -1))
+    return SimpleNamespace(world=SimpleNamespace(layout=SimpleNamespace(base_body_idx=list(range(n)))), device="cpu",
+                           body_q=body_q, p_goal=goal, depth=torch.zeros(2, n, 4, 4), num_envs=n, max_episode_length=100)
+
+
+def test_relative_features_append_each_grasp_in_the_gripper_frame_to_its_trunk_frame_features():
+    """``task.grasp_relative_features``: S_grasp (N, K, 19) = the trunk-frame features unchanged, then
+    each grasp's position and 6D rotation in the gripper's grasp frame (float64 matrix reference)."""
+    rng = np.random.default_rng(4)
+    n, k = 3, 16
+    sim = _stand_in_sim(rng, n)
+    gripper = torch.as_tensor(np.concatenate(_poses(rng, (n,)), -1))
+    task = dict(state=["goal_in_frame"], grasp_frame="base", reach_score=0.1, depth_scale=4.0)
+    plain = TaskObservations(sim, SimpleNamespace(**task, grasp_relative_features=False), None, False, k, seed=0)
+    both = TaskObservations(sim, SimpleNamespace(**task, grasp_relative_features=True), None, False, k, seed=0)
+    out_plain, out = plain(gripper, torch.zeros(n, 2)), both(gripper, torch.zeros(n, 2))
+    assert out_plain["grasp"].shape == (n, k, 10) and out["grasp"].shape == (n, k, 19)
+    torch.testing.assert_close(out["grasp"][..., :10], out_plain["grasp"], rtol=0, atol=0)
+    torch.testing.assert_close(out["state"], out_plain["state"], rtol=0, atol=0)
+    r_grip = _mats(gripper[:, 3:].numpy())
+    want_p = np.einsum("nji,nj->ni", r_grip, sim.p_goal.numpy() - gripper[:, :3].numpy())
+    np.testing.assert_allclose(out["grasp"][..., 10:13].numpy(), np.broadcast_to(want_p[:, None], (n, k, 3)), atol=1e-12)
+    rel = np.einsum("nji,kjl->nkil", r_grip, _mats(both.reach_quats.numpy()))
+    rel = np.where((rel[..., 1, 1] < 0)[..., None, None], rel @ HALF_TURN_X, rel)
+    want_6d = np.concatenate([rel[..., :, 0], rel[..., :, 1]], -1)  # x axis, then y axis
+    np.testing.assert_allclose(out["grasp"][..., 13:19].numpy(), want_6d, atol=1e-6)  # reach_quats are float32
+
+
+def test_relative_features_with_the_gripper_frame_are_refused():
+    rng = np.random.default_rng(5)
+    task = SimpleNamespace(state=["goal_in_frame"], grasp_frame="gripper", reach_score=0.1, depth_scale=4.0,
+                           grasp_relative_features=True)
+    with pytest.raises(ValueError, match="task.grasp_frame=gripper already gives"):
+        TaskObservations(_stand_in_sim(rng, 2), task, None, False, 4, seed=0)

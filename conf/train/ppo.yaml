@@ -3,6 +3,8 @@ defaults:
   - train_schema
 max_iterations: 1500
 resume: null
+resume_widen_inputs: false   # true: resume a checkpoint whose first layers take fewer inputs (an observation grew);
+                             # the new inputs' weights start at 0, so the policy starts as the checkpoint's
 max_wall_s: null          # seconds since start (build included); stop and save after the iteration that passes it
 log_dir: null
 tf32: true                # the PPO update's matmuls on tensor cores (docs/BENCHMARKS.md: update time, same card)

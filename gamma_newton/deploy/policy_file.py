@@ -82,7 +82,7 @@ def load_policy_run(onnx_path: Path, run: Path | None) -> tuple[DictConfig, dict
 
 class OnnxActor:
     """The exported actor in onnxruntime, called on a batch of observation groups: ``actor(obs)`` with
-    ``obs`` a TensorDict or dict of ``state`` (B, D), ``grasp`` (B, K, 10), ``depth`` (B, C, H, W)
+    ``obs`` a TensorDict or dict of ``state`` (B, D), ``grasp`` (B, K, 10) (or 19, ``task.grasp_relative_features``), ``depth`` (B, C, H, W)
     returns the actions (B, A) as a torch tensor on ``obs``'s device (not clamped). The runtime and
     the recording tool drive their policies through this one class.
 

@@ -22,20 +22,29 @@ __all__ = ["STATE_TERMS", "StateContext", "TaskObservations", "check_state_terms
            "pose_in_frame", "reach_features", "relative_to_gripper", "state_layout", "state_observation"]
 
 
-def grasp_features(position: torch.Tensor, quat: torch.Tensor, score: torch.Tensor, to_frame) -> torch.Tensor:
-    """S_grasp (N, K, 10): position (3, in the observation frame), 6D rotation (6), score (1).
+def grasp_features(position: torch.Tensor, quat: torch.Tensor, score: torch.Tensor, to_frame,
+                   gripper: torch.Tensor | None = None) -> torch.Tensor:
+    """S_grasp (N, K, 10): position (3, in the observation frame), 6D rotation (6), score (1); with
+    ``gripper`` (N, 7) (the grasp frames in the world) (N, K, 19): then also each grasp relative to
+    the gripper, position (3) and 6D rotation (6), as :func:`relative_to_gripper`.
 
     ``to_frame(p, q)`` maps world poses (N, K, 3) / (N, K, 4) into the observation frame."""
     p, q = to_frame(position, quat)
-    return torch.cat([p, rotation_6d(q), score[..., None]], -1)
+    features = [p, rotation_6d(q), score[..., None]]
+    if gripper is not None:
+        rel_p, rel_q = relative_to_gripper(gripper, position, quat)
+        features += [rel_p, rotation_6d(rel_q)]
+    return torch.cat(features, -1)
 
 
-def reach_features(p_goal: torch.Tensor, quats: torch.Tensor, score: float, to_frame) -> torch.Tensor:
-    """S_reach (N, K, 10): p_goal with the K fixed uniform orientations and score ``score`` (0.1)."""
+def reach_features(p_goal: torch.Tensor, quats: torch.Tensor, score: float, to_frame,
+                   gripper: torch.Tensor | None = None) -> torch.Tensor:
+    """S_reach (N, K, 10), or (N, K, 19) with ``gripper`` (as :func:`grasp_features`): p_goal with
+    the K fixed uniform orientations and score ``score`` (0.1)."""
     n, k = p_goal.shape[0], quats.shape[0]
     position = p_goal[:, None].expand(n, k, 3)
     quat = quats[None].expand(n, k, 4)
-    return grasp_features(position, quat, torch.full((n, k), score, device=p_goal.device), to_frame)
+    return grasp_features(position, quat, torch.full((n, k), score, device=p_goal.device), to_frame, gripper)
 
 
 def pose_in_frame(frame: torch.Tensor, p: torch.Tensor, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -126,7 +135,8 @@ def state_layout(names: list[str], widths: list[int]) -> list[str]:
 
 class TaskObservations:
     """The policy's observations of every world, built from the task config: ``grasp`` (N, K, 10)
-    S_grasp (the fused grasps, S_reach where none is valid or with ``grasp_observation=reach``),
+    S_grasp (the fused grasps, S_reach where none is valid or with ``grasp_observation=reach``;
+    (N, K, 19) with ``task.grasp_relative_features``: each grasp also relative to the gripper),
     ``depth`` (N, 2, H, W) both depth images in units of ``task.depth_scale``, ``state`` (N, D) the
     ``task.state`` terms. Poses are in ``task.grasp_frame``: the robot's trunk (``base``), the world,
     or the gripper's grasp frame (``gripper``: S_grasp then holds each grasp relative to where the
@@ -143,6 +153,10 @@ class TaskObservations:
         self.widths: list[int] = []
         self.fusion, self.use_fused = fusion, bool(use_fused)
         self.frame = str(task.grasp_frame)
+        self.relative_features = bool(task.grasp_relative_features)
+        if self.relative_features and self.frame == "gripper":
+            raise ValueError("task.grasp_relative_features=true adds each grasp's pose relative to the gripper, "
+                             "which task.grasp_frame=gripper already gives: use one of the two")
         self.reach_score, self.depth_scale = float(task.reach_score), float(task.depth_scale)
         self.reach_quats = uniform_quaternions(num_samples, seed=seed, device=device)
 
@@ -175,10 +189,11 @@ class TaskObservations:
                 return relative_to_gripper(frame, p, q)
             return pose_in_frame(frame, p, q)
 
-        grasp = reach_features(p_goal, self.reach_quats, self.reach_score, local_pose)
+        relative_to = gripper if self.relative_features else None
+        grasp = reach_features(p_goal, self.reach_quats, self.reach_score, local_pose, relative_to)
         if self.use_fused:
             sample = self.fusion.sample()
-            fused = grasp_features(sample["position"], sample["quat_xyzw"], sample["score"], local_pose)
+            fused = grasp_features(sample["position"], sample["quat_xyzw"], sample["score"], local_pose, relative_to)
             grasp = torch.where((self.fusion.num_valid > 0)[:, None, None], fused, grasp)
         depth = depth / self.depth_scale
         grip_p, grip_q = local_pose(gripper[:, :3], gripper[:, 3:])

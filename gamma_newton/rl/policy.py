@@ -43,6 +43,9 @@ def load_run_config(run: Path) -> tuple[DictConfig, dict]:
     if "task" in cfg and "terminations" not in cfg.task:
         # Runs from before task.terminations ended their episodes at the grasp call and at t_max.
         cfg.task.terminations = ["grasp_call", "time_out"]
+    if "task" in cfg and "grasp_relative_features" not in cfg.task:
+        # Runs from before task.grasp_relative_features held S_grasp in one frame only.
+        cfg.task.grasp_relative_features = False
     meta = json.loads(meta_path.read_text())
     if "task" in cfg and "state" not in cfg.task:
         # Runs from before task.state: their state terms, in order, are those of their policy_meta.json.

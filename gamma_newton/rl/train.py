@@ -16,7 +16,8 @@ from pathlib import Path
 import torch
 from omegaconf import OmegaConf
 
-__all__ = ["action_std", "clamp_action_std", "dedupe_optimizer_params", "load_checkpoint", "make_runner", "policy_metadata", "set_tf32", "train"]
+__all__ = ["action_std", "clamp_action_std", "dedupe_optimizer_params", "load_checkpoint", "make_runner", "policy_metadata", "set_tf32",
+           "train", "widen_checkpoint_inputs"]
 
 CHECKPOINT_KEYS = ("actor_state_dict", "critic_state_dict", "optimizer_state_dict", "iter")
 
@@ -70,7 +71,8 @@ def policy_metadata(env) -> dict:
         "observation_groups": {k: list(v.shape[1:]) for k, v in obs.items()},
         "actor_groups": list(cfg.train.runner.obs_groups.actor),
         "state_layout": env.state_layout,  # task.state's terms (gamma_newton/mdp/observations.py)
-        "grasp_layout": "per grasp: position[3] (frame), rotation_6d[6] (x axis, y axis), score[1]",
+        "grasp_layout": "per grasp: position[3] (frame), rotation_6d[6] (x axis, y axis), score[1]" + (
+            ", then in the gripper's grasp frame: position[3], rotation_6d[6]" if cfg.task.grasp_relative_features else ""),
         "grasp_frame": cfg.task.grasp_frame,
         "depth_cameras": list(env.sim.cameras.names),
         "depth_scale_m": float(cfg.task.depth_scale),
@@ -145,6 +147,58 @@ def clamp_action_std(actor) -> str | None:
     std_low, std_high = actor.distribution.std_range
     return (f"action std: {int(outside.sum())} of {param.numel()} moved into std_range "
             f"[{std_low:g}, {std_high:g}] (mean {float(before):.3f} -> {float(action_std(actor).mean()):.3f})")
+
+
+def widen_checkpoint_inputs(checkpoint: dict, alg, allow: bool = True) -> tuple[dict, list[str]]:
+    """``checkpoint`` (an rsl-rl save) fitted to the models of ``alg`` (rsl-rl's PPO) where an
+    observation grew: each 2-D ``weight`` whose live shape has more input columns (its last axis)
+    gets zero columns appended, and so do its Adam moments, so the resumed policy computes exactly
+    what the checkpoint did until the new inputs' weights learn (``train.resume_widen_inputs``;
+    ``allow=False``: such a growth is an error that names the flag). Returns ``(checkpoint, notes)``,
+    a note per widened weight. Any other shape change is an error that names the tensor."""
+    out = dict(checkpoint)
+    notes: list[str] = []
+    widened: dict[int, int] = {}  # id of the live parameter -> its saved input width
+    for key, model in (("actor_state_dict", alg._raw_actor), ("critic_state_dict", alg._raw_critic)):
+        saved, live = dict(checkpoint[key]), model.state_dict()
+        params = dict(model.named_parameters())
+        for name, tensor in live.items():
+            old = saved.get(name)
+            if old is None or old.shape == tensor.shape:
+                continue
+            grows = (name.endswith("weight") and old.dim() == 2 and tensor.dim() == 2
+                     and old.shape[0] == tensor.shape[0] and old.shape[1] < tensor.shape[1])
+            if not grows:
+                raise ValueError(f"{key.split('_')[0]} {name}: the checkpoint holds {tuple(old.shape)}, the model "
+                                 f"{tuple(tensor.shape)}; only a layer's input columns can grow on resume")
+            if not allow:
+                raise ValueError(f"{key.split('_')[0]} {name} takes {old.shape[1]} inputs in the checkpoint and "
+                                 f"{tensor.shape[1]} in this model: an observation grew (e.g. "
+                                 f"task.grasp_relative_features). Resume with train.resume_widen_inputs=true to "
+                                 f"start the new inputs' weights at 0, or resume with the checkpoint's own config")
+            saved[name] = _pad_columns(old, tensor.shape[1])
+            widened[id(params[name])] = old.shape[1]
+            notes.append(f"{key.split('_')[0]} {name}: {old.shape[1]} -> {tensor.shape[1]} inputs (new weights 0)")
+        out[key] = saved
+    optimizer_state = checkpoint.get("optimizer_state_dict")
+    if widened and optimizer_state is not None:
+        live_params = [p for group in alg.optimizer.param_groups for p in group["params"]]
+        saved_ids = [i for group in optimizer_state["param_groups"] for i in group["params"]]
+        if len(live_params) != len(saved_ids):
+            raise ValueError(f"the checkpoint's optimizer holds {len(saved_ids)} parameters, the model's "
+                             f"{len(live_params)}: not the same network")
+        state = {i: dict(v) for i, v in optimizer_state["state"].items()}
+        for param, index in zip(live_params, saved_ids):
+            if id(param) in widened and index in state:
+                for moment in ("exp_avg", "exp_avg_sq"):
+                    if moment in state[index]:
+                        state[index][moment] = _pad_columns(state[index][moment], param.shape[1])
+        out["optimizer_state_dict"] = {**optimizer_state, "state": state}
+    return out, notes
+
+
+def _pad_columns(tensor: torch.Tensor, width: int) -> torch.Tensor:
+    return torch.cat([tensor, tensor.new_zeros(tensor.shape[0], width - tensor.shape[1])], 1)
 
 
 def set_tf32(enabled: bool) -> None:
@@ -252,6 +306,9 @@ def train(cfg, log_dir: str | Path) -> Path:
         (log_dir / "policy_meta.json").write_text(json.dumps(policy_metadata(env), indent=2))
     runner = make_runner(cfg, env, log_dir)
     if checkpoint is not None:
+        checkpoint, notes = widen_checkpoint_inputs(checkpoint, runner.alg, bool(cfg.train.resume_widen_inputs))
+        if notes and ranks.is_main:
+            print("\n".join(["train.resume_widen_inputs:", *notes]), flush=True)
         runner.alg.load(checkpoint, None, True)
         for note in (env.load_state_dict(checkpoint.get("infos") or {}), clamp_action_std(runner.alg.actor)):
             if note and ranks.is_main:
