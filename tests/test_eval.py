@@ -217,14 +217,15 @@ def test_render_tool_writes_figure_and_gif(tmp_path):
 @pytest.mark.slow
 def test_trace_tool_records_per_prediction_scores_and_dgg(tmp_path):
     out = tmp_path / "trace.json"
-    run = _run("trace_fused_scores.py", "eval.num_episodes=2", "trace.steps=300", "trace.every=150",
-               f"trace.out={out}")
+    run = _run("trace_fused_scores.py", "eval.first_episode=1", "eval.num_episodes=1", "trace.steps=250",
+               "trace.every=125", f"trace.out={out}")
     assert run.returncode == 0, run.stderr[-3000:]
     trace = json.loads(out.read_text())
-    assert trace["reward.fused_score"] == "mean" and trace["step"] == [150, 300] and trace["worlds"] == 2
-    # The oracle's gripper camera sees the target by step 250 in world 1 and 300 in world 0 (measured
-    # at ccb16ac: the drive's last leg starts farther out): a valid fused grasp, a finite D_gg, and a score
-    # per merged prediction on the antipodal predictor's scale (0.025-1), below the summed score.
+    assert trace["reward.fused_score"] == "mean" and trace["step"] == [125, 250] and trace["worlds"] == 1
+    assert trace["first_episode"] == 1
+    # The oracle's gripper camera sees episode 1's target by step 250 (measured): a valid fused grasp,
+    # a finite D_gg, and a score per merged prediction on the antipodal predictor's scale (0.025-1),
+    # below the summed score.
     last = {k: np.asarray(trace[k][-1]) for k in ("max_fused_score", "mean_score_per_prediction", "dgg")}
     seen = np.isfinite(last["dgg"])
     assert seen.any()

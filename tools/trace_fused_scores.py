@@ -3,7 +3,7 @@
     python tools/trace_fused_scores.py device=cpu eval.num_episodes=4 trace.steps=400
     python tools/trace_fused_scores.py reward.fused_score=sum     # the paper's summed fused scores
 
-Plays the first ``eval.num_episodes`` episodes of ``episodes=`` (one world each) with the oracle for
+Plays ``eval.num_episodes`` episodes of ``episodes=`` from ``eval.first_episode`` on (one world each) with the oracle for
 ``trace.steps`` policy steps (or until the first episode ends) and records, every ``trace.every``
 steps and per world: the largest valid fused score, the mean score per merged prediction over the
 valid grasps, and D_gg as the env computes it under ``reward.fused_score``. Prints the trace and
@@ -53,7 +53,7 @@ def main(cfg: DictConfig) -> None:
         raise ValueError(f"trace.steps={steps} and trace.every={every} must both be >= 1")
     commit = commit_id()
     episode_set = load_episode_set(cfg.robot.name, cfg.episodes)
-    scenes, episodes, _ = episode_set.subset(cfg.eval.num_episodes)
+    scenes, episodes, _ = episode_set.subset(cfg.eval.num_episodes, first_episode=int(cfg.eval.first_episode))
     with open_dict(cfg):
         cfg.policy, cfg.checkpoint = "oracle", None
         cfg.scene = OmegaConf.merge(cfg.scene, episode_set.meta["scene"])
@@ -78,7 +78,8 @@ def main(cfg: DictConfig) -> None:
                   + "  | D_gg " + " ".join(f"{v:9.3g}" for v in trace["dgg"][-1]), flush=True)
         if done.any():
             break
-    record = {"reward.fused_score": cfg.reward.fused_score, "episodes": cfg.episodes, "worlds": env.num_envs,
+    record = {"reward.fused_score": cfg.reward.fused_score, "episodes": cfg.episodes,
+              "first_episode": int(cfg.eval.first_episode), "worlds": env.num_envs,
               "device": env.device, "seed": int(cfg.seed), "commit": commit, **trace}
     out = Path(cfg.trace.out)
     out.parent.mkdir(parents=True, exist_ok=True)
