@@ -158,27 +158,28 @@ def widen_checkpoint_inputs(checkpoint: dict, alg, allow: bool = True) -> tuple[
     a note per widened weight. Any other shape change is an error that names the tensor."""
     out = dict(checkpoint)
     notes: list[str] = []
-    widened: dict[int, int] = {}  # id of the live parameter -> its saved input width
+    widened: set[int] = set()  # ids of the live parameters that grew
     for key, model in (("actor_state_dict", alg._raw_actor), ("critic_state_dict", alg._raw_critic)):
-        saved, live = dict(checkpoint[key]), model.state_dict()
-        params = dict(model.named_parameters())
-        for name, tensor in live.items():
+        role = key.split("_")[0]
+        saved, params = dict(checkpoint[key]), dict(model.named_parameters())
+        for name, tensor in model.state_dict().items():
             old = saved.get(name)
             if old is None or old.shape == tensor.shape:
                 continue
-            grows = (name.endswith("weight") and old.dim() == 2 and tensor.dim() == 2
-                     and old.shape[0] == tensor.shape[0] and old.shape[1] < tensor.shape[1])
+            grows = (name in params and old.dim() == tensor.dim() == 2 and old.shape[0] == tensor.shape[0]
+                     and old.shape[1] < tensor.shape[1])
             if not grows:
-                raise ValueError(f"{key.split('_')[0]} {name}: the checkpoint holds {tuple(old.shape)}, the model "
-                                 f"{tuple(tensor.shape)}; only a layer's input columns can grow on resume")
+                raise ValueError(f"{role} {name}: the checkpoint holds {tuple(old.shape)}, the model "
+                                 f"{tuple(tensor.shape)}; only a layer's input columns can grow on resume "
+                                 f"(resume with the checkpoint's own config)")
             if not allow:
-                raise ValueError(f"{key.split('_')[0]} {name} takes {old.shape[1]} inputs in the checkpoint and "
+                raise ValueError(f"{role} {name} takes {old.shape[1]} inputs in the checkpoint and "
                                  f"{tensor.shape[1]} in this model: an observation grew (e.g. "
                                  f"task.grasp_relative_features). Resume with train.resume_widen_inputs=true to "
                                  f"start the new inputs' weights at 0, or resume with the checkpoint's own config")
             saved[name] = _pad_columns(old, tensor.shape[1])
-            widened[id(params[name])] = old.shape[1]
-            notes.append(f"{key.split('_')[0]} {name}: {old.shape[1]} -> {tensor.shape[1]} inputs (new weights 0)")
+            widened.add(id(params[name]))
+            notes.append(f"{role} {name}: {old.shape[1]} -> {tensor.shape[1]} inputs (new weights 0)")
         out[key] = saved
     optimizer_state = checkpoint.get("optimizer_state_dict")
     if widened and optimizer_state is not None:
