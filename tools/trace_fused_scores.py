@@ -3,9 +3,9 @@
     python tools/trace_fused_scores.py device=cpu eval.num_episodes=4 trace.steps=400
     python tools/trace_fused_scores.py reward.fused_score=sum     # the paper's summed fused scores
 
-Plays ``eval.num_episodes`` episodes of ``episodes=`` from ``eval.first_episode`` on (one world each) with the oracle for
-``trace.steps`` policy steps (or until the first episode ends) and records, every ``trace.every``
-steps and per world: the largest valid fused score, the mean score per merged prediction over the
+Plays ``eval.num_episodes`` episodes of ``episodes=`` from ``eval.first_episode`` on (one world
+each) with the oracle for ``trace.steps`` policy steps (or until the first episode ends) and
+records, every ``trace.every`` steps and per world: the largest valid fused score, the mean score per merged prediction over the
 valid grasps, and D_gg as the env computes it under ``reward.fused_score``. Prints the trace and
 writes it as JSON to ``trace.out`` (docs/RESULTS.md reads one such file).
 """

@@ -71,9 +71,9 @@ __all__ = ["OracleArmPolicy", "OraclePolicyCfg"]
 DRIVE, TRANSIT, PREGRASP, APPROACH, CALL = 0, 1, 2, 3, 4
 PLAN_CHECKS = ("clear_of_top", "ik_converged", "pregrasp_reached", "off_receptacle", "footprint_off_obstacles", "entry_found",
                "arm_off_receptacle")
+"""The feasibility checks of a candidate (see the module docstring), in the order they are made."""
 ARM_SAMPLES_PER_LINK = 8
 """Points per link (joint to joint) where the arm's tube (``robot.planner.arm_link_radius``) is checked."""
-"""The feasibility checks of a candidate (see the module docstring), in the order they are made."""
 
 
 @dataclass
@@ -242,10 +242,11 @@ class OracleArmPolicy:
         self._entered = torch.zeros(n, dtype=torch.bool, device=d)
         """(N,) the base reached the entry at the planned heading: it drives straight to the plan."""
         self.arm_plan = self._arm_init.expand(n, -1).clone()
-        self.pregrasp_arm_plan = self._arm_init.expand(n, -1).clone()
-        """(N, n_arm) the plan's arm solution at the pre-grasp (IK from ``arm_plan``)."""
-        """(N, n_arm) the plan's arm solution at the grasp: the IK seed of every later step, which
+        """(N, n_arm) the plan's arm solution at the grasp: where the IK seed of the approach ends, which
         keeps the arm on the plan's branch (a seed at the current joints can end on a joint limit)."""
+        self.pregrasp_arm_plan = self._arm_init.expand(n, -1).clone()
+        """(N, n_arm) the plan's arm solution at the pre-grasp (IK from ``arm_plan``): the IK seed up to
+        the pre-grasp, where the approach's seed starts."""
         self._boxes = torch.cat([self._obstacles, torch.cat([self._top_center, self._top_half, self._top_yaw[:, None]], -1)[:, None]], 1)
         """(N, K + 1, 5) what the drive's path keeps clear: the floor obstacles and the receptacle top
         [centre x, y, half x, half y, yaw]; padding has negative half sizes."""
@@ -508,10 +509,9 @@ class OracleArmPolicy:
         pre_offset = torch.where(long_pre, cfg.pregrasp_offset, cfg.short_pregrasp_offset)
         # An arm that reaches in low (Fetch's, from a shoulder below many tops) can lay its wrist on
         # the receptacle's edge with the fingers clear of the top: its links are checked too.
-        arm_clear = torch.ones_like(ok)
         pre_arm = torch.where(long_pre[..., None], pre_arms[0], pre_arms[1])
-        if self._arm_link_radius is not None:
-            arm_clear = ~self._arm_hits_receptacle(worlds, base, arm) & ~self._arm_hits_receptacle(worlds, base, pre_arm)
+        arm_clear = (torch.ones_like(ok) if self._arm_link_radius is None else
+                     ~self._arm_hits_receptacle(worlds, base, arm) & ~self._arm_hits_receptacle(worlds, base, pre_arm))
         feasible = ok & converged & pre_reached & ~hits_receptacle & ~hits_obstacle & has_entry & arm_clear
         checks = {"clear_of_top": ok, "ik_converged": converged, "pregrasp_reached": pre_reached,
                   "off_receptacle": ~hits_receptacle, "footprint_off_obstacles": ~hits_obstacle, "entry_found": has_entry,
