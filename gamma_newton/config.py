@@ -129,6 +129,11 @@ class RobotPlannerCfg:
     plan is feasible only if the tube stays clear of the receptacle's collision boxes at the grasp
     and at the pre-grasp. null: the arm is not checked (a robot whose arm reaches down from above
     the receptacle; older run configs read as null)."""
+    arm_gain: float | None = None
+    """The oracle's ``arm_gain`` for this robot (null: ``oracle.arm_gain``): the share of the IK's joint
+    error that the arm targets integrate per policy step. An arm whose slowest joint lags its target
+    by several policy steps (a heavy joint damped near critical) oscillates about its goal at a high
+    share: the integrating target and the lagging joint form a loop with too little phase margin."""
 
 
 @dataclass

@@ -25,8 +25,9 @@ target's middle, which tip tall objects over). Then, every step:
    obstacles, so the base turns towards the planned heading on the way; the arm folds to
    ``robot.arm_stow`` so the gripper cannot sweep the receptacle; gripper open. A base without
    sideways motion (``robot.base_max_lat_vel`` = 0, a differential drive) heads for each waypoint
-   instead, follows the straight last leg's line (``steer_lookahead``) and turns to the planned
-   heading within ``steer_distance`` of the plan;
+   instead (no faster than the arc its yaw rate turns on reaches the waypoint), follows the straight
+   last leg's line (``steer_lookahead``) and turns to the planned heading within ``steer_distance``
+   of the plan, where an error across that heading below ``steer_distance`` is left to the arm;
 2. ``transit``: arm to ``transit_height`` above the pre-grasp pose, to reach over the receptacle and
    the target instead of sweeping through them. The default is 0, with the pre-grasp
    ``pregrasp_offset`` = 20 cm back. On the first 12 non-cluttered episodes that pair grasped 10,
@@ -34,7 +35,9 @@ target's middle, which tip tall objects over). Then, every step:
 3. ``pregrasp``: arm to the grasp pose backed off by ``pregrasp_offset`` along the approach axis
    (``short_pregrasp_offset`` for a plan where only that is in reach; such plans rank after all others)
    (arm-only IK for the measured base, seeded with the plan's arm solution so it stays on the
-   plan's branch; the joint targets integrate the error, which corrects base errors and PD sag);
+   plan's branch; the plan solves it in :data:`PREGRASP_STAGES` steps back from the grasp for the
+   same reason; the joint targets integrate ``arm_gain`` of the error per step, or
+   ``robot.planner.arm_gain`` where a robot sets it, which corrects base errors and PD sag);
 4. ``approach``: the offset shrinks to 0 along the approach axis;
 5. ``call``: once within ``call_tolerance`` of the grasp (or after ``phase_timeout`` steps), the grasp
    is called (gripper action +1).
@@ -74,6 +77,8 @@ PLAN_CHECKS = ("clear_of_top", "ik_converged", "pregrasp_reached", "off_receptac
 """The feasibility checks of a candidate (see the module docstring), in the order they are made."""
 ARM_SAMPLES_PER_LINK = 8
 """Points per link (joint to joint) where the arm's tube (``robot.planner.arm_link_radius``) is checked."""
+PREGRASP_STAGES = 3
+"""Steps back along the approach in which the plan's pre-grasp IK is solved (10 iterations each)."""
 
 
 @dataclass
@@ -153,7 +158,7 @@ class OraclePolicyCfg:
     base_gain: float = MISSING
     """Base velocity per metre / radian of error [1/s]."""
     arm_gain: float = MISSING
-    """Share of the IK joint step commanded per policy step."""
+    """Share of the IK joint step commanded per policy step (``robot.planner.arm_gain`` overrides it per robot)."""
     cuda_graph: bool = MISSING
     """On CUDA, replay the per-step arm IK (about 24,000 small operators) as one captured CUDA graph
     (:class:`gamma_newton.utils.graphs.GraphedCall`; eager if the capture fails or disagrees)."""
@@ -214,6 +219,9 @@ class OracleArmPolicy:
         self._robot_boxes = torch.tensor(list(map(list, self.planner.robot_boxes)), device=d)
         radius = self.planner.arm_link_radius
         self._arm_link_radius = None if radius is None else float(radius)
+        gain = self.planner.arm_gain
+        self._arm_gain = float(cfg.arm_gain if gain is None else gain)
+        """The share of the IK's joint error integrated per step: ``robot.planner.arm_gain``, else ``arm_gain``."""
         self._finger_depth = float(env.cfg.robot.gripper_geometry.finger_depth)
         k = max([len(s.obstacles) for s in scenes] + [1])
         obstacles = np.zeros((n, k, 5), dtype=np.float32)
@@ -498,10 +506,16 @@ class OracleArmPolicy:
         # the height of a counter leaves the Z1's wrist at its limit, 20 cm higher it cannot point down).
         flat_n = w_count * c2
         reached, pre_arms = [], []
+        # Each is solved in PREGRASP_STAGES steps back along the approach, each seeded with the last:
+        # in one step, a redundant arm (Fetch's 7 joints) often ended on another branch (its rolls
+        # turned by 1.5 rad), and the approach then swung its joints across.
         for offset in (cfg.pregrasp_offset, cfg.short_pregrasp_offset):
-            pre = torch.cat([world[..., :3] - offset * approach, world[..., 3:]], -1)
-            _, pre_arm, pre_pos, pre_ang = self.kin.solve(pre.reshape(flat_n, 7), base.reshape(flat_n, 3), arm.reshape(flat_n, -1),
-                                                          move_base=False, iterations=30)
+            pre_arm = arm.reshape(flat_n, -1)
+            for stage in range(1, PREGRASP_STAGES + 1):
+                back = offset * stage / PREGRASP_STAGES
+                pre = torch.cat([world[..., :3] - back * approach, world[..., 3:]], -1)
+                _, pre_arm, pre_pos, pre_ang = self.kin.solve(pre.reshape(flat_n, 7), base.reshape(flat_n, 3), pre_arm,
+                                                              move_base=False, iterations=30 // PREGRASP_STAGES)
             reached.append(((pre_pos < cfg.ik_tolerance[0]) & (pre_ang < math.radians(cfg.ik_tolerance[1]))).view(w_count, c2))
             pre_arms.append(pre_arm.view(w_count, c2, -1))
         pre_reached = reached[0] | reached[1]
@@ -650,7 +664,7 @@ class OracleArmPolicy:
         q_des = self.arm_ik(target, base, seed)
         # The target integrates the joint error (it absorbs the PD's sag under gravity) but never
         # leads the measured joint by more than arm_lead, so a blocked arm does not push ever harder.
-        wanted = arm_target + cfg.arm_gain * (q_des - arm_q)
+        wanted = arm_target + self._arm_gain * (q_des - arm_q)
         wanted = torch.minimum(torch.maximum(wanted, arm_q - cfg.arm_lead), arm_q + cfg.arm_lead)
         return ((wanted - arm_target) / scale).clamp(-1.0, 1.0)
 
@@ -681,7 +695,18 @@ class OracleArmPolicy:
 
         # Phase transitions on the state before this step's action.
         base_err = self.base_goal - base
-        at_base = (base_err[:, :2].norm(dim=-1) < cfg.base_tolerance[0]) & (_wrap(base_err[:, 2]).abs() < math.radians(cfg.base_tolerance[1]))
+        differential = float(robot.base_max_lat_vel) == 0.0
+        goal_c, goal_s = torch.cos(self.base_goal[:, 2]), torch.sin(self.base_goal[:, 2])
+        base_along = goal_c * base_err[:, 0] + goal_s * base_err[:, 1]
+        base_across = -goal_s * base_err[:, 0] + goal_c * base_err[:, 1]
+        # A base without sideways motion that turned to the planned heading within steer_distance of
+        # the plan cannot remove the error across that heading: it counts as there with that error
+        # below steer_distance (the arm's IK, from the measured base, takes it up).
+        if differential:
+            in_place = (base_along.abs() < cfg.base_tolerance[0]) & (base_across.abs() < cfg.steer_distance)
+        else:
+            in_place = base_err[:, :2].norm(dim=-1) < cfg.base_tolerance[0]
+        at_base = in_place & (_wrap(base_err[:, 2]).abs() < math.radians(cfg.base_tolerance[1]))
         goal, progress = arm_goal(self.phase, self.phase_steps)
         pos_err = (goal[:, :3] - gripper[:, :3]).norm(dim=-1)
         ang_err = self.kin.angle_between(goal[:, 3:], gripper[:, 3:], symmetric=True)
@@ -720,7 +745,7 @@ class OracleArmPolicy:
         # except on a first leg that leaves an obstacle closer than that disc.
         yaw_err = torch.where((self.phase == DRIVE) & self._hold_yaw, torch.zeros_like(base[:, 2]),
                               _wrap(self.base_goal[:, 2] - base[:, 2]))
-        if float(robot.base_max_lat_vel) == 0.0:
+        if differential:
             # No sideways motion: head for the waypoint (backing up to one close behind), and on the
             # last leg (which lies along the planned heading) follow the line through the plan along
             # that heading, steering back onto it over steer_lookahead; at the plan, turn to its heading.
@@ -740,8 +765,20 @@ class OracleArmPolicy:
         c, s = torch.cos(base[:, 2]), torch.sin(base[:, 2])
         lin = torch.stack([c * err_xy[:, 0] + s * err_xy[:, 1], -s * err_xy[:, 0] + c * err_xy[:, 1]], -1)
         lin = lin * cfg.base_gain / float(robot.base_max_lin_vel)
+        if differential:
+            lin = torch.stack([lin[:, 0], torch.zeros_like(lin[:, 1])], -1)  # it has no sideways speed to share with
         lin = lin / lin.norm(dim=-1, keepdim=True).clamp_min(1.0)  # keep the direction when saturating
         yaw_rate = (cfg.base_gain * yaw_err / float(robot.base_max_yaw_rate)).clamp(-1.0, 1.0)
+        if differential:
+            # Heading for a waypoint at distance d and heading error alpha, a yaw rate omega keeps on
+            # the arc through it only up to the forward speed omega d / (2 |sin alpha|): faster, the
+            # base circles the waypoint (Fetch went round one for hundreds of steps).
+            sin_alpha = torch.sin(to_waypoint).abs()
+            arc_speed = (yaw_rate.abs() * float(robot.base_max_yaw_rate) * distance / (2.0 * sin_alpha.clamp_min(1e-3))
+                         / float(robot.base_max_lin_vel))
+            cap = torch.where(~last_leg & (distance > cfg.steer_distance) & (sin_alpha > 1e-3), arc_speed,
+                              torch.full_like(arc_speed, 1.0))
+            lin = torch.stack([torch.maximum(torch.minimum(lin[:, 0], cap), -cap), lin[:, 1]], -1)
         # After a stall the arm is out over the receptacle: the base waits until it is folded.
         retreat_pos = (self._retreat_goal[:, :3] - gripper[:, :3]).norm(dim=-1)
         retreat_ang = self.kin.angle_between(self._retreat_goal[:, 3:], gripper[:, 3:], symmetric=True)
