@@ -159,3 +159,25 @@ def test_arm_links_near_the_receptacle_fail_and_the_fingers_alone_may_reach_the_
         assert hit.shape == (1, 1) and bool(hit[0, 0]) is expected, name
     far = arm_at([0.88] * 5) + torch.tensor([3.0, 0.0, 0.0]).repeat(5)  # the same arm 3 m away in x
     assert not bool(policy._arm_hits_receptacle(torch.tensor([0]), torch.zeros((1, 1, 3)), far)[0, 0])
+
+
+def test_arm_targets_move_the_joints_together_and_lead_them_by_at_most_arm_lead():
+    """``_arm_targets``: far from the IK's joints the step is the joint error scaled as a whole (the
+    joints move along the straight line in joint space, none clipped alone); near them it integrates
+    ``arm_gain`` of the error; a target never leads its joint by more than ``arm_lead``."""
+    policy = _policy()
+    policy._arm_gain = 0.5
+    lead, scale = policy.cfg.arm_lead, 0.05
+    arm_q = torch.zeros((2, 4))
+    q_des = torch.tensor([[2.0, -1.0, 0.2, 0.0],  # a long swing: 2 rad on the first joint
+                          [0.02, -0.01, 0.0, 0.004]])  # close: inside arm_lead
+    policy.arm_ik = lambda target, base, seed: q_des  # noqa: E731 (stands in for the IK)
+    action = policy._arm_targets(None, None, arm_q, arm_q.clone(), scale, None)
+    error = q_des - arm_q
+    far = action[0] / action[0].abs().max()
+    assert torch.allclose(far, error[0] / error[0].abs().max(), atol=1e-6)  # along the error, not clipped per joint
+    assert action.abs().max() <= 1.0 + 1e-6
+    assert torch.allclose(action[1], policy._arm_gain * error[1] / scale, atol=1e-6)
+    leading = arm_q + torch.tensor([0.14, 0.0, 0.0, 0.0])  # the first target already 0.14 rad ahead
+    step = policy._arm_targets(None, None, arm_q, leading, scale, None)[0]
+    assert float(leading[0, 0] + step[0] * scale) <= lead + 1e-6

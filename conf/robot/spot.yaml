@@ -37,6 +37,8 @@ planner:
   # |y| <= 0.233, up to the body's top, 0.567), and the stowed arm over it (x -0.085..0.583, |y| <= 0.106, up to 0.909).
   robot_boxes: [[0.46, 0.64, 0.24, 0.04, 0.57], [0.59, 0.09, 0.11, 0.57, 0.91]]
   arm_link_radius: null   # not checked
+  arm_gain: 0.2           # share of the IK's joint error the oracle's arm targets integrate per step (oracle.arm_gain 0.5):
+                          # at 0.5 the shoulder pitch (900 N m/rad, damping ratio ~0.4 with the arm out) swung +-0.1 rad about the grasp
 # Grasp frame (shared by the robot's gripper pose and every grasp pose): origin at grasp_offset in
 # grasp_body, x = approach axis (jaws point along +x), y = closing axis, z = x cross y. The asset turns
 # Menagerie's wrist frame so that its y is the jaw's closing axis with the moving jaw on +y.

@@ -664,9 +664,16 @@ class OracleArmPolicy:
         q_des = self.arm_ik(target, base, seed)
         # The target integrates the joint error (it absorbs the PD's sag under gravity) but never
         # leads the measured joint by more than arm_lead, so a blocked arm does not push ever harder.
-        wanted = arm_target + self._arm_gain * (q_des - arm_q)
+        # An error larger than arm_lead is scaled down as a whole, and so is a step over the action's
+        # range: the joints move together along the straight line in joint space. Clipped joint by
+        # joint, the short ones arrived first: Spot's wrist pitched down at the start of its 2.2 rad
+        # swing out of the stow pose, and the gripper struck the receptacle's edge or the target.
+        error = q_des - arm_q
+        error = error * (cfg.arm_lead / error.abs().amax(-1, keepdim=True).clamp_min(cfg.arm_lead))
+        wanted = arm_target + self._arm_gain * error
         wanted = torch.minimum(torch.maximum(wanted, arm_q - cfg.arm_lead), arm_q + cfg.arm_lead)
-        return ((wanted - arm_target) / scale).clamp(-1.0, 1.0)
+        step = (wanted - arm_target) / scale
+        return step / step.abs().amax(-1, keepdim=True).clamp_min(1.0)
 
     def __call__(self, obs, env) -> torch.Tensor:
         cfg = self.cfg
