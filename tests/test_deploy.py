@@ -35,10 +35,10 @@ def recorded(tmp_path_factory):
     from gamma_newton.rl.train import load_checkpoint
 
     run_cfg, meta = load_run_config(RUN)
-    checkpoint = load_checkpoint(RUN / "model_694.pt")
+    checkpoint = load_checkpoint(RUN / "model_816.pt")
     actor, _ = build_actor(RUN, checkpoint)
     path = tmp_path_factory.mktemp("deploy") / "policy.onnx"
-    metadata = run_metadata(meta, run_cfg, checkpoint="model_694.pt", iteration=checkpoint["iter"],
+    metadata = run_metadata(meta, run_cfg, checkpoint="model_816.pt", iteration=checkpoint["iter"],
                             input_names=actor.as_onnx().input_names, arm_joint_limits=arm_limits_from_usd(run_cfg.robot))
     export_onnx(actor, path, metadata=metadata, check_batches=(1,))
     # The released run's task and perception on a small scene; no grasp call ends an episode in the window.
@@ -235,7 +235,7 @@ def test_policy_file_mismatch_is_refused_naming_it(recorded, tmp_path):
     with pytest.raises(PolicyFileMismatch, match=r"state_layout: ONNX file .*gripper_q\[1\]', 'arm_q\[6\]"):
         Runtime.from_files(swapped, RUN)
     depth = _with_metadata(path, tmp_path / "depth.onnx",
-                           observation_groups={"grasp": [128, 10], "depth": [2, 96, 96], "state": [33]})
+                           observation_groups={"grasp": [128, 19], "depth": [2, 96, 96], "state": [33]})
     with pytest.raises(PolicyFileMismatch, match=r"observation_groups: ONNX file"):
         Runtime.from_files(depth, RUN / "policy_meta.json")
     # The file's own metadata (layout and training config) is enough to build the runtime.
@@ -247,8 +247,8 @@ def test_runtime_refuses_a_run_whose_observation_it_cannot_build(recorded):
     from gamma_newton.deploy import PolicyFileMismatch, Runtime
 
     cfg, meta, path, _ = recorded
-    with pytest.raises(PolicyFileMismatch, match=r"observation_groups.grasp: run \[64, 10\] != runtime \[128, 10\]"):
-        Runtime(cfg, {**meta, "observation_groups": {**meta["observation_groups"], "grasp": [64, 10]}}, path)
+    with pytest.raises(PolicyFileMismatch, match=r"observation_groups.grasp: run \[64, 19\] != runtime \[128, 19\]"):
+        Runtime(cfg, {**meta, "observation_groups": {**meta["observation_groups"], "grasp": [64, 19]}}, path)
     oracle = compose(["device=cpu", "grasp=oracle"], config_name="train")
     with pytest.raises(ValueError, match="grasp='oracle' reads the simulation"):
         Runtime(oracle, meta, path)
@@ -298,7 +298,7 @@ def test_record_and_replay_tools_agree_on_a_stored_episode(recorded, tmp_path):
                               capture_output=True, text=True, timeout=600)
 
     out = tmp_path / "rec.npz"
-    proc = run("record.py", f"checkpoint={RUN / 'model_694.pt'}", "device=cpu", "record.num_episodes=1",
+    proc = run("record.py", f"checkpoint={RUN / 'model_816.pt'}", "device=cpu", "record.num_episodes=1",
                "record.max_steps=14", f"record.model={path}", f"record.out={out}")
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "wrote" in proc.stdout and out.is_file()

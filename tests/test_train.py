@@ -41,7 +41,7 @@ def test_train_runs_logs_one_line_per_iteration_and_checkpoints(trained):
     ckpt = torch.load(out / "model_1.pt", weights_only=True)
     assert ckpt["iter"] == 1 and "actor_state_dict" in ckpt
     meta = json.loads((out / "policy_meta.json").read_text())
-    assert meta["observation_groups"]["grasp"] == [128, 10] and meta["robot"] == "b1z1"
+    assert meta["observation_groups"]["grasp"] == [128, 19] and meta["robot"] == "b1z1"
     assert list(out.glob("events.out.tfevents.*")), "no TensorBoard log"
 
 

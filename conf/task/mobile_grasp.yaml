@@ -4,7 +4,7 @@ defaults:
 grasp_every: 10            # grasp prediction + fusion every 10 policy steps (paper)
 grasp_frame: base          # S_grasp, goal and gripper pose in the robot's trunk frame; gripper: S_grasp and goal
                            # relative to the gripper's grasp frame (the gripper's error to each grasp), world
-grasp_relative_features: false   # true: each S_grasp point also holds its grasp relative to the gripper
+grasp_relative_features: true    # true: each S_grasp point also holds its grasp relative to the gripper
                            # (position, 6D rotation): the gripper's error to each grasp, which the PointNet's
                            # max-pool over trunk-frame poses does not give the policy (docs/RESULTS.md)
 state: [arm_q, gripper_q, base_velocity_body, goal_in_frame, gripper_position_in_frame, gripper_rotation_6d,

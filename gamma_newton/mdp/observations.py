@@ -156,7 +156,8 @@ class TaskObservations:
         self.relative_features = bool(task.grasp_relative_features)
         if self.relative_features and self.frame == "gripper":
             raise ValueError("task.grasp_relative_features=true adds each grasp's pose relative to the gripper, "
-                             "which task.grasp_frame=gripper already gives: use one of the two")
+                             "which task.grasp_frame=gripper already gives: use one of the two (for the gripper "
+                             "frame alone: task.grasp_frame=gripper task.grasp_relative_features=false)")
         self.reach_score, self.depth_scale = float(task.reach_score), float(task.depth_scale)
         self.reach_quats = uniform_quaternions(num_samples, seed=seed, device=device)
 

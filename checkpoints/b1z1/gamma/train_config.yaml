@@ -6,6 +6,7 @@ robot:
   base_body: trunk
   base_height: 0.465127
   base_max_lin_vel: 1.0
+  base_max_lat_vel: 1.0
   base_max_yaw_rate: 1.0
   base_drive_kd: 4000.0
   base_drive_kd_yaw: 1500.0
@@ -54,6 +55,7 @@ robot:
   - 12.0
   arm_armature: 0.01
   gripper_joint: jointGripper
+  gripper_mimic_joints: []
   gripper_open: -1.55
   gripper_closed: 0.0
   gripper_stiffness: 40.0
@@ -90,6 +92,8 @@ robot:
       - 0.11
       - 0.545
       - 2.0
+    arm_link_radius: null
+    arm_gain: null
   cameras:
     gripper:
       body: link06
@@ -187,6 +191,7 @@ sim:
   nconmax: 64
   iterations: 20
   ls_iterations: 15
+  print_iteration_limits: false
   multiccd: true
   contact_gap: 0.01
   cuda_graph: true
@@ -252,9 +257,22 @@ eval_fusion: null
 task:
   grasp_every: 10
   grasp_frame: base
+  grasp_relative_features: true
+  state:
+  - arm_q
+  - gripper_q
+  - base_velocity_body
+  - goal_in_frame
+  - gripper_position_in_frame
+  - gripper_rotation_6d
+  - previous_actions
+  - episode_progress
   reach_score: 0.1
   depth_scale: 4.0
   grasp_action_threshold: 0.0
+  terminations:
+  - grasp_call
+  - time_out
   success_radius: 0.15
   gaze_distance: 0.15
   gaze_angle_deg: 10.0
@@ -309,13 +327,14 @@ reward:
       weight: 10.0
 train:
   max_iterations: 1500
-  resume: .run/ck/gt1/model_615.pt
-  max_wall_s: 525.0
-  log_dir: /tmp/runs/gt2
+  resume: /tmp/runs/rel2/model_793.pt
+  resume_widen_inputs: true
+  max_wall_s: 200.0
+  log_dir: /tmp/runs/rel3
   tf32: true
   runner:
     num_steps_per_env: 24
-    save_interval: 5
+    save_interval: 50
     obs_groups:
       actor:
       - state
@@ -360,6 +379,9 @@ train:
       distribution_cfg:
         class_name: GaussianDistribution
         init_std: 1.0
+        std_range:
+        - 1.0e-06
+        - 1000000.0
     critic:
       class_name: gamma_newton.rl.models:GammaModel
       hidden_dims:
@@ -380,3 +402,4 @@ train:
 bench: null
 bench_train: null
 bench_update: null
+record: null
