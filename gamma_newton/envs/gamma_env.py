@@ -144,11 +144,13 @@ class GammaEnv:
         # a blown-up world's grasps inserted above belonged to its new episode's first frame and go too.
         self.fusion.reset(sim.p_goal_wp, wp.from_torch(ended.int()))
         self.gripper.update()
-        self.prev_score_sum = self.fusion.score_sum.clone()  # 0 in the worlds just reset
+        # The state the next step reads is written in place: a captured step reads and writes the
+        # same buffers at every replay (tests/test_step_state.py checks that the step keeps them).
+        self.prev_score_sum.copy_(self.fusion.score_sum)  # 0 in the worlds just reset
         # The fused sets of running worlds did not change since D_gg; reset worlds have none.
-        self.prev_gripper_distance = torch.where(ended, torch.full_like(distance, math.inf), distance)
-        self.prev_ee_distance = self.gripper.distance_to(sim.target_centre())
-        self.prev_actions = torch.where(ended[:, None], torch.zeros_like(actions), actions)
+        self.prev_gripper_distance.copy_(torch.where(ended, torch.full_like(distance, math.inf), distance))
+        self.prev_ee_distance.copy_(self.gripper.distance_to(sim.target_centre()))
+        self.prev_actions.copy_(torch.where(ended[:, None], torch.zeros_like(actions), actions))
 
     # -------------------------------------------------------------------------------------- #
     def _simulate(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:

@@ -95,11 +95,13 @@ class GraspCallTests:
                               self.distance, self.angle, int(fusion.symmetric)],
                       outputs=[self._matched], device=sim.device)
             precision = wp.to_torch(self._matched).float() / fusion.num_valid.float()  # NaN: none valid
-            self.diagnosis["fused_precision"] = torch.where(
-                calls, precision, torch.where(at_call, math.nan, self.diagnosis["fused_precision"]))
+            kept = self.diagnosis["fused_precision"]
+            kept.copy_(torch.where(calls, precision, torch.where(at_call, math.nan, kept)))
+        # In place: a world's diagnosis is kept from its call to its episode's end, steps later.
         for key in ERROR_NAMES:
-            self.diagnosis[f"gt_{key}"] = torch.where(at_call, self.errors[key], self.diagnosis[f"gt_{key}"])
-            self.diagnosis[f"fused_{key}"] = torch.where(at_call, self.fusion.errors[key], self.diagnosis[f"fused_{key}"])
+            for kept, now in ((self.diagnosis[f"gt_{key}"], self.errors[key]),
+                              (self.diagnosis[f"fused_{key}"], self.fusion.errors[key])):
+                kept.copy_(torch.where(at_call, now, kept))
 
     def at_episode_end(self, no_call: torch.Tensor) -> dict[str, torch.Tensor]:
         """The diagnosis for ``extras["episode_end"]``: +inf (NaN for the precision) where a world's
@@ -145,12 +147,13 @@ class CallMetrics:
         for key, value in (("success", success), ("gaze_sr", gaze), ("grasp_sr", on_ground_truth.float()),
                            ("episode_steps", sim.episode_length_buf.float()), ("top_level", top),
                            ("success_top_level", success * top)):
-            self.values[key] = torch.where(at_call, value, self.values[key])
+            kept = self.values[key]  # in place: kept from the call to the episode's end (the lift test)
+            kept.copy_(torch.where(at_call, value, kept))
 
     def record(self, done: torch.Tensor, lift_sr: torch.Tensor | None) -> dict[str, torch.Tensor]:
         """Add the episodes that end now (``done`` (N,) bool) to the statistics; returns every world's
         metrics (N,) each (with ``lift_sr`` where the lift test runs)."""
-        metrics = dict(self.values)
+        metrics = {k: v.clone() for k, v in self.values.items()}  # the next steps update the values in place
         if lift_sr is not None:
             metrics["lift_sr"] = lift_sr
         self.stats.record(done, metrics)
