@@ -261,6 +261,10 @@ class SimCfg:
     """Collision detection margin [m]."""
     cuda_graph: bool = MISSING
     """Capture the physics substeps and rendering as CUDA graphs (CUDA only)."""
+    capture_step: bool = False
+    """Capture the whole GAMMA step (physics, cameras, perception on its period, fusion, rewards,
+    metrics, resets, observations) as CUDA graphs, one per step kind, and replay them (CUDA only;
+    :class:`gamma_newton.envs.gamma_env.GammaEnv`). Run configs saved before the option read false."""
     nan_guard_max_speed: float = MISSING
     """A joint speed above this (or any non-finite value) counts as a blow-up [m/s or rad/s]."""
     cuda_output: str | None = None

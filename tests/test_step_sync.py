@@ -47,3 +47,35 @@ def test_a_training_step_issues_no_host_sync(monkeypatch):
     torch.cuda.synchronize()
     assert done_at_call.bool().all(), "the grasp call of every world ends its episode (the reset path ran)"
     assert torch.isfinite(reward).all()
+
+
+def test_a_captured_step_gives_the_observations_and_rewards_of_the_eager_step():
+    """``sim.capture_step=true``: the whole step replayed as CUDA graphs (a perception step and a plain
+    one) gives what eager steps give, over three perception periods with grasp calls and resets. An
+    eager twin of the eager env measures the device's own run-to-run spread (contact atomics), which
+    bounds the tolerance."""
+    from gamma_newton.envs.gamma_env import GammaEnv
+
+    base = [f"device={TEST_DEVICE}", "env.num_envs=8", "scene=non_cluttered", "env.settle_steps=0",
+            "sim.cuda_output=cubin", "task.grasp_action_threshold=0.5"]
+    eager, twin = (GammaEnv(compose(base, config_name="train")) for _ in range(2))
+    captured = GammaEnv(compose(base + ["sim.capture_step=true"], config_name="train"))
+    generator = torch.Generator(device=eager.device).manual_seed(0)
+    spread = {"state": 0.0, "grasp": 0.0, "depth": 0.0, "reward": 0.0}
+    worst = dict(spread)
+    for step in range(3 * eager.grasp_every):
+        actions = torch.rand((eager.num_envs, eager.num_actions), generator=generator, device=eager.device) * 2 - 1
+        actions[:, -1] = 1.0 if step in (6, 17) else -1.0  # every world calls twice: the reset path runs in graphs
+        outs = [env.step(actions.clone()) for env in (eager, twin, captured)]
+        (obs_e, r_e, d_e, _), (obs_t, r_t, d_t, _), (obs_c, r_c, d_c, x_c) = outs
+        for key in ("state", "grasp", "depth"):
+            spread[key] = max(spread[key], float((obs_t[key] - obs_e[key]).abs().max()))
+            worst[key] = max(worst[key], float((obs_c[key] - obs_e[key]).abs().max()))
+        spread["reward"] = max(spread["reward"], float((r_t - r_e).abs().max()))
+        worst["reward"] = max(worst["reward"], float((r_c - r_e).abs().max()))
+        if torch.equal(d_t, d_e):
+            assert torch.equal(d_c, d_e), f"step {step}: the captured step ends other episodes"
+        assert set(x_c["log"]) == set(outs[0][3]["log"])
+    assert captured.uses_step_graph, "the capture fell back to eager steps (see its warning)"
+    for key, value in worst.items():
+        assert value <= max(10 * spread[key], 1e-4), f"{key}: captured differs by {value:.3g}, eager twins by {spread[key]:.3g}"

@@ -10,16 +10,19 @@ One ``step(actions)``:
    the reward terms (``conf/reward/*.yaml``);
 4. success, GazeSR and GraspSR on the state at the grasp call (or the time-out), then the ended
    worlds reset (:class:`CallMetrics`);
-5. observations of the next step (:class:`TaskObservations`: ``grasp`` (N, 128, 10), ``depth``
+5. observations of the next step (:class:`TaskObservations`: ``grasp`` (N, 128, 19), ``depth``
    (N, 2, H, W), ``state`` (N, D)).
 
-Nothing here allocates per step or waits for the host, except the logging statistics that rsl-rl
-reads.
+Nothing here waits for the host (tests/test_step_sync.py), and the state a step hands to the next
+lives in buffers written in place (tests/test_step_state.py). With ``sim.capture_step`` (CUDA) the
+whole step is captured as a CUDA graph per step kind (with perception or without) after the first
+eager step of each kind, and replayed from then on: one launch instead of thousands.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 
 import torch
 import warp as wp
@@ -51,7 +54,7 @@ class GammaEnv:
     and holds it, then ends the episode; LiftSR is 1 when the target rose at least
     ``task.lift.min_rise``. Success, GazeSR and GraspSR are always measured at the grasp call.
     ``extras["episode_end"]`` holds, after every step, the worlds whose episode ended (``done``) and
-    their metrics (N,) each; the tensors are reused, so read them before the next step."""
+    their metrics (N,) each; every step hands out new tensors."""
 
     def __init__(self, cfg, *, device: str | None = None, episodes=None):
         self.grasp_every = check_gamma_task(cfg)
@@ -98,6 +101,12 @@ class GammaEnv:
         self.build_timer.end("task")
         self.prev_ee_distance.copy_(self.gripper.distance_to(self.sim.target_centre()))
         self._obs = self.observations(self.gripper.pose, self.prev_actions)
+        self._step_graphs: dict[bool, _StepGraph] | None = (
+            {} if self.device.startswith("cuda") and bool(cfg.sim.get("capture_step", False)) else None)
+        """Captured steps by kind (a perception step or not); None: eager steps only."""
+        self._eager_kinds: set[bool] = set()
+        self._step_input = torch.zeros((n, self.num_actions), device=d)
+        """(N, A) the actions a captured step reads."""
 
     @property
     def episode_length_buf(self) -> torch.Tensor:
@@ -167,7 +176,66 @@ class GammaEnv:
         self.common_step += 1
         return actions, lifting, sim.blown_up.bool()
 
+    @property
+    def uses_step_graph(self) -> bool:
+        """Whether steps replay a captured graph of the whole step (``sim.capture_step``, both kinds captured)."""
+        return bool(self._step_graphs) and len(self._step_graphs) == 2
+
     def step(self, actions: torch.Tensor):
+        """One policy step of every world with ``actions`` (N, A); returns (obs, reward (N,), done (N,)
+        float, extras), as rsl-rl's VecEnv."""
+        if self._step_graphs is None or self.sim.timer.enabled:  # the phase timer waits for the device
+            return self._step(actions)
+        kind = self.common_step % self.grasp_every == 0
+        graph = self._step_graphs.get(kind)
+        if graph is None:
+            if kind not in self._eager_kinds:  # each kind's first step runs eagerly: kernel loads, lazy inits
+                self._eager_kinds.add(kind)
+                return self._step(actions)
+            graph = self._capture_step(kind)
+            if graph is None:
+                return self._step(actions)
+        self._step_input.copy_(actions)
+        graph.graph.replay()
+        self.common_step += 1  # the host-side counter the captured step advanced while it was recorded
+        # Copies: the next replay overwrites the graph's outputs, and rsl-rl keeps the logs of an iteration.
+        obs, reward, done, extras = _clone_tree(graph.outputs)
+        self._obs, self.extras = obs, extras
+        return obs, reward, done, extras
+
+    def _capture_step(self, kind: bool) -> _StepGraph | None:
+        """Record one step of ``kind`` as a CUDA graph (nothing runs while it records); None, with a
+        warning and eager steps from then on, if the capture fails."""
+        device = torch.device(self.device)
+        sim, common_step = self.sim, self.common_step
+        nested = sim._graph_physics, sim._graph_cameras
+        sim._graph_physics = sim._graph_cameras = None  # their kernels are recorded into this graph directly
+        wp.synchronize_device(self.device)
+        stream = torch.cuda.Stream(device=device)
+        stream.wait_stream(torch.cuda.current_stream(device))
+        warp_stream = wp.stream_from_torch(stream)
+        graph = torch.cuda.CUDAGraph()
+        try:
+            with torch.cuda.graph(graph, stream=stream, capture_error_mode="thread_local"):
+                with wp.ScopedStream(warp_stream, sync_enter=False):
+                    wp.capture_begin(stream=warp_stream, external=True, capture_mode=wp.CaptureMode.THREAD_LOCAL)
+                    try:
+                        outputs = self._step(self._step_input)
+                    finally:
+                        wp.capture_end(stream=warp_stream)
+        except Exception as error:  # noqa: BLE001 - a capture failure costs speed, not correctness
+            warnings.warn(f"sim.capture_step: the GAMMA step could not be captured ({type(error).__name__}: "
+                          f"{error}); stepping eagerly", stacklevel=3)
+            self._step_graphs = None
+            return None
+        finally:
+            self.common_step = common_step
+            sim._graph_physics, sim._graph_cameras = nested
+            torch.cuda.current_stream(device).wait_stream(stream)
+        self._step_graphs[kind] = _StepGraph(graph, outputs)
+        return self._step_graphs[kind]
+
+    def _step(self, actions: torch.Tensor):
         sim, timer, tests = self.sim, self.sim.timer, self.call_tests
         actions, lifting, blown = self._simulate(actions)
         with timer.phase("d_gg"):
@@ -199,3 +267,22 @@ class GammaEnv:
         self.extras = {"time_outs": time_out & ~calls & ~failed, "log": self.metrics.log(parts, self.reward.sub_parts),
                        "episode_end": {"done": ended, "blown_up": blown, **episode_end}}
         return self._obs, reward, ended.float(), self.extras
+
+
+class _StepGraph:
+    """A captured GAMMA step: ``graph`` replays it, ``outputs`` are the (obs, reward, done, extras)
+    it writes at every replay."""
+
+    def __init__(self, graph: torch.cuda.CUDAGraph, outputs: tuple):
+        self.graph, self.outputs = graph, outputs
+
+
+def _clone_tree(value):
+    """``value`` with every tensor cloned (TensorDicts, dicts, lists and tuples followed)."""
+    if isinstance(value, (torch.Tensor, TensorDict)):
+        return value.clone()
+    if isinstance(value, dict):
+        return {key: _clone_tree(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(_clone_tree(item) for item in value)
+    return value

@@ -111,5 +111,6 @@ def bench_training(runner, env, *, warmup: int, iterations: int, phase_iteration
         "phase_calls": calls,
         "phase_env_steps_per_s": {k: env.num_envs / (v / 1e3) for k, v in phases.items() if k != "ppo_update" and v > 0},
         "uses_cuda_graph": bool(env.sim.uses_cuda_graph),
+        "uses_step_graph": bool(env.uses_step_graph),  # sim.capture_step: the timed iterations replayed whole steps
         "gpu_memory": _gpu_memory(device),
     }
