@@ -134,6 +134,10 @@ class RobotPlannerCfg:
     error that the arm targets integrate per policy step. An arm whose slowest joint lags its target
     by several policy steps (a heavy joint damped near critical) oscillates about its goal at a high
     share: the integrating target and the lagging joint form a loop with too little phase margin."""
+    arm_step: float | None = None
+    """The largest change [rad] of the oracle's arm targets in one policy step, along the straight line
+    in joint space (null: ``oracle.arm_lead``; the action's range, ``arm_action_scale``, bounds it too):
+    a long swing (out of the stow pose) at this speed."""
 
 
 @dataclass

@@ -39,6 +39,8 @@ planner:
   arm_link_radius: null   # not checked
   arm_gain: 0.2           # share of the IK's joint error the oracle's arm targets integrate per step (oracle.arm_gain 0.5):
                           # at 0.5 the shoulder pitch (900 N m/rad, damping ratio ~0.4 with the arm out) swung +-0.1 rad about the grasp
+  arm_step: 0.03          # [rad] the oracle's arm targets change by at most this per policy step (null: oracle.arm_lead, 0.15, with the
+                          # action's 0.05): the 2.2 rad swing out of the stow pose at 1.5 rad/s; at 2.5 rad/s 2 of the first 8 missed, not 0
 # Grasp frame (shared by the robot's gripper pose and every grasp pose): origin at grasp_offset in
 # grasp_body, x = approach axis (jaws point along +x), y = closing axis, z = x cross y. The asset turns
 # Menagerie's wrist frame so that its y is the jaw's closing axis with the moving jaw on +y.

@@ -222,6 +222,9 @@ class OracleArmPolicy:
         gain = self.planner.arm_gain
         self._arm_gain = float(cfg.arm_gain if gain is None else gain)
         """The share of the IK's joint error integrated per step: ``robot.planner.arm_gain``, else ``arm_gain``."""
+        step = self.planner.arm_step
+        self._arm_step = float(cfg.arm_lead if step is None else step)
+        """The largest target change per step [rad], along the joint-space line: ``robot.planner.arm_step``, else ``arm_lead``."""
         self._finger_depth = float(env.cfg.robot.gripper_geometry.finger_depth)
         k = max([len(s.obstacles) for s in scenes] + [1])
         obstacles = np.zeros((n, k, 5), dtype=np.float32)
@@ -664,13 +667,14 @@ class OracleArmPolicy:
         q_des = self.arm_ik(target, base, seed)
         # The target integrates the joint error (it absorbs the PD's sag under gravity) but never
         # leads the measured joint by more than arm_lead, so a blocked arm does not push ever harder.
-        # An error larger than arm_lead is scaled down as a whole, and so is a step over the action's
-        # range: the joints move together along the straight line in joint space. Clipped joint by
-        # joint, the short ones arrived first: Spot's wrist pitched down at the start of its 2.2 rad
-        # swing out of the stow pose, and the gripper struck the receptacle's edge or the target.
-        error = q_des - arm_q
-        error = error * (cfg.arm_lead / error.abs().amax(-1, keepdim=True).clamp_min(cfg.arm_lead))
-        wanted = arm_target + self._arm_gain * error
+        # An increment larger than robot.planner.arm_step (else arm_lead) is scaled down as a whole,
+        # and so is a step over the action's range: the joints move together along the straight line
+        # in joint space. Clipped joint by joint, the short ones arrived first: Spot's wrist pitched
+        # down at the start of its 2.2 rad swing out of the stow pose, and the gripper struck the
+        # receptacle's edge or the target.
+        increment = self._arm_gain * (q_des - arm_q)
+        increment = increment * (self._arm_step / increment.abs().amax(-1, keepdim=True).clamp_min(self._arm_step))
+        wanted = arm_target + increment
         wanted = torch.minimum(torch.maximum(wanted, arm_q - cfg.arm_lead), arm_q + cfg.arm_lead)
         step = (wanted - arm_target) / scale
         return step / step.abs().amax(-1, keepdim=True).clamp_min(1.0)
