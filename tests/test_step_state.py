@@ -37,10 +37,13 @@ def _buffers(obj, path: str, out: dict, seen: set) -> None:
             _buffers(value, f"{path}.{key}", out, seen)
 
 
-def test_the_step_writes_its_state_in_place_and_hands_out_new_outputs():
+@pytest.mark.parametrize("lift", [False, True], ids=["training", "with the lift test"])
+def test_the_step_writes_its_state_in_place_and_hands_out_new_outputs(lift):
     from gamma_newton.envs.gamma_env import GammaEnv
 
-    cfg = compose(["device=cpu", "env.num_envs=2", "scene=non_cluttered", "env.settle_steps=0"], config_name="train")
+    cfg = compose(["device=cpu", "env.num_envs=2", "scene=non_cluttered", "env.settle_steps=0",
+                   f"task.lift.enabled={str(lift).lower()}", "task.lift.close_steps=2", "task.lift.lift_steps=3",
+                   "task.lift.hold_steps=2"], config_name="train")
     env = GammaEnv(cfg)
     actions = torch.full((env.num_envs, env.num_actions), -1.0)
     for _ in range(env.grasp_every + 2):
@@ -52,15 +55,15 @@ def test_the_step_writes_its_state_in_place_and_hands_out_new_outputs():
     for step in range(2 * env.grasp_every):  # two perception steps; both worlds call at step 5 and reset
         actions[:, -1] = 1.0 if step == 5 else -1.0
         obs, _, done, extras = env.step(actions)
-        if step == 5:
-            assert done.bool().all()
+        if step >= 5 and handed_out is None and done.bool().all():  # at the call, or after its lift test
             handed_out = (obs, {k: v.clone() for k, v in extras["episode_end"].items()}, extras)
     after: dict = {}
     _buffers(env, "env", after, set())
     rebound = sorted(path for path, buffer in before.items()
                      if path in after and after[path] is not buffer and not path.startswith(STEP_OUTPUTS))
     assert rebound == [], f"the step put new tensors in place of its state: {rebound}"
+    assert handed_out is not None, "the episodes of the grasp call at step 5 did not end"
     obs, kept, extras = handed_out
     assert env.get_observations()["grasp"] is not obs["grasp"]  # each step's observation is its own
-    for key, value in kept.items():  # the call step's episode ends, read after nine more steps
+    for key, value in kept.items():  # the call's episode ends, read after more steps
         torch.testing.assert_close(extras["episode_end"][key], value, rtol=0, atol=0, equal_nan=True, msg=key)

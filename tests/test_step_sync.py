@@ -53,7 +53,8 @@ def test_a_captured_step_gives_the_observations_and_rewards_of_the_eager_step():
     """``sim.capture_step=true``: the whole step replayed as CUDA graphs (a perception step and a plain
     one) gives what eager steps give, over three perception periods with grasp calls and resets. An
     eager twin of the eager env measures the device's own run-to-run spread (contact atomics), which
-    bounds the tolerance."""
+    bounds the tolerance; the captured solver runs its fixed iteration counts where the eager one
+    may stop at convergence, hence the 1e-3 floor."""
     from gamma_newton.envs.gamma_env import GammaEnv
 
     base = [f"device={TEST_DEVICE}", "env.num_envs=8", "scene=non_cluttered", "env.settle_steps=0",
@@ -68,6 +69,8 @@ def test_a_captured_step_gives_the_observations_and_rewards_of_the_eager_step():
         actions[:, -1] = 1.0 if step in (6, 17) else -1.0  # every world calls twice: the reset path runs in graphs
         outs = [env.step(actions.clone()) for env in (eager, twin, captured)]
         (obs_e, r_e, d_e, _), (obs_t, r_t, d_t, _), (obs_c, r_c, d_c, x_c) = outs
+        assert all(bool(torch.isfinite(obs_c[key]).all()) for key in ("state", "grasp", "depth"))
+        assert bool(torch.isfinite(r_c).all())
         for key in ("state", "grasp", "depth"):
             spread[key] = max(spread[key], float((obs_t[key] - obs_e[key]).abs().max()))
             worst[key] = max(worst[key], float((obs_c[key] - obs_e[key]).abs().max()))
@@ -78,4 +81,4 @@ def test_a_captured_step_gives_the_observations_and_rewards_of_the_eager_step():
         assert set(x_c["log"]) == set(outs[0][3]["log"])
     assert captured.uses_step_graph, "the capture fell back to eager steps (see its warning)"
     for key, value in worst.items():
-        assert value <= max(10 * spread[key], 1e-4), f"{key}: captured differs by {value:.3g}, eager twins by {spread[key]:.3g}"
+        assert value <= max(10 * spread[key], 1e-3), f"{key}: captured differs by {value:.3g}, eager twins by {spread[key]:.3g}"

@@ -114,8 +114,12 @@ class GammaEnv:
 
     @episode_length_buf.setter
     def episode_length_buf(self, value: torch.Tensor) -> None:
-        # rsl-rl may randomise the episode starts by assigning this buffer.
-        self.sim.episode_length_buf = value
+        # rsl-rl may randomise the episode starts by assigning this buffer; a captured step keeps
+        # reading the one it was recorded with, so the values go into it.
+        if self._step_graphs:
+            self.sim.episode_length_buf.copy_(value)
+        else:
+            self.sim.episode_length_buf = value
 
     def state_dict(self) -> dict:
         """Training state beyond the policy, for checkpoints: the curriculum's levels."""
@@ -210,19 +214,30 @@ class GammaEnv:
         sim, common_step = self.sim, self.common_step
         nested = sim._graph_physics, sim._graph_cameras
         sim._graph_physics = sim._graph_cameras = None  # their kernels are recorded into this graph directly
+        # MuJoCo-Warp's solver loops are conditional graph nodes (wp.capture_while), which end and
+        # restart the stream's capture: torch's allocator would lose the capture it routes to the
+        # graph's memory pool. Recorded here, the solver runs its fixed iteration counts instead.
+        options = getattr(getattr(sim.solver, "mjw_model", None), "opt", None)
+        conditional = getattr(options, "graph_conditional", None)
+        if conditional is not None:
+            options.graph_conditional = False
         wp.synchronize_device(self.device)
+        previous = torch.cuda.current_stream(device)
         stream = torch.cuda.Stream(device=device)
-        stream.wait_stream(torch.cuda.current_stream(device))
+        stream.wait_stream(previous)
         warp_stream = wp.stream_from_torch(stream)
         graph = torch.cuda.CUDAGraph()
         try:
             with torch.cuda.graph(graph, stream=stream, capture_error_mode="thread_local"):
                 with wp.ScopedStream(warp_stream, sync_enter=False):
                     wp.capture_begin(stream=warp_stream, external=True, capture_mode=wp.CaptureMode.THREAD_LOCAL)
+                    capture_id = wp._src.context.runtime.core.wp_cuda_stream_get_capture_id(warp_stream.cuda_stream)
                     try:
                         outputs = self._step(self._step_input)
+                        if wp._src.context.runtime.core.wp_cuda_stream_get_capture_id(warp_stream.cuda_stream) != capture_id:
+                            raise RuntimeError("the stream's capture was restarted inside the step")
                     finally:
-                        wp.capture_end(stream=warp_stream)
+                        warp_graph = wp.capture_end(stream=warp_stream)
         except Exception as error:  # noqa: BLE001 - a capture failure costs speed, not correctness
             warnings.warn(f"sim.capture_step: the GAMMA step could not be captured ({type(error).__name__}: "
                           f"{error}); stepping eagerly", stacklevel=3)
@@ -231,8 +246,12 @@ class GammaEnv:
         finally:
             self.common_step = common_step
             sim._graph_physics, sim._graph_cameras = nested
-            torch.cuda.current_stream(device).wait_stream(stream)
-        self._step_graphs[kind] = _StepGraph(graph, outputs)
+            if conditional is not None:
+                options.graph_conditional = conditional
+            torch.cuda.set_stream(previous)  # a capture that broke off leaves the side stream current
+            previous.wait_stream(stream)
+        # The Warp graph object keeps the kernel modules the torch graph launches loaded.
+        self._step_graphs[kind] = _StepGraph(graph, outputs, warp_graph)
         return self._step_graphs[kind]
 
     def _step(self, actions: torch.Tensor):
@@ -273,8 +292,8 @@ class _StepGraph:
     """A captured GAMMA step: ``graph`` replays it, ``outputs`` are the (obs, reward, done, extras)
     it writes at every replay."""
 
-    def __init__(self, graph: torch.cuda.CUDAGraph, outputs: tuple):
-        self.graph, self.outputs = graph, outputs
+    def __init__(self, graph: torch.cuda.CUDAGraph, outputs: tuple, warp_graph):
+        self.graph, self.outputs, self.warp_graph = graph, outputs, warp_graph
 
 
 def _clone_tree(value):

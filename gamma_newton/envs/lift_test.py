@@ -84,10 +84,11 @@ class LiftTest:
         finished = lifting & (self.step >= self.total_steps) & ~blown
         height = self._target_height()
         risen = height - self._start_height
-        self.lift_sr = torch.where(finished, (risen >= self.min_rise).float(), torch.zeros_like(risen))
-        self._start_pose = torch.where(start[:, None], gripper, self._start_pose)
-        self._start_height = torch.where(start, height, self._start_height)
+        # In place: a test's state runs over many steps, and a captured step reads the same buffers.
+        self.lift_sr.copy_(torch.where(finished, (risen >= self.min_rise).float(), torch.zeros_like(risen)))
+        self._start_pose.copy_(torch.where(start[:, None], gripper, self._start_pose))
+        self._start_height.copy_(torch.where(start, height, self._start_height))
         running = lifting & ~finished & ~blown
-        self.step = torch.where(start, torch.ones_like(self.step),
-                                torch.where(running, self.step + 1, torch.zeros_like(self.step)))
+        self.step.copy_(torch.where(start, torch.ones_like(self.step),
+                                    torch.where(running, self.step + 1, torch.zeros_like(self.step))))
         return (time_out & ~calls & ~blown) | finished

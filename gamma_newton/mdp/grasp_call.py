@@ -155,7 +155,7 @@ class CallMetrics:
         metrics (N,) each (with ``lift_sr`` where the lift test runs)."""
         metrics = {k: v.clone() for k, v in self.values.items()}  # the next steps update the values in place
         if lift_sr is not None:
-            metrics["lift_sr"] = lift_sr
+            metrics["lift_sr"] = lift_sr.clone()
         self.stats.record(done, metrics)
         return metrics
 
