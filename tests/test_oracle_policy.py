@@ -166,7 +166,7 @@ def test_arm_targets_move_the_joints_together_and_lead_them_by_at_most_arm_lead(
     joints move along the straight line in joint space, none clipped alone); near them it integrates
     ``arm_gain`` of the error; a target never leads its joint by more than ``arm_lead``."""
     policy = _policy()
-    policy._arm_gain = 0.5
+    policy._arm_gain, policy._arm_step = 0.5, policy.cfg.arm_lead
     lead, scale = policy.cfg.arm_lead, 0.05
     arm_q = torch.zeros((2, 4))
     q_des = torch.tensor([[2.0, -1.0, 0.2, 0.0],  # a long swing: 2 rad on the first joint
@@ -181,3 +181,6 @@ def test_arm_targets_move_the_joints_together_and_lead_them_by_at_most_arm_lead(
     leading = arm_q + torch.tensor([0.14, 0.0, 0.0, 0.0])  # the first target already 0.14 rad ahead
     step = policy._arm_targets(None, None, arm_q, leading, scale, None)[0]
     assert float(leading[0, 0] + step[0] * scale) <= lead + 1e-6
+    policy._arm_step = 0.03  # robot.planner.arm_step: a slower swing, along the same line
+    slow = policy._arm_targets(None, None, arm_q, arm_q.clone(), scale, None)[0]
+    assert torch.allclose(slow, far * 0.03 / scale, atol=1e-6)
