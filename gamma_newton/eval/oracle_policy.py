@@ -37,7 +37,9 @@ target's middle, which tip tall objects over). Then, every step:
    (arm-only IK for the measured base, seeded with the plan's arm solution so it stays on the
    plan's branch; the plan solves it in :data:`PREGRASP_STAGES` steps back from the grasp for the
    same reason; the joint targets integrate ``arm_gain`` of the error per step, or
-   ``robot.planner.arm_gain`` where a robot sets it, which corrects base errors and PD sag);
+   ``robot.planner.arm_gain`` where a robot sets it, which corrects base errors and PD sag, and
+   move the joints together along the straight line in joint space, by at most
+   ``robot.planner.arm_step`` (else ``arm_lead``) per step);
 4. ``approach``: the offset shrinks to 0 along the approach axis;
 5. ``call``: once within ``call_tolerance`` of the grasp (or after ``phase_timeout`` steps), the grasp
    is called (gripper action +1).
