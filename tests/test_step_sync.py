@@ -64,11 +64,16 @@ def test_a_captured_step_gives_the_observations_and_rewards_of_the_eager_step():
     generator = torch.Generator(device=eager.device).manual_seed(0)
     spread = {"state": 0.0, "grasp": 0.0, "depth": 0.0, "reward": 0.0}
     worst = dict(spread)
+    near_end = torch.arange(eager.num_envs, device=eager.device) % 2 == 0
     for step in range(3 * eager.grasp_every):
         actions = torch.rand((eager.num_envs, eager.num_actions), generator=generator, device=eager.device) * 2 - 1
-        actions[:, -1] = 1.0 if step in (6, 17) else -1.0  # every world calls twice: the reset path runs in graphs
+        # Every world calls three times: the reset path runs in both graphs (step 20 is a perception step).
+        actions[:, -1] = 1.0 if step in (6, 17, 2 * eager.grasp_every) else -1.0
+        if step == 2 * eager.grasp_every + 3:  # as rsl-rl does: the episode clocks assigned after the capture
+            for env in (eager, twin, captured):
+                env.episode_length_buf = torch.where(near_end, env.max_episode_length - 2, env.episode_length_buf)
         outs = [env.step(actions.clone()) for env in (eager, twin, captured)]
-        (obs_e, r_e, d_e, _), (obs_t, r_t, d_t, _), (obs_c, r_c, d_c, x_c) = outs
+        (obs_e, r_e, d_e, x_e), (obs_t, r_t, d_t, x_t), (obs_c, r_c, d_c, x_c) = outs
         assert all(bool(torch.isfinite(obs_c[key]).all()) for key in ("state", "grasp", "depth"))
         assert bool(torch.isfinite(r_c).all())
         for key in ("state", "grasp", "depth"):
@@ -78,6 +83,13 @@ def test_a_captured_step_gives_the_observations_and_rewards_of_the_eager_step():
         worst["reward"] = max(worst["reward"], float((r_c - r_e).abs().max()))
         if torch.equal(d_t, d_e):
             assert torch.equal(d_c, d_e), f"step {step}: the captured step ends other episodes"
+            assert torch.equal(x_c["time_outs"], x_e["time_outs"]), f"step {step}: other time-outs"
+            for key, value in x_e["episode_end"].items():
+                if value.dtype == torch.bool:
+                    assert torch.equal(x_c["episode_end"][key], value), f"step {step}: episode_end[{key!r}] differs"
+        if step == 2 * eager.grasp_every + 4:
+            assert bool(d_e[near_end].all()), "the assigned episode clocks end those worlds' episodes"
+            assert torch.equal(d_c, d_e), "the captured step reads the episode clocks assigned to it"
         assert set(x_c["log"]) == set(outs[0][3]["log"])
     assert captured.uses_step_graph, "the capture fell back to eager steps (see its warning)"
     for key, value in worst.items():

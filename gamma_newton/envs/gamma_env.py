@@ -116,10 +116,7 @@ class GammaEnv:
     def episode_length_buf(self, value: torch.Tensor) -> None:
         # rsl-rl may randomise the episode starts by assigning this buffer; a captured step keeps
         # reading the one it was recorded with, so the values go into it.
-        if self._step_graphs:
-            self.sim.episode_length_buf.copy_(value)
-        else:
-            self.sim.episode_length_buf = value
+        self.sim.episode_length_buf.copy_(value)
 
     def state_dict(self) -> dict:
         """Training state beyond the policy, for checkpoints: the curriculum's levels."""
@@ -182,8 +179,15 @@ class GammaEnv:
 
     @property
     def uses_step_graph(self) -> bool:
-        """Whether steps replay a captured graph of the whole step (``sim.capture_step``, both kinds captured)."""
-        return bool(self._step_graphs) and len(self._step_graphs) == 2
+        """Whether steps replay a captured graph of the whole step (``sim.capture_step``, every kind
+        captured: a perception step and a plain one, or one kind where perception runs every step)."""
+        kinds = 1 if self.grasp_every == 1 else 2
+        return bool(self._step_graphs) and len(self._step_graphs) == kinds
+
+    def _host_flags(self) -> tuple:
+        """The host-side switches a recorded step reads once and keeps: whether the cameras render
+        (``tools/bench_env.py`` turns them off) and whether fusion times its stages."""
+        return self.sim.render_cameras, self.fusion.stage_ms is not None
 
     def step(self, actions: torch.Tensor):
         """One policy step of every world with ``actions`` (N, A); returns (obs, reward (N,), done (N,)
@@ -192,6 +196,8 @@ class GammaEnv:
             return self._step(actions)
         kind = self.common_step % self.grasp_every == 0
         graph = self._step_graphs.get(kind)
+        if graph is not None and graph.host_flags != self._host_flags():
+            return self._step(actions)  # recorded with the switches set otherwise
         if graph is None:
             if kind not in self._eager_kinds:  # each kind's first step runs eagerly: kernel loads, lazy inits
                 self._eager_kinds.add(kind)
@@ -209,25 +215,30 @@ class GammaEnv:
 
     def _capture_step(self, kind: bool) -> _StepGraph | None:
         """Record one step of ``kind`` as a CUDA graph (nothing runs while it records); None, with a
-        warning and eager steps from then on, if the capture fails."""
+        warning and eager steps from then on, if the capture fails (the state the step would have
+        changed is as it was: the recording ran no kernel)."""
         device = torch.device(self.device)
         sim, common_step = self.sim, self.common_step
-        nested = sim._graph_physics, sim._graph_cameras
-        sim._graph_physics = sim._graph_cameras = None  # their kernels are recorded into this graph directly
-        # MuJoCo-Warp's solver loops are conditional graph nodes (wp.capture_while), which end and
-        # restart the stream's capture: torch's allocator would lose the capture it routes to the
-        # graph's memory pool. Recorded here, the solver runs its fixed iteration counts instead.
+        nested, states = (sim._graph_physics, sim._graph_cameras), (sim.state_0, sim.state_1)
         options = getattr(getattr(sim.solver, "mjw_model", None), "opt", None)
         conditional = getattr(options, "graph_conditional", None)
-        if conditional is not None:
-            options.graph_conditional = False
+        # A capture that breaks off can leave the device's random generator marked as capturing, and
+        # every later draw on it (the policy's actions) fails; its state is put back then.
+        generator = torch.cuda.default_generators[device.index if device.index is not None else torch.cuda.current_device()]
+        generator_state = generator.get_state()
         wp.synchronize_device(self.device)
         previous = torch.cuda.current_stream(device)
-        stream = torch.cuda.Stream(device=device)
-        stream.wait_stream(previous)
-        warp_stream = wp.stream_from_torch(stream)
         graph = torch.cuda.CUDAGraph()
         try:
+            sim._graph_physics = sim._graph_cameras = None  # their kernels are recorded into this graph directly
+            # MuJoCo-Warp's solver loops are conditional graph nodes (wp.capture_while), which end and
+            # restart the stream's capture: torch's allocator would lose the capture it routes to the
+            # graph's memory pool. Recorded here, the solver runs its fixed iteration counts instead.
+            if conditional is not None:
+                options.graph_conditional = False
+            stream = torch.cuda.Stream(device=device)
+            stream.wait_stream(previous)
+            warp_stream = wp.stream_from_torch(stream)
             with torch.cuda.graph(graph, stream=stream, capture_error_mode="thread_local"):
                 with wp.ScopedStream(warp_stream, sync_enter=False):
                     wp.capture_begin(stream=warp_stream, external=True, capture_mode=wp.CaptureMode.THREAD_LOCAL)
@@ -238,9 +249,19 @@ class GammaEnv:
                             raise RuntimeError("the stream's capture was restarted inside the step")
                     finally:
                         warp_graph = wp.capture_end(stream=warp_stream)
+            previous.wait_stream(stream)
         except Exception as error:  # noqa: BLE001 - a capture failure costs speed, not correctness
             warnings.warn(f"sim.capture_step: the GAMMA step could not be captured ({type(error).__name__}: "
                           f"{error}); stepping eagerly", stacklevel=3)
+            torch.cuda.set_stream(previous)  # a capture that broke off leaves the side stream current
+            try:  # let a capture that broke off settle before the eager steps go on
+                torch.cuda.synchronize(device)
+            except Exception:  # noqa: BLE001
+                pass
+            fresh = torch.Generator(device=device)
+            fresh.set_state(generator_state)
+            generator.graphsafe_set_state(fresh.graphsafe_get_state())
+            sim.state_0, sim.state_1 = states  # a step broken off between two substeps swapped them once
             self._step_graphs = None
             return None
         finally:
@@ -248,10 +269,9 @@ class GammaEnv:
             sim._graph_physics, sim._graph_cameras = nested
             if conditional is not None:
                 options.graph_conditional = conditional
-            torch.cuda.set_stream(previous)  # a capture that broke off leaves the side stream current
-            previous.wait_stream(stream)
+            torch.cuda.set_stream(previous)
         # The Warp graph object keeps the kernel modules the torch graph launches loaded.
-        self._step_graphs[kind] = _StepGraph(graph, outputs, warp_graph)
+        self._step_graphs[kind] = _StepGraph(graph, outputs, warp_graph, self._host_flags())
         return self._step_graphs[kind]
 
     def _step(self, actions: torch.Tensor):
@@ -290,10 +310,10 @@ class GammaEnv:
 
 class _StepGraph:
     """A captured GAMMA step: ``graph`` replays it, ``outputs`` are the (obs, reward, done, extras)
-    it writes at every replay."""
+    it writes at every replay, ``host_flags`` the host-side switches it was recorded with."""
 
-    def __init__(self, graph: torch.cuda.CUDAGraph, outputs: tuple, warp_graph):
-        self.graph, self.outputs, self.warp_graph = graph, outputs, warp_graph
+    def __init__(self, graph: torch.cuda.CUDAGraph, outputs: tuple, warp_graph, host_flags: tuple):
+        self.graph, self.outputs, self.warp_graph, self.host_flags = graph, outputs, warp_graph, host_flags
 
 
 def _clone_tree(value):
