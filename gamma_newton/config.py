@@ -134,6 +134,11 @@ class RobotPlannerCfg:
     error that the arm targets integrate per policy step. An arm whose slowest joint lags its target
     by several policy steps (a heavy joint damped near critical) oscillates about its goal at a high
     share: the integrating target and the lagging joint form a loop with too little phase margin."""
+    approach_swing: float | None = None
+    """The largest change [rad] of any arm joint between the plan's arm solutions at the pre-grasp and at
+    the grasp (null: not checked): a pre-grasp whose IK ended on another branch of a redundant arm
+    (its pan or rolls turned by a radian or more) is treated as out of reach, so the approach does not
+    swing the arm across from one branch to the other next to the target."""
     arm_step: float | None = None
     """The largest change [rad] of the oracle's arm targets in one policy step, along the straight line
     in joint space (null: ``oracle.arm_lead``; the action's range, ``arm_action_scale``, bounds it too):

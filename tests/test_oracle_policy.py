@@ -184,3 +184,19 @@ def test_arm_targets_move_the_joints_together_and_lead_them_by_at_most_arm_lead(
     policy._arm_step = 0.03  # robot.planner.arm_step: a slower swing, along the same line
     slow = policy._arm_targets(None, None, arm_q, arm_q.clone(), scale, None)[0]
     assert torch.allclose(slow, far * 0.03 / scale, atol=1e-6)
+
+
+def test_a_pregrasp_on_another_branch_of_the_arm_is_out_of_reach():
+    """``robot.planner.approach_swing``: a pre-grasp IK whose joints lie farther than it from the grasp's,
+    joint by joint, fails; null (b1z1's, spot's) checks nothing. Fetch sets it."""
+    policy = OracleArmPolicy.__new__(OracleArmPolicy)
+    grasp = torch.zeros((3, 7))
+    pre = grasp.clone()
+    pre[1, 3] = 0.3   # the elbow 0.3 rad back: the same branch
+    pre[2, 0] = -1.7  # the pan across: another branch
+    policy._approach_swing = None
+    assert policy._on_branch(pre, grasp).tolist() == [True, True, True]
+    policy._approach_swing = 0.5
+    assert policy._on_branch(pre, grasp).tolist() == [True, True, False]
+    assert compose(["device=cpu", "robot=fetch"], config_name="eval").robot.planner.approach_swing == 0.5
+    assert compose(["device=cpu"], config_name="eval").robot.planner.approach_swing is None

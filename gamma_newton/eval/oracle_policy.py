@@ -224,6 +224,9 @@ class OracleArmPolicy:
         gain = self.planner.arm_gain
         self._arm_gain = float(cfg.arm_gain if gain is None else gain)
         """The share of the IK's joint error integrated per step: ``robot.planner.arm_gain``, else ``arm_gain``."""
+        swing = getattr(self.planner, "approach_swing", None)
+        self._approach_swing = None if swing is None else float(swing)
+        """``robot.planner.approach_swing``: the largest joint change [rad] from the plan's pre-grasp to its grasp (None: any)."""
         step = self.planner.arm_step
         self._arm_step = float(cfg.arm_lead if step is None else step)
         """The largest target change per step [rad], along the joint-space line: ``robot.planner.arm_step``, else ``arm_lead``."""
@@ -411,6 +414,16 @@ class OracleArmPolicy:
                   & (z >= rec[..., 5] - r) & (z <= rec[..., 6] + r))  # (W, C, P, B)
         return (inside.any(-1) & ~fingers).any(-1)
 
+    def _on_branch(self, pre_arm: torch.Tensor, arm: torch.Tensor) -> torch.Tensor:
+        """(...) bool: the pre-grasp joints ``pre_arm`` (..., n_arm) lie within ``robot.planner.approach_swing``
+        of the grasp joints ``arm``, joint by joint (all True where it is null). A redundant arm's pre-grasp
+        IK can end on another branch (on 6 Fetch episodes traced, the pan 1.7 rad and the rolls 1.5 rad
+        away): the approach, its seed blending from one to the other, then swung the arm across next to
+        the target, and stalled."""
+        if self._approach_swing is None:
+            return torch.ones(pre_arm.shape[:-1], dtype=torch.bool, device=pre_arm.device)
+        return (pre_arm - arm).abs().amax(-1) <= self._approach_swing
+
     def _top_distance(self, worlds: torch.Tensor, point: torch.Tensor) -> torch.Tensor:
         """(W, ...) distance [m] of points (W, ..., 2) from the receptacle top's rectangle (0 inside)."""
         half = self._top_half[worlds].view(-1, *[1] * (point.dim() - 2), 2)
@@ -521,7 +534,8 @@ class OracleArmPolicy:
                 pre = torch.cat([world[..., :3] - back * approach, world[..., 3:]], -1)
                 _, pre_arm, pre_pos, pre_ang = self.kin.solve(pre.reshape(flat_n, 7), base.reshape(flat_n, 3), pre_arm,
                                                               move_base=False, iterations=30 // PREGRASP_STAGES)
-            reached.append(((pre_pos < cfg.ik_tolerance[0]) & (pre_ang < math.radians(cfg.ik_tolerance[1]))).view(w_count, c2))
+            reached.append(((pre_pos < cfg.ik_tolerance[0]) & (pre_ang < math.radians(cfg.ik_tolerance[1]))
+                            & self._on_branch(pre_arm, arm.reshape(flat_n, -1))).view(w_count, c2))
             pre_arms.append(pre_arm.view(w_count, c2, -1))
         pre_reached = reached[0] | reached[1]
         long_pre = reached[0] | ~reached[1]
