@@ -139,6 +139,10 @@ class RobotPlannerCfg:
     the grasp (null: not checked): a pre-grasp whose IK ended on another branch of a redundant arm
     (its pan or rolls turned by a radian or more) is treated as out of reach, so the approach does not
     swing the arm across from one branch to the other next to the target."""
+    transit_height: float | None = None
+    """[m] The oracle's transit waypoint above the pre-grasp pose for this robot (null:
+    ``oracle.transit_height``): an arm whose straight joint-space line out of its stow pose passes
+    under the receptacle's edge goes to a waypoint above the pre-grasp first."""
     arm_step: float | None = None
     """The largest change [rad] of the oracle's arm targets in one policy step, along the straight line
     in joint space (null: ``oracle.arm_lead``; the action's range, ``arm_action_scale``, bounds it too):

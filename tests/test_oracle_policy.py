@@ -200,3 +200,12 @@ def test_a_pregrasp_on_another_branch_of_the_arm_is_out_of_reach():
     assert policy._on_branch(pre, grasp).tolist() == [True, True, False]
     assert compose(["device=cpu", "robot=fetch"], config_name="eval").robot.planner.approach_swing == 0.5
     assert compose(["device=cpu"], config_name="eval").robot.planner.approach_swing is None
+
+
+def test_a_robot_sets_its_own_transit_height_over_the_oracles():
+    """``robot.planner.transit_height`` (Fetch 0.2 m) replaces ``oracle.transit_height``; null keeps it."""
+    for robot, expected in (("fetch", 0.2), ("b1z1", None)):
+        composed = compose(["device=cpu", f"robot={robot}", "oracle.transit_height=0.05"], config_name="eval")
+        assert composed.robot.planner.transit_height == expected
+        height = composed.robot.planner.transit_height
+        assert (composed.oracle.transit_height if height is None else height) == (0.05 if expected is None else expected)

@@ -45,6 +45,8 @@ planner:
   robot_boxes: [[0.28, 0.28, 0.28, 0.03, 0.35], [0.23, 0.21, 0.23, 0.35, 1.31]]
   arm_link_radius: 0.06   # [m] the arm links' radius (0.05-0.06 m): the arm reaches in from a shoulder below many tops
   approach_swing: 0.5     # [rad] pre-grasp IK within this of the grasp IK, joint by joint (else another branch)
+  transit_height: 0.2     # [m] the oracle's transit waypoint above the pre-grasp (oracle.transit_height 0): the arm's straight
+                          # joint-space line out of the tucked stow pose passed 13-17 cm below the top, outside its edge, and jammed there
   arm_gain: 0.15          # share of the IK's joint error the oracle's arm targets integrate per step (oracle.arm_gain 0.5):
                           # at 0.5 the shoulder pan (33.8 N m, damped near critical, ~0.17 s behind its target) swung +-0.1 rad about the grasp
 # Grasp frame (shared by the robot's gripper pose and every grasp pose): origin at grasp_offset in

@@ -227,6 +227,9 @@ class OracleArmPolicy:
         swing = getattr(self.planner, "approach_swing", None)
         self._approach_swing = None if swing is None else float(swing)
         """``robot.planner.approach_swing``: the largest joint change [rad] from the plan's pre-grasp to its grasp (None: any)."""
+        height = self.planner.transit_height
+        self._transit_height = float(cfg.transit_height if height is None else height)
+        """[m] The transit waypoint above the pre-grasp: ``robot.planner.transit_height``, else ``transit_height``."""
         step = self.planner.arm_step
         self._arm_step = float(cfg.arm_lead if step is None else step)
         """The largest target change per step [rad], along the joint-space line: ``robot.planner.arm_step``, else ``arm_lead``."""
@@ -717,7 +720,7 @@ class OracleArmPolicy:
             offset = torch.where(phase == APPROACH, self.pregrasp_offset * (1.0 - progress),
                                  torch.where(phase >= CALL, torch.zeros_like(progress), self.pregrasp_offset))
             p = grasp[:, :3] - offset[:, None] * approach
-            p = p + torch.where((phase <= TRANSIT)[:, None], cfg.transit_height * up, torch.zeros_like(up))
+            p = p + torch.where((phase <= TRANSIT)[:, None], self._transit_height * up, torch.zeros_like(up))
             return torch.cat([p, grasp[:, 3:]], -1), progress
 
         # Phase transitions on the state before this step's action.
