@@ -40,6 +40,7 @@ from gamma_newton.perception.fusion import GraspFusion
 from gamma_newton.perception.ground_truth import GroundTruthGrasps
 from gamma_newton.perception.pipeline import PerceptionPipeline
 from gamma_newton.sim.grasp_frame import GraspFramePoses
+from gamma_newton.utils.graphs import device_generator_state, recover_from_failed_capture
 
 __all__ = ["DIAGNOSIS", "GammaEnv"]  # DIAGNOSIS: gamma_newton.mdp.grasp_call's, re-exported
 
@@ -222,10 +223,7 @@ class GammaEnv:
         nested, states = (sim._graph_physics, sim._graph_cameras), (sim.state_0, sim.state_1)
         options = getattr(getattr(sim.solver, "mjw_model", None), "opt", None)
         conditional = getattr(options, "graph_conditional", None)
-        # A capture that breaks off can leave the device's random generator marked as capturing, and
-        # every later draw on it (the policy's actions) fails; its state is put back then.
-        generator = torch.cuda.default_generators[device.index if device.index is not None else torch.cuda.current_device()]
-        generator_state = generator.get_state()
+        generator, generator_state = device_generator_state(device)  # the policy's action draws need it back
         wp.synchronize_device(self.device)
         previous = torch.cuda.current_stream(device)
         graph = torch.cuda.CUDAGraph()
@@ -254,13 +252,7 @@ class GammaEnv:
             warnings.warn(f"sim.capture_step: the GAMMA step could not be captured ({type(error).__name__}: "
                           f"{error}); stepping eagerly", stacklevel=3)
             torch.cuda.set_stream(previous)  # a capture that broke off leaves the side stream current
-            try:  # let a capture that broke off settle before the eager steps go on
-                torch.cuda.synchronize(device)
-            except Exception:  # noqa: BLE001
-                pass
-            fresh = torch.Generator(device=device)
-            fresh.set_state(generator_state)
-            generator.graphsafe_set_state(fresh.graphsafe_get_state())
+            recover_from_failed_capture(device, generator, generator_state)
             sim.state_0, sim.state_1 = states  # a step broken off between two substeps swapped them once
             self._step_graphs = None
             return None

@@ -224,7 +224,7 @@ class OracleArmPolicy:
         gain = self.planner.arm_gain
         self._arm_gain = float(cfg.arm_gain if gain is None else gain)
         """The share of the IK's joint error integrated per step: ``robot.planner.arm_gain``, else ``arm_gain``."""
-        swing = getattr(self.planner, "approach_swing", None)
+        swing = self.planner.approach_swing
         self._approach_swing = None if swing is None else float(swing)
         """``robot.planner.approach_swing``: the largest joint change [rad] from the plan's pre-grasp to its grasp (None: any)."""
         height = self.planner.transit_height

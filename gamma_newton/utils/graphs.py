@@ -83,10 +83,7 @@ class GraphedCall:
         if self.failure is not None:
             log.warning("%s: not captured as a CUDA graph, running eagerly: %s", self.name, self.failure)
             return self.fn(*args)
-        # A capture that breaks off leaves the device's default random generator marked as capturing,
-        # and every later random draw on the device fails ("Offset increment outside graph capture").
-        generator = torch.cuda.default_generators[device.index if device.index is not None else torch.cuda.current_device()]
-        generator_state = generator.get_state()
+        generator, generator_state = device_generator_state(device)
         try:
             static_in = tuple(a.clone() for a in args)
             side = torch.cuda.Stream(device=device)
@@ -111,14 +108,28 @@ class GraphedCall:
         except Exception as exc:  # noqa: BLE001 - any capture problem means: stay eager
             self.failure = f"{type(exc).__name__}: {exc}"
             log.warning("%s: CUDA graph capture failed, running eagerly (%s)", self.name, self.failure)
-            try:  # let a capture that broke off settle before the eager calls go on
-                torch.cuda.synchronize(device)
-            except Exception:  # noqa: BLE001
-                pass
-            fresh = torch.Generator(device=device)
-            fresh.set_state(generator_state)
-            generator.graphsafe_set_state(fresh.graphsafe_get_state())
+            recover_from_failed_capture(device, generator, generator_state)
             return expected
         self._graph, self._static_in, self._static_out, self._single, self._key = graph, static_in, static_out, single, key
         log.info("%s: captured as a CUDA graph (first replay within %.2g of eager)", self.name, worst)
         return expected
+
+
+def device_generator_state(device: torch.device) -> tuple[torch.Generator, torch.Tensor]:
+    """The device's default random generator and its state, taken before a capture so that
+    :func:`recover_from_failed_capture` can put it back."""
+    generator = torch.cuda.default_generators[device.index if device.index is not None else torch.cuda.current_device()]
+    return generator, generator.get_state()
+
+
+def recover_from_failed_capture(device: torch.device, generator: torch.Generator, state: torch.Tensor) -> None:
+    """Let a capture that broke off settle, then give the device's random generator its ``state``
+    back: a broken capture leaves it marked as capturing, and every later random draw on the device
+    fails ("Offset increment outside graph capture")."""
+    try:
+        torch.cuda.synchronize(device)
+    except Exception:  # noqa: BLE001 - the capture's own error is what gets reported
+        pass
+    fresh = torch.Generator(device=device)
+    fresh.set_state(state)
+    generator.graphsafe_set_state(fresh.graphsafe_get_state())
