@@ -329,6 +329,13 @@ def test_bench_train_times_the_real_iteration_and_every_phase(tmp_path):
     assert "collection + update" in run.stdout
 
 
+def test_bench_train_refuses_a_capture_comparison_it_cannot_make():
+    """bench_train.compare_capture needs a CUDA device: on the CPU it stops before building, naming the fix."""
+    run = _run("tools/bench_train.py", "device=cpu", "env.num_envs=2", "bench_train.compare_capture=true")
+    assert run.returncode != 0
+    assert "needs device=cuda:N and sim.capture_step=false" in run.stdout + run.stderr
+
+
 def test_resumed_curriculum_levels_keep_the_saved_distribution_at_another_world_count():
     """A checkpoint's levels carry over as they are for the same world count; for another count
     each world draws a saved level (the mix of levels stays); nothing valid gives None (level 0)."""

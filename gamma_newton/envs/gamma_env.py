@@ -178,6 +178,15 @@ class GammaEnv:
         self.common_step += 1
         return actions, lifting, sim.blown_up.bool()
 
+    def enable_step_capture(self) -> None:
+        """Turn ``sim.capture_step`` on for an env built without it (CUDA only): each step kind runs
+        once more eagerly, is then recorded and replayed from the next step of that kind on.
+        ``tools/bench_train.py bench_train.compare_capture=true`` times both on one env."""
+        if not self.device.startswith("cuda"):
+            raise ValueError(f"sim.capture_step needs a CUDA device; this env runs on {self.device}")
+        if self._step_graphs is None:
+            self._step_graphs, self._eager_kinds = {}, set()
+
     @property
     def uses_step_graph(self) -> bool:
         """Whether steps replay a captured graph of the whole step (``sim.capture_step``, every kind

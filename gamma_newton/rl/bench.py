@@ -38,7 +38,6 @@ def bench_training(runner, env, *, warmup: int, iterations: int, phase_iteration
     if warmup < 0 or iterations < 1 or phase_iterations < 0:
         raise ValueError(f"bench: warmup >= 0, iterations >= 1 and phase_iterations >= 0 needed; got "
                          f"{warmup}, {iterations}, {phase_iterations}")
-    device = env.device
     logger = runner.logger
     records: list[dict] = []
 
@@ -46,6 +45,7 @@ def bench_training(runner, env, *, warmup: int, iterations: int, phase_iteration
         records.append({"collect_s": float(kw["collect_time"]), "update_s": float(kw["learn_time"])})
         logger.ep_extras.clear()
 
+    original_log = logger.log
     logger.log = log
     timer = env.sim.timer
     act = runner.alg.act
@@ -55,6 +55,14 @@ def bench_training(runner, env, *, warmup: int, iterations: int, phase_iteration
             return act(obs)
 
     runner.alg.act = timed_act
+    try:
+        return _bench(runner, env, records, warmup, iterations, phase_iterations)
+    finally:  # a second call on the same runner wraps the originals again, not these
+        runner.alg.act, logger.log = act, original_log
+
+
+def _bench(runner, env, records: list[dict], warmup: int, iterations: int, phase_iterations: int) -> dict:
+    device, timer = env.device, env.sim.timer
     steps_per_iteration = int(runner.cfg["num_steps_per_env"]) * env.num_envs
 
     if warmup:
