@@ -18,3 +18,4 @@ eval:
   facing_angle_deg: 75.0
   paper_tolerance: [0.10, 10.0]
   strict_tolerance: [0.02, 20.0]
+  dump: false         # true: also write DIR/predictions.npz, every predicted grasp with its nearest ground truth

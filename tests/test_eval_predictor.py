@@ -42,6 +42,19 @@ def test_unknown_predictor_lists_the_available_ones(tmp_path):
 
 
 def test_antipodal_predictor_runs_through_the_tool(tmp_path):
-    result = _run(tmp_path, "grasp=antipodal")
+    result = _run(tmp_path, "grasp=antipodal", "eval.dump=true")
     assert result["predictor"] == "antipodal" and result["views"] == 8
     assert result["grasps_per_view"] >= 0.0 and result["ms_per_call"] > 0.0
+    # eval.dump: one row per predicted grasp; a row matches at the paper's tolerance exactly when its
+    # smallest angle to a ground truth within 0.10 m is at most 10 deg.
+    import numpy as np
+
+    rows = np.load(tmp_path / "predictions.npz")
+    n = len(rows["view"])
+    assert n == round(result["grasps_per_view"] * result["views"])
+    if n:
+        assert rows["position"].shape == (n, 3) and rows["quat_xyzw"].shape == (n, 4) and rows["camera"].shape == (n, 3)
+        assert set(rows["object"]) <= set(result["per_object"]) and rows["target_pose"].shape == (n, 7)
+        matched = np.nan_to_num(rows["gt_angle_deg"], nan=180.0) <= 10.0
+        assert abs(matched.mean() - result["precision_paper"]) < 1e-9
+        assert ((rows["gt_index"] >= 0) == np.isfinite(rows["gt_angle_deg"])).all()

@@ -59,3 +59,19 @@ def test_half_turn_about_the_approach_axis_matches_only_when_symmetric():
     # A half turn about another axis is a different grasp either way.
     about_z = torch.tensor([[0.0, 0.0, 1.0, 0.0]])
     assert not bool(match_matrix(torch.zeros(1, 3), about_z, torch.zeros(1, 3), gt_q, **args)[0, 0])
+
+
+def test_nearest_ground_truth_gives_distance_angle_and_index():
+    from gamma_newton.perception.metrics import nearest_ground_truth
+
+    ident = torch.tensor([0.0, 0.0, 0.0, 1.0])
+    turned = torch.tensor([0.0, 0.0, math.sin(math.radians(7.5)), math.cos(math.radians(7.5))])  # 15 deg about z
+    gt_p = torch.tensor([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    gt_q = torch.stack([turned, ident, ident])
+    pred_p = torch.tensor([[0.0, 0.0, 0.0], [0.92, 0.0, 0.0], [5.0, 0.0, 0.0]])
+    pred_q = torch.stack([ident, ident, ident])
+    dist, angle, index = nearest_ground_truth(pred_p, pred_q, gt_p, gt_q, max_distance=0.1)
+    torch.testing.assert_close(dist, torch.tensor([0.0, 0.08, 4.0], dtype=torch.float64), atol=1e-6, rtol=0)
+    # The first prediction's nearest position is GT 0 (15 deg away); its best angle is GT 1's (0 deg, 5 cm).
+    assert index.tolist() == [1, 2, -1]
+    assert abs(float(angle[0])) < 1e-6 and abs(float(angle[1])) < 1e-6 and math.isnan(float(angle[2]))

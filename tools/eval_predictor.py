@@ -11,6 +11,14 @@ pose). Writes ``DIR/predictor.json``:
 - ``precision_strict``: the same at 0.02 m and 20 deg
 - ``coverage``: share of the camera-facing ground-truth grasps matched by some prediction (strict)
 - ``grasps_per_view``, ``ms_per_call`` (RoI + predictor for all worlds of one round), per-object rows.
+
+``eval.dump=true`` also writes ``DIR/predictions.npz``, one row per predicted grasp, for looking at
+why predictions miss: ``view`` (int), ``object`` (target name), ``position`` (3,) / ``quat_xyzw``
+(4,) / ``width`` / ``score`` in the target's frame (the ground truth's), ``camera`` (3,) the camera's
+position in the target's frame, ``target_pose`` (7,) the target's world pose (xyz, quat xyzw), and against the ground truth: ``gt_distance`` [m] to the nearest
+ground-truth position, ``gt_angle_deg`` the smallest rotation angle (gripper symmetry included) to a
+ground-truth grasp within the paper distance (NaN: none within it) and ``gt_index`` that grasp's
+row in the target's ground-truth file (-1: none).
 """
 
 from __future__ import annotations
@@ -56,6 +64,9 @@ class EvalPredictorCfg:
     """[distance m, angle deg] of GraspSR (0.10, 10)."""
     strict_tolerance: list[float] = MISSING
     """[distance m, angle deg] (0.02, 20)."""
+    dump: bool = False
+    """Also write DIR/predictions.npz: every predicted grasp in its target's frame with its nearest
+    ground truth (see the module docstring)."""
 
 
 
@@ -91,12 +102,38 @@ def _place_views(env, rng: np.random.Generator, cfg) -> None:
     newton.eval_fk(env.model, env.state_0.joint_q, env.state_0.joint_qd, env.state_0)
 
 
+def _dump_rows(dump, view, name, pose, camera, p_p, p_q, width, score, gt, max_distance, nearest) -> None:
+    """Append one view's predictions, moved into the target's frame, with their nearest ground truth."""
+    from gamma_newton.utils.quaternions import quat_conjugate, quat_multiply
+
+    inv = quat_conjugate(pose[3:]).expand(len(p_p), 4)
+    local_p = quat_rotate(inv, p_p - pose[:3])
+    local_q = quat_multiply(inv, p_q)
+    eye = quat_rotate(quat_conjugate(pose[3:])[None], (camera[:3] - pose[:3])[None])[0]
+    distance, angle, index = nearest(local_p, local_q, gt["position"], gt["quat_xyzw"], max_distance=max_distance)
+    rows = {"view": np.full(len(p_p), view), "object": np.full(len(p_p), name), "position": local_p.numpy(),
+            "quat_xyzw": local_q.numpy(), "width": width.numpy(), "score": score.numpy(),
+            "camera": np.repeat(eye.numpy()[None], len(p_p), 0),
+            "target_pose": np.repeat(pose.numpy()[None], len(p_p), 0), "gt_distance": distance.numpy(),
+            "gt_angle_deg": angle.numpy(), "gt_index": index.numpy()}
+    for key, value in rows.items():
+        dump[key].append(value)
+
+
+def _dump_arrays(dump) -> dict:
+    """The dumped rows as one array per key (empty arrays without predictions)."""
+    if not dump:
+        return {"view": np.zeros(0, np.int64), "object": np.zeros(0, "<U16"), "position": np.zeros((0, 3), np.float32),
+                "quat_xyzw": np.zeros((0, 4), np.float32)}
+    return {key: np.concatenate(values) for key, values in dump.items()}
+
+
 @hydra.main(version_base=None, config_path="../conf", config_name="eval_predictor")
 def main(cfg: DictConfig) -> None:
     from gamma_newton.envs.mm_env import MobileManipEnv
     from gamma_newton.perception.pipeline import PerceptionPipeline
     from gamma_newton.perception.grasp_annotation import load_ground_truth_grasps
-    from gamma_newton.perception.metrics import grasps_in_world, match_matrix
+    from gamma_newton.perception.metrics import grasps_in_world, match_matrix, nearest_ground_truth
 
     check_section(cfg, "eval", EvalPredictorCfg)
     out = run_dir(cfg.eval.out)
@@ -114,6 +151,7 @@ def main(cfg: DictConfig) -> None:
     totals = defaultdict(lambda: defaultdict(float))
     call_ms = []
     views = 0
+    dump = defaultdict(list)
     for _ in tqdm(range(rounds), desc="views", unit="round", mininterval=1.0):
         _place_views(env, rng, cfg.eval)
         env.cameras.render(env.state_0)
@@ -148,6 +186,9 @@ def main(cfg: DictConfig) -> None:
                 row["matched_strict"] += int(strict.any(1).sum())
                 row["facing_gt"] += int(facing.sum())
                 row["covered"] += int(strict[:, facing].any(0).sum())
+            if cfg.eval.dump and len(p_p):
+                _dump_rows(dump, views - 1, name, pose, cams[w], p_p, p_q, pred["width"][w][filled],
+                           pred["score"][w][filled], gt[name], paper_d, nearest_ground_truth)
 
     def summarise(row):
         ratio = lambda a, b: row[a] / row[b] if row[b] else float("nan")  # noqa: E731
@@ -161,6 +202,8 @@ def main(cfg: DictConfig) -> None:
                    "per_object": {n: summarise(totals[n]) for n in sorted(totals) if n != "all"},
                    "config": OmegaConf.to_container(cfg, resolve=True)})
     (out / "predictor.json").write_text(json.dumps(result, indent=2))
+    if cfg.eval.dump:
+        np.savez_compressed(out / "predictions.npz", **_dump_arrays(dump))
     print(f"{cfg.grasp.name}: precision_paper {result['precision_paper']:.3f}, precision_strict "
           f"{result['precision_strict']:.3f}, coverage {result['coverage']:.3f}, {result['grasps_per_view']:.1f} "
           f"grasps/view over {views} views, {result['ms_per_call']:.2f} ms per call ({env.num_envs} worlds); "

@@ -14,7 +14,7 @@ import math
 
 import torch
 
-__all__ = ["coverage", "grasps_in_world", "match_matrix", "precision", "rotation_angle"]
+__all__ = ["coverage", "grasps_in_world", "match_matrix", "nearest_ground_truth", "precision", "rotation_angle"]
 
 
 def rotation_angle(q_a: torch.Tensor, q_b: torch.Tensor) -> torch.Tensor:
@@ -57,6 +57,31 @@ def match_matrix(
     if symmetric:
         angle = torch.minimum(angle, rotation_angle(pred_quat[:, None, :], _half_turn_about_x(gt_quat)[None, :, :]))
     return (dist <= max_distance) & (angle <= math.radians(max_angle_deg))
+
+
+def nearest_ground_truth(
+    pred_position: torch.Tensor,
+    pred_quat: torch.Tensor,
+    gt_position: torch.Tensor,
+    gt_quat: torch.Tensor,
+    *,
+    max_distance: float,
+    symmetric: bool = True,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Per prediction (P,): distance [m] to the nearest ground-truth position, the smallest rotation
+    angle [deg] to a ground truth within ``max_distance`` (NaN where none is) and that ground truth's
+    index (-1 where none is). Inputs as :func:`match_matrix`."""
+    dist = torch.cdist(pred_position.double(), gt_position.double())
+    angle = rotation_angle(pred_quat[:, None, :], gt_quat[None, :, :])
+    if symmetric:
+        angle = torch.minimum(angle, rotation_angle(pred_quat[:, None, :], _half_turn_about_x(gt_quat)[None, :, :]))
+    angle = torch.where(dist <= max_distance, torch.rad2deg(angle), torch.full_like(angle, math.inf))
+    nearest = dist.min(dim=1).values if dist.shape[1] else torch.full((dist.shape[0],), math.inf, dtype=dist.dtype)
+    if angle.shape[1] == 0:
+        return nearest, torch.full_like(nearest, math.nan), torch.full((len(nearest),), -1, dtype=torch.long)
+    best, index = angle.min(dim=1)
+    none = torch.isinf(best)
+    return nearest, torch.where(none, torch.full_like(best, math.nan), best), torch.where(none, -1, index)
 
 
 def precision(matches: torch.Tensor) -> float:
