@@ -363,6 +363,9 @@ class AntipodalGraspCfg:
     """[m] how far from a contact the crease test looks for the flat face's points."""
     planar_angle_deg: float = MISSING
     """Two neighbouring face normals within this angle make a flat face [deg]."""
+    silhouette_inset: float = MISSING
+    """A pair is taken only when its width plus this many pixel spacings at each contour contact
+    fits the opening (the surface reaches up to a pixel past a silhouette pixel); 0: the width alone."""
 
 
 @dataclass

@@ -21,7 +21,19 @@ from gamma_newton.sensors.depth import DepthCameras, pinhole_intrinsics
 GEOMETRY = SimpleNamespace(max_opening=0.079, finger_depth=0.079, finger_width=0.072, finger_thickness=0.027,
                            palm_depth=0.077, palm_width=0.069, palm_height=0.082, tip_to_grasp=0.030)
 PARAMS = dict(friction=0.8, num_angles=3, approach_spread_deg=40.0, min_width=0.005, clearance=0.003,
-              contact_offsets=(0.0, 0.01, 0.02), crease_angle_deg=None, face_radius=0.015, planar_angle_deg=2.0)
+              contact_offsets=(0.0, 0.01, 0.02), crease_angle_deg=None, face_radius=0.015, planar_angle_deg=2.0,
+              silhouette_inset=0.0)
+
+
+def silhouette_inset_reference(points, normals, count, c, eye):
+    """The kernel's ``_silhouette_inset``: nearest-neighbour distance of a contour point, else 0."""
+    n = normals[c]
+    ray = (points[c] - eye) / np.linalg.norm(points[c] - eye)
+    if np.linalg.norm(n) < 0.5 or abs(n @ ray) >= 0.05:
+        return 0.0
+    d = np.linalg.norm(points[:count] - points[c], axis=1)
+    d = d[(np.arange(count) != c) & (d > 1e-9)]
+    return float(d.min()) if len(d) else 0.0
 
 
 def adjacent_face_normal_reference(points, normals, count, c, eye, radius, cos_planar):
@@ -73,6 +85,8 @@ def antipodal_reference(points, normals, counts, cam_pos, capacity, p=PARAMS, g=
             if np.linalg.norm(ni) < 0.5:
                 continue
             best, best_m = -1, -1.0
+            k_inset = p.get("silhouette_inset", 0.0)
+            inset_i = k_inset * silhouette_inset_reference(points[w], normals[w], c, i, cam_pos[w]) if k_inset > 0 else 0.0
             for j in range(c):
                 nj = normals[w, j]
                 if np.linalg.norm(nj) < 0.5:
@@ -87,6 +101,9 @@ def antipodal_reference(points, normals, counts, cam_pos, capacity, p=PARAMS, g=
                     continue
                 m = 1 - max(math.acos(min(ci, 1)), math.acos(min(cj, 1))) / cone
                 if m > best_m:
+                    if k_inset > 0 and dist + inset_i + k_inset * silhouette_inset_reference(
+                            points[w], normals[w], c, j, cam_pos[w]) > g.max_opening - 2 * p["clearance"]:
+                        continue
                     best, best_m = j, m
             if best < 0:
                 continue
@@ -213,8 +230,9 @@ def test_crease_test_matches_numpy_reference_on_boxes(seed):
     assert (kept[face_on] == before[face_on]).all() and (kept[~face_on] < before[~face_on]).all()
 
 
+@pytest.mark.parametrize("inset", [0.0, 1.0])
 @pytest.mark.parametrize("seed", range(3))
-def test_antipodal_matches_numpy_reference(seed):
+def test_antipodal_matches_numpy_reference(seed, inset):
     rng = np.random.default_rng(seed)
     n, p_max = 3, 120
     # Points on spheres of 2-3.5 cm with exact outward normals (some zeroed), plus clutter points.
@@ -232,9 +250,17 @@ def test_antipodal_matches_numpy_reference(seed):
         normals[w, rng.random(p_max) < 0.1] = 0.0
         points[w, -10:] = centers[w] + rng.uniform(-0.08, 0.08, (10, 3))  # stray points may block a gripper
     cam = centers + np.array([0.3, 0.0, 0.2])
-    got = _predict(points.astype(np.float32), normals.astype(np.float32), counts, cam.astype(np.float32), 48)
+    for w in range(n):  # a third of the points get contour normals (perpendicular to their viewing ray)
+        ray = points[w] - cam[w]
+        ray /= np.linalg.norm(ray, axis=1, keepdims=True)
+        contour = (rng.random(p_max) < 0.3) & (np.linalg.norm(normals[w], axis=1) > 0.5)
+        flat = normals[w] - np.sum(normals[w] * ray, axis=1, keepdims=True) * ray
+        normals[w, contour] = flat[contour] / np.linalg.norm(flat[contour], axis=1, keepdims=True)
+    params = dict(PARAMS, silhouette_inset=inset)
+    got = _predict(points.astype(np.float32), normals.astype(np.float32), counts, cam.astype(np.float32), 48, params)
     ref_p, ref_frames, ref_w, ref_s = antipodal_reference(points.astype(np.float32).astype(np.float64),
-                                                          normals.astype(np.float32).astype(np.float64), counts, cam, 48)
+                                                          normals.astype(np.float32).astype(np.float64), counts, cam, 48,
+                                                          p=params)
     filled = ref_s > 0
     np.testing.assert_array_equal(got["score"] > 0, filled)
     assert filled.sum() > 20
@@ -328,6 +354,58 @@ def test_grasps_on_rendered_shapes_close_through_antipodal_contacts(shape, conto
         assert math.degrees(math.acos(np.clip(surface_normals[1] @ y, -1, 1))) <= cone
         assert 0.05 <= out["score"][k] <= 1.0
         np.testing.assert_allclose(rot.T @ rot, np.eye(3), atol=1e-5)
+
+
+def _pixel_cylinder(radius, distance=0.5, pitch_h=0.0177, pitch_v=0.0109, rows=4):
+    """A vertical cylinder seen by a camera at the origin looking along +x, sampled like a depth
+    image: one point per pixel ray (``pitch_h`` x ``pitch_v`` rad) that hits it, with the radial
+    normal, and in each row the two outermost hits with contour normals (perpendicular to the ray,
+    pointing away from the cylinder's image)."""
+    pts, nrm = [], []
+    for m in range(-rows, rows + 1):
+        phi = m * pitch_v
+        row = []
+        for k in range(-20, 21):
+            theta = k * pitch_h
+            d = np.array([math.cos(theta) * math.cos(phi), math.sin(theta) * math.cos(phi), math.sin(phi)])
+            h = math.hypot(d[0], d[1])
+            u = d[:2] / h  # horizontal direction; the circle (x - distance)^2 + y^2 = radius^2
+            b = u[0] * distance
+            disc = b * b - (distance * distance - radius * radius)
+            if disc < 0:
+                continue
+            t = (b - math.sqrt(disc)) / h  # along the 3D ray
+            q = t * d
+            row.append((k, q, np.array([q[0] - distance, q[1], 0.0]) / radius))
+        for idx, (k, q, n) in enumerate(row):
+            if idx in (0, len(row) - 1):
+                ray = q / np.linalg.norm(q)
+                side = np.array([0.0, np.sign(k), 0.0])
+                n = side - (side @ ray) * ray
+                n /= np.linalg.norm(n)
+            pts.append(q)
+            nrm.append(n)
+    return np.array(pts), np.array(nrm)
+
+
+@pytest.mark.parametrize("radius, inset, grasped", [
+    (0.041, 0.0, True),    # a mug's body: its silhouette pixels are 6.8 cm apart, inside the 7.3 cm opening
+    (0.041, 1.0, False),   # ... but with a pixel's reach past each, the body does not fit
+    (0.030, 1.0, True),    # a 6 cm can fits either way
+    (0.030, 0.0, True),
+])
+def test_silhouette_inset_drops_pairs_across_a_body_wider_than_the_opening(radius, inset, grasped):
+    pts, nrm = _pixel_cylinder(radius)
+    widest = GEOMETRY.max_opening - 2 * 0.003
+    got = _predict(pts[None].astype(np.float32), nrm[None].astype(np.float32), np.array([len(pts)], np.int32),
+                   np.zeros((1, 3), np.float32), 48, dict(PARAMS, friction=0.5, silhouette_inset=inset))
+    filled = got["score"][0] > 0
+    assert filled.any() == grasped
+    if grasped:
+        assert np.all(got["width"][0][filled] <= widest)
+    ref = antipodal_reference(pts[None], nrm[None], np.array([len(pts)]), np.zeros((1, 3)), 48,
+                              p=dict(PARAMS, friction=0.5, silhouette_inset=inset))[3]
+    np.testing.assert_array_equal(ref[0] > 0, filled)
 
 
 def test_empty_roi_gives_no_grasps():

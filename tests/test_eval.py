@@ -436,6 +436,20 @@ def test_a_run_config_saved_before_the_crease_test_plays_without_it():
     assert load_run_config(REPO / "checkpoints" / "b1z1" / "gamma")[0].grasp.crease_angle_deg == 20.0
 
 
+def test_a_run_config_saved_before_the_silhouette_inset_plays_without_it():
+    """The committed runs trained with the antipodal predictor taking a pair by its width alone: their
+    stored grasp sections lack grasp.silhouette_inset, and they play as trained (0) unless overridden."""
+    from omegaconf import OmegaConf
+
+    from gamma_newton.rl.policy import load_run_config
+
+    for name in ("gamma", "nofusion"):
+        run = REPO / "checkpoints" / "b1z1" / name
+        assert "silhouette_inset" not in OmegaConf.load(run / "train_config.yaml").grasp
+        assert load_run_config(run)[0].grasp.silhouette_inset == 0.0
+    assert OmegaConf.load(REPO / "conf" / "grasp" / "antipodal.yaml").silhouette_inset == 1.0
+
+
 def test_the_lift_test_rejects_a_lift_without_lift_steps_or_with_negative_phases():
     from omegaconf import OmegaConf
 

@@ -14,3 +14,6 @@ crease_angle_deg: 20.0  # [deg] drop pairs across a box's edges (contour contact
                         # precision rises with it, the round ones' holds (docs/PERCEPTION.md)
 face_radius: 0.03       # [m] the crease test's neighbourhood of a contact
 planar_angle_deg: 2.0   # [deg] face normals this close make a flat face (a cylinder at 2 mm per pixel turns 4 deg a pixel)
+silhouette_inset: 1.0   # a pair is taken only when width + this many pixel spacings at each contour contact fits
+                        # the opening: the surface reaches up to a pixel past a silhouette pixel, so a mug's
+                        # 8.2 cm body reads 6-7 cm; 0: the width alone (docs/PERCEPTION.md)

@@ -32,11 +32,14 @@ class AntipodalPredictor:
             edges); None: no crease test.
         face_radius: How far from a contact the flat face's points are looked for [m].
         planar_angle_deg: Two neighbouring face normals within this angle make a flat face.
+        silhouette_inset: k: a pair is taken only when its width plus k times the pixel spacing
+            at each contour contact fits the opening (the surface reaches up to a pixel past a
+            silhouette pixel); 0: the width alone.
     """
 
     def __init__(self, geometry, device: str, *, friction: float, num_angles: int, approach_spread_deg: float,
                  min_width: float, clearance: float, contact_offsets=(0.0,), crease_angle_deg: float | None,
-                 face_radius: float, planar_angle_deg: float):
+                 face_radius: float, planar_angle_deg: float, silhouette_inset: float = 0.0):
         if friction <= 0 or num_angles < 1:
             raise ValueError(f"antipodal predictor needs friction > 0 and num_angles >= 1 (got {friction}, {num_angles})")
         self.geometry = geometry
@@ -58,6 +61,9 @@ class AntipodalPredictor:
         self.crease_sine = 0.0 if crease_angle_deg is None else math.sin(math.radians(crease_angle_deg))
         self.face_radius = float(face_radius)
         self.cos_planar = math.cos(math.radians(planar_angle_deg))
+        if silhouette_inset < 0:
+            raise ValueError(f"silhouette_inset must be >= 0 (0: no inset), got {silhouette_inset}")
+        self.silhouette_inset = float(silhouette_inset)
 
     def predict(self, points: wp.array2d, normals: wp.array2d, counts: wp.array, camera_transforms: wp.array,
                 out: GraspBatch) -> None:
@@ -71,7 +77,7 @@ class AntipodalPredictor:
                     float(g.max_opening), self.clearance, self.approach_spread, float(g.finger_depth),
                     float(g.finger_width), float(g.finger_thickness), float(g.palm_depth), float(g.palm_width),
                     float(g.palm_height), float(g.tip_to_grasp), self.contact_offsets, self.crease_sine,
-                    self.face_radius, self.cos_planar],
+                    self.face_radius, self.cos_planar, self.silhouette_inset],
             outputs=[out.position, out.quat, out.width, out.score], device=self.device,
         )
 

@@ -35,6 +35,25 @@ def _is_face_point(points: wp.array2d[wp.vec3], normals: wp.array2d[wp.vec3], w:
 
 
 @wp.func
+def _silhouette_inset(points: wp.array2d[wp.vec3], normals: wp.array2d[wp.vec3], w: int, count: int, c: int,
+                      eye: wp.vec3) -> float:
+    """How far the surface may reach past RoI point c across its contour normal [m]: the distance to
+    its nearest RoI neighbour (the pixel spacing there) when c is a contour point, else 0."""
+    n = normals[w, c]
+    pc = points[w, c]
+    if wp.length(n) < 0.5 or wp.abs(wp.dot(n, wp.normalize(pc - eye))) >= CONTOUR_COSINE:
+        return 0.0
+    spacing = float(1.0e9)
+    for j in range(count):
+        d = wp.length(points[w, j] - pc)
+        if j != c and d > 1.0e-9:
+            spacing = wp.min(spacing, d)
+    if spacing > 1.0e8:
+        return 0.0
+    return spacing
+
+
+@wp.func
 def _line_distance(p: wp.vec3, a: wp.vec3, b: wp.vec3) -> float:
     """Distance of p from the line through a and b (from a when they coincide)."""
     ab = b - a
@@ -123,6 +142,7 @@ def antipodal_grasps(
     crease_sine: float,
     face_radius: float,
     cos_planar: float,
+    silhouette_inset: float,
     out_position: wp.array2d[wp.vec3],
     out_quat: wp.array2d[wp.quat],
     out_width: wp.array2d[wp.float32],
@@ -154,6 +174,14 @@ def antipodal_grasps(
     ``acos(cos_planar)``) has a normal more than ``asin(crease_sine)`` from perpendicular to the
     closing axis, the pair is dropped. Seen face-on, the visible face is perpendicular to the
     closing axis and the pair stays.
+
+    Silhouette inset (``silhouette_inset`` k > 0): a contour contact is the centre of the last pixel
+    on the object, so the surface reaches up to one pixel past it: a pair across a silhouette is
+    narrower than the object there. A contour contact's inset is its distance to the nearest RoI
+    point (:func:`_silhouette_inset`, the pixel spacing at its depth; 0 for other contacts), and a
+    partner is taken only when ``width + k (inset_i + inset_j) <= max_opening - 2 clearance``
+    (a mug's 8.2 cm body, seen as 6-7 cm between its silhouette pixels, does not fit a 7.3 cm
+    opening).
     """
     w, s = wp.tid()
     capacity = out_score.shape[1]
@@ -174,6 +202,10 @@ def antipodal_grasps(
         return
     cos_cone = wp.cos(cone_half_angle)
     widest = max_opening - 2.0 * clearance
+    eye = wp.transform_get_translation(camera_transforms[w])
+    inset_i = float(0.0)
+    if silhouette_inset > 0.0:
+        inset_i = silhouette_inset * _silhouette_inset(points, normals, w, count, i, eye)
     best = int(-1)
     best_margin = float(-1.0)
     for j in range(count):
@@ -191,6 +223,9 @@ def antipodal_grasps(
             continue
         margin = 1.0 - wp.max(wp.acos(wp.min(ci, 1.0)), wp.acos(wp.min(cj, 1.0))) / cone_half_angle
         if margin > best_margin:
+            if silhouette_inset > 0.0:
+                if dist + inset_i + silhouette_inset * _silhouette_inset(points, normals, w, count, j, eye) > widest:
+                    continue
             best_margin = margin
             best = j
     if best < 0:
@@ -198,7 +233,6 @@ def antipodal_grasps(
     pj = points[w, best]
     width = wp.length(pj - pi)
     y = (pj - pi) / width
-    eye = wp.transform_get_translation(camera_transforms[w])
     if crease_sine > 0.0:
         for contact in range(2):
             c = i

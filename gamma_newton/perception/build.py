@@ -40,6 +40,7 @@ def antipodal_from_config(geometry, grasp, device: str) -> AntipodalPredictor:
         approach_spread_deg=grasp.approach_spread_deg, min_width=grasp.min_width, clearance=grasp.clearance,
         contact_offsets=list(grasp.contact_offsets), crease_angle_deg=grasp.crease_angle_deg,
         face_radius=grasp.face_radius, planar_angle_deg=grasp.planar_angle_deg,
+        silhouette_inset=grasp.silhouette_inset,
     )
 
 

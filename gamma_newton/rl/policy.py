@@ -37,6 +37,9 @@ def load_run_config(run: Path) -> tuple[DictConfig, dict]:
         cfg.grasp.crease_angle_deg = None
         cfg.grasp.face_radius = current.face_radius
         cfg.grasp.planar_angle_deg = current.planar_angle_deg
+    if cfg.get("grasp") is not None and cfg.grasp.get("name") == "antipodal" and "silhouette_inset" not in cfg.grasp:
+        # Runs from before the antipodal predictor's silhouette inset took a pair by its width alone.
+        cfg.grasp.silhouette_inset = 0.0
     if "sim" in cfg and "print_iteration_limits" not in cfg.sim:
         # Runs from before the solver's iteration limits were counted (only a logging choice).
         cfg.sim.print_iteration_limits = OmegaConf.load(conf_file("sim", "mujoco")).print_iteration_limits
