@@ -1,5 +1,5 @@
 # tools/record.py: the deployment runtime's per-frame inputs of simulated episodes, to an .npz file.
-#   python tools/record.py checkpoint=checkpoints/b1z1/gamma/model_816.pt episodes=non_cluttered record.num_episodes=4
+#   python tools/record.py checkpoint=checkpoints/b1z1/gamma/model_961.pt episodes=non_cluttered record.num_episodes=4
 #   python tools/record.py checkpoint=... record.num_episodes=2 record.model=policy.onnx record.out=rec.npz
 # The task is the checkpoint's run config (as tools/eval.py plays it); the episodes are the first
 # record.num_episodes of the stored set `episodes`, one world each, each recorded until it ends.

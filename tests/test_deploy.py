@@ -35,10 +35,10 @@ def recorded(tmp_path_factory):
     from gamma_newton.rl.train import load_checkpoint
 
     run_cfg, meta = load_run_config(RUN)
-    checkpoint = load_checkpoint(RUN / "model_816.pt")
+    checkpoint = load_checkpoint(RUN / "model_961.pt")
     actor, _ = build_actor(RUN, checkpoint)
     path = tmp_path_factory.mktemp("deploy") / "policy.onnx"
-    metadata = run_metadata(meta, run_cfg, checkpoint="model_816.pt", iteration=checkpoint["iter"],
+    metadata = run_metadata(meta, run_cfg, checkpoint="model_961.pt", iteration=checkpoint["iter"],
                             input_names=actor.as_onnx().input_names, arm_joint_limits=arm_limits_from_usd(run_cfg.robot))
     export_onnx(actor, path, metadata=metadata, check_batches=(1,))
     # The released run's task and perception on a small scene; no grasp call ends an episode in the window.
@@ -298,7 +298,7 @@ def test_record_and_replay_tools_agree_on_a_stored_episode(recorded, tmp_path):
                               capture_output=True, text=True, timeout=600)
 
     out = tmp_path / "rec.npz"
-    proc = run("record.py", f"checkpoint={RUN / 'model_816.pt'}", "device=cpu", "record.num_episodes=1",
+    proc = run("record.py", f"checkpoint={RUN / 'model_961.pt'}", "device=cpu", "record.num_episodes=1",
                "record.max_steps=14", f"record.model={path}", f"record.out={out}")
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "wrote" in proc.stdout and out.is_file()

@@ -377,7 +377,7 @@ def test_grasp_predictor_replaces_the_runs_predictor_and_names_the_row():
     from gamma_newton.config import conf_file
     from gamma_newton.eval.policies import method_name, task_config
 
-    checkpoint = str(REPO / "checkpoints" / "b1z1" / "gamma" / "model_816.pt")
+    checkpoint = str(REPO / "checkpoints" / "b1z1" / "gamma" / "model_961.pt")
     run_cfg = task_config(compose(["device=cpu", "eval.grasp_predictor=oracle"], config_name="eval"), checkpoint, None)
     oracle = OmegaConf.load(conf_file("grasp", "oracle"))
     assert run_cfg.grasp.name == "oracle" and run_cfg.grasp.facing_angle_deg == oracle.facing_angle_deg

@@ -1,6 +1,6 @@
 """Record the deployment runtime's per-frame inputs of simulated episodes (``gamma_newton.deploy``).
 
-    python tools/record.py checkpoint=checkpoints/b1z1/gamma/model_816.pt episodes=non_cluttered record.num_episodes=4
+    python tools/record.py checkpoint=checkpoints/b1z1/gamma/model_961.pt episodes=non_cluttered record.num_episodes=4
     python tools/record.py checkpoint=... record.num_episodes=2 record.model=policy.onnx record.out=rec.npz
 
 Plays the first ``record.num_episodes`` episodes of the stored set ``episodes`` (one world each) with the

@@ -12,6 +12,6 @@ print_iteration_limits: false   # counted (Sim/iteration_limit_worlds), not prin
 multiccd: true        # mesh-on-box contacts need several points, or resting objects rock
 contact_gap: 0.01     # Newton's 0.1 m default costs ~17% physics speed (STACK.md)
 cuda_graph: true
-capture_step: false   # the whole GAMMA step as CUDA graphs (one per step kind); off until its speed-up is measured
+capture_step: false   # the whole GAMMA step as CUDA graphs (one per step kind); off: 0.95x collection at 4096 worlds (docs/BENCHMARKS.md)
 nan_guard_max_speed: 100.0
 cuda_output: null      # cubin: load a kernel cache precompiled by tools/precompile_kernels.py (WARP_CACHE_PATH)

@@ -94,6 +94,9 @@ robot:
       - 2.0
     arm_link_radius: null
     arm_gain: null
+    approach_swing: null
+    transit_height: null
+    arm_step: null
   cameras:
     gripper:
       body: link06
@@ -195,6 +198,7 @@ sim:
   multiccd: true
   contact_gap: 0.01
   cuda_graph: true
+  capture_step: false
   nan_guard_max_speed: 100.0
   cuda_output: cubin
 env:
@@ -327,10 +331,10 @@ reward:
       weight: 10.0
 train:
   max_iterations: 1500
-  resume: /tmp/runs/rel2/model_793.pt
-  resume_widen_inputs: true
-  max_wall_s: 200.0
-  log_dir: /tmp/runs/rel3
+  resume: /tmp/gn/train/model_909.pt
+  resume_widen_inputs: false
+  max_wall_s: 330.0
+  log_dir: /tmp/gn/train2
   tf32: true
   runner:
     num_steps_per_env: 24
