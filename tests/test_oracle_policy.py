@@ -203,8 +203,8 @@ def test_a_pregrasp_on_another_branch_of_the_arm_is_out_of_reach():
 
 
 def test_a_robot_sets_its_own_transit_height_over_the_oracles():
-    """``robot.planner.transit_height`` (Fetch 0.2 m) replaces ``oracle.transit_height``; null keeps it."""
-    for robot, expected in (("fetch", 0.2), ("b1z1", None)):
+    """``robot.planner.transit_height`` (Fetch and Spot 0.2 m) replaces ``oracle.transit_height``; null keeps it."""
+    for robot, expected in (("fetch", 0.2), ("spot", 0.2), ("b1z1", None)):
         composed = compose(["device=cpu", f"robot={robot}", "oracle.transit_height=0.05"], config_name="eval")
         assert composed.robot.planner.transit_height == expected
         height = composed.robot.planner.transit_height

@@ -41,6 +41,8 @@ planner:
                           # at 0.5 the shoulder pitch (900 N m/rad, damping ratio ~0.4 with the arm out) swung +-0.1 rad about the grasp
   arm_step: 0.03          # [rad] the oracle's arm targets change by at most this per policy step (null: oracle.arm_lead, 0.15, with the
                           # action's 0.05): the 2.2 rad swing out of the stow pose at 1.5 rad/s; at 2.5 rad/s 2 of the first 8 missed, not 0
+  transit_height: 0.2     # [m] the oracle's transit waypoint above the pre-grasp (oracle.transit_height 0): 86.0 % against 83.0 %
+                          # on the first 200 non-cluttered episodes, 4 fewer stalls (docs/ASSETS.md)
 # Grasp frame (shared by the robot's gripper pose and every grasp pose): origin at grasp_offset in
 # grasp_body, x = approach axis (jaws point along +x), y = closing axis, z = x cross y. The asset turns
 # Menagerie's wrist frame so that its y is the jaw's closing axis with the moving jaw on +y.
