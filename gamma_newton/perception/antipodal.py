@@ -39,7 +39,7 @@ class AntipodalPredictor:
 
     def __init__(self, geometry, device: str, *, friction: float, num_angles: int, approach_spread_deg: float,
                  min_width: float, clearance: float, contact_offsets=(0.0,), crease_angle_deg: float | None,
-                 face_radius: float, planar_angle_deg: float, silhouette_inset: float = 0.0):
+                 face_radius: float, planar_angle_deg: float, silhouette_inset: float):
         if friction <= 0 or num_angles < 1:
             raise ValueError(f"antipodal predictor needs friction > 0 and num_angles >= 1 (got {friction}, {num_angles})")
         self.geometry = geometry
