@@ -102,15 +102,16 @@ def _place_views(env, rng: np.random.Generator, cfg) -> None:
     newton.eval_fk(env.model, env.state_0.joint_q, env.state_0.joint_qd, env.state_0)
 
 
-def _dump_rows(dump, view, name, pose, camera, p_p, p_q, width, score, gt, max_distance, nearest) -> None:
+def _dump_rows(dump, view, name, pose, camera, p_p, p_q, width, score, gt, max_distance) -> None:
     """Append one view's predictions, moved into the target's frame, with their nearest ground truth."""
+    from gamma_newton.perception.metrics import nearest_ground_truth
     from gamma_newton.utils.quaternions import quat_conjugate, quat_multiply
 
     inv = quat_conjugate(pose[3:]).expand(len(p_p), 4)
     local_p = quat_rotate(inv, p_p - pose[:3])
     local_q = quat_multiply(inv, p_q)
     eye = quat_rotate(quat_conjugate(pose[3:])[None], (camera[:3] - pose[:3])[None])[0]
-    distance, angle, index = nearest(local_p, local_q, gt["position"], gt["quat_xyzw"], max_distance=max_distance)
+    distance, angle, index = nearest_ground_truth(local_p, local_q, gt["position"], gt["quat_xyzw"], max_distance=max_distance)
     rows = {"view": np.full(len(p_p), view), "object": np.full(len(p_p), name), "position": local_p.numpy(),
             "quat_xyzw": local_q.numpy(), "width": width.numpy(), "score": score.numpy(),
             "camera": np.repeat(eye.numpy()[None], len(p_p), 0),
@@ -133,7 +134,7 @@ def main(cfg: DictConfig) -> None:
     from gamma_newton.envs.mm_env import MobileManipEnv
     from gamma_newton.perception.pipeline import PerceptionPipeline
     from gamma_newton.perception.grasp_annotation import load_ground_truth_grasps
-    from gamma_newton.perception.metrics import grasps_in_world, match_matrix, nearest_ground_truth
+    from gamma_newton.perception.metrics import grasps_in_world, match_matrix
 
     check_section(cfg, "eval", EvalPredictorCfg)
     out = run_dir(cfg.eval.out)
@@ -188,7 +189,7 @@ def main(cfg: DictConfig) -> None:
                 row["covered"] += int(strict[:, facing].any(0).sum())
             if cfg.eval.dump and len(p_p):
                 _dump_rows(dump, views - 1, name, pose, cams[w], p_p, p_q, pred["width"][w][filled],
-                           pred["score"][w][filled], gt[name], paper_d, nearest_ground_truth)
+                           pred["score"][w][filled], gt[name], paper_d)
 
     def summarise(row):
         ratio = lambda a, b: row[a] / row[b] if row[b] else float("nan")  # noqa: E731

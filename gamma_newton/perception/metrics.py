@@ -41,6 +41,16 @@ def _half_turn_about_x(q: torch.Tensor) -> torch.Tensor:
     return torch.stack([w, z, -y, -x], dim=-1)
 
 
+def _pair_errors(pred_position, pred_quat, gt_position, gt_quat, symmetric: bool) -> tuple[torch.Tensor, torch.Tensor]:
+    """(P, G) position distance [m] and rotation angle [rad] of every prediction-ground truth pair;
+    with ``symmetric`` the angle is the smaller one to the ground truth and to its half turn about x."""
+    dist = torch.cdist(pred_position.double(), gt_position.double())
+    angle = rotation_angle(pred_quat[:, None, :], gt_quat[None, :, :])
+    if symmetric:
+        angle = torch.minimum(angle, rotation_angle(pred_quat[:, None, :], _half_turn_about_x(gt_quat)[None, :, :]))
+    return dist, angle
+
+
 def match_matrix(
     pred_position: torch.Tensor,
     pred_quat: torch.Tensor,
@@ -52,10 +62,7 @@ def match_matrix(
     symmetric: bool = True,
 ) -> torch.Tensor:
     """(P, G) bool: prediction i matches ground truth j. Inputs (P, 3), (P, 4), (G, 3), (G, 4)."""
-    dist = torch.cdist(pred_position.double(), gt_position.double())
-    angle = rotation_angle(pred_quat[:, None, :], gt_quat[None, :, :])
-    if symmetric:
-        angle = torch.minimum(angle, rotation_angle(pred_quat[:, None, :], _half_turn_about_x(gt_quat)[None, :, :]))
+    dist, angle = _pair_errors(pred_position, pred_quat, gt_position, gt_quat, symmetric)
     return (dist <= max_distance) & (angle <= math.radians(max_angle_deg))
 
 
@@ -71,10 +78,7 @@ def nearest_ground_truth(
     """Per prediction (P,): distance [m] to the nearest ground-truth position, the smallest rotation
     angle [deg] to a ground truth within ``max_distance`` (NaN where none is) and that ground truth's
     index (-1 where none is). Inputs as :func:`match_matrix`."""
-    dist = torch.cdist(pred_position.double(), gt_position.double())
-    angle = rotation_angle(pred_quat[:, None, :], gt_quat[None, :, :])
-    if symmetric:
-        angle = torch.minimum(angle, rotation_angle(pred_quat[:, None, :], _half_turn_about_x(gt_quat)[None, :, :]))
+    dist, angle = _pair_errors(pred_position, pred_quat, gt_position, gt_quat, symmetric)
     angle = torch.where(dist <= max_distance, torch.rad2deg(angle), torch.full_like(angle, math.inf))
     nearest = dist.min(dim=1).values if dist.shape[1] else torch.full((dist.shape[0],), math.inf, dtype=dist.dtype)
     if angle.shape[1] == 0:
