@@ -12,7 +12,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-__all__ = ["REPO_ROOT", "ASSET_ROOT", "ObjectAsset", "ObjectInfo", "asset_path", "load_object_index", "load_object_mesh"]
+__all__ = [
+    "REPO_ROOT", "ASSET_ROOT", "ObjectAsset", "ObjectInfo", "asset_path", "load_object_index", "load_object_mesh",
+    "support_margin",
+]
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 ASSET_ROOT = REPO_ROOT / "assets" / "usd"
@@ -120,3 +123,46 @@ def mesh_volume(vertices: np.ndarray, indices: np.ndarray) -> float:
     """Enclosed volume of a closed triangle mesh [m^3] (divergence theorem; absolute value)."""
     tri = vertices[indices.reshape(-1, 3)].astype(np.float64)
     return float(abs(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum()) / 6.0)
+
+
+def support_margin(vertices: np.ndarray, center_of_mass: np.ndarray, tolerance: float = 1e-3) -> float:
+    """Signed distance [m] from the centre of mass's floor projection to the edge of the support polygon.
+
+    The support polygon is the convex hull, in x/y, of the vertices within ``tolerance`` [m] of the
+    lowest one: where a rigid body (or its convex hull, which has the same lowest vertices) touches
+    a flat floor in the pose the vertices are given in, z up. Positive: the body rests in that pose,
+    and a push must tip the centre of mass that far sideways; negative: it topples. Fewer than three
+    support points (or collinear ones) give a polygon of no area, and the margin is minus the
+    distance to the nearest support point or segment.
+
+    Args:
+        vertices: (V, 3) [m].
+        center_of_mass: (3,) [m], in the vertices' frame.
+        tolerance: [m] height above the lowest vertex that still touches the floor.
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    v = np.asarray(vertices, dtype=np.float64)
+    if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0:
+        raise ValueError(f"vertices must be (V, 3) with V > 0, got shape {v.shape}")
+    c = np.asarray(center_of_mass, dtype=np.float64).reshape(3)[:2]
+    low = v[v[:, 2] <= v[:, 2].min() + tolerance, :2]
+    try:
+        ring = low[ConvexHull(low).vertices]  # counter-clockwise
+    except (QhullError, ValueError):
+        ring = None
+    if ring is None:  # a point or a segment: no area to rest on
+        if len(low) == 1 or np.ptp(low, axis=0).max() < 1e-12:
+            return -float(np.linalg.norm(c - low[0]))
+        axis = low[np.argmax(np.linalg.norm(low - low[0], axis=1))] - low[0]
+        t = np.clip((low - low[0]) @ axis / (axis @ axis), 0.0, 1.0)
+        t_c = np.clip((c - low[0]) @ axis / (axis @ axis), t.min(), t.max())
+        return -float(np.linalg.norm(c - (low[0] + t_c * axis)))
+    edges = np.roll(ring, -1, axis=0) - ring
+    inward = np.stack([-edges[:, 1], edges[:, 0]], axis=1) / np.linalg.norm(edges, axis=1, keepdims=True)
+    signed = ((c - ring) * inward).sum(axis=1)  # >= 0 on the inner side of every edge
+    if (signed >= 0.0).all():
+        return float(signed.min())
+    # Outside: the distance to the polygon is the least distance to its edges (segments).
+    t = np.clip(((c - ring) * edges).sum(axis=1) / (edges * edges).sum(axis=1), 0.0, 1.0)
+    return -float(np.linalg.norm(ring + t[:, None] * edges - c, axis=1).min())

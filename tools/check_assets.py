@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
 ROBOT = REPO / "assets" / "usd" / "b1z1" / "b1z1.usda"
 OBJ_DIR = REPO / "assets" / "usd" / "objects"
 
@@ -23,6 +24,8 @@ def check_objects() -> bool:
     import trimesh
     import yaml
     from pxr import Usd, UsdGeom, UsdPhysics
+
+    from gamma_newton.assets import support_margin
 
     ok = True
     index = yaml.safe_load((OBJ_DIR / "index.yaml").read_text())["objects"]
@@ -36,14 +39,17 @@ def check_objects() -> bool:
         f = np.array(mesh.GetFaceVertexIndicesAttr().Get(), dtype=np.int64).reshape(-1, 3)
         tm = trimesh.Trimesh(v, f, process=False)
         mass = UsdPhysics.MassAPI(root).GetMassAttr().Get()
+        com = np.array(UsdPhysics.MassAPI(root).GetCenterOfMassAttr().Get(), dtype=np.float64)
+        rests = support_margin(v, com)  # < 0: it topples from the pose scenes spawn it in
         ext = v.max(0) - v.min(0)
         vol = tm.volume if tm.is_watertight else tm.convex_hull.volume
         good = (len(meshes) == 1 and np.isfinite(v).all() and vol > 0 and 0 < len(f) <= 1600
                 and abs(v[:, 2].min()) < 1e-6 and np.allclose((v.max(0) + v.min(0))[:2] / 2, 0, atol=1e-5)
-                and mass and mass > 0 and root.HasAPI(UsdPhysics.RigidBodyAPI))
+                and mass and mass > 0 and root.HasAPI(UsdPhysics.RigidBodyAPI) and rests > 0.0)
         ok &= bool(good)
         print(f"  {e['name']:10s} tris={len(f):5d} bbox=({ext[0]*100:5.1f},{ext[1]*100:5.1f},{ext[2]*100:5.1f}) cm "
-              f"mass={mass:.3f} kg vol={vol*1e6:8.1f} cm3 watertight={tm.is_watertight} {'OK' if good else 'FAIL'}")
+              f"mass={mass:.3f} kg vol={vol*1e6:8.1f} cm3 watertight={tm.is_watertight} "
+              f"rests upright={'yes' if rests > 0 else 'NO'} (margin {rests*100:+.2f} cm) {'OK' if good else 'FAIL'}")
     return ok
 
 
