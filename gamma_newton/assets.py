@@ -149,20 +149,22 @@ def support_margin(vertices: np.ndarray, center_of_mass: np.ndarray, tolerance: 
     low = v[v[:, 2] <= v[:, 2].min() + tolerance, :2]
     try:
         ring = low[ConvexHull(low).vertices]  # counter-clockwise
-    except (QhullError, ValueError):
-        ring = None
-    if ring is None:  # a point or a segment: no area to rest on
-        if len(low) == 1 or np.ptp(low, axis=0).max() < 1e-12:
-            return -float(np.linalg.norm(c - low[0]))
+    except (QhullError, ValueError):  # a point or a segment: no area to rest on
         axis = low[np.argmax(np.linalg.norm(low - low[0], axis=1))] - low[0]
-        t = np.clip((low - low[0]) @ axis / (axis @ axis), 0.0, 1.0)
-        t_c = np.clip((c - low[0]) @ axis / (axis @ axis), t.min(), t.max())
-        return -float(np.linalg.norm(c - (low[0] + t_c * axis)))
+        along = (low - low[0]) @ axis
+        ends = low[[np.argmin(along), np.argmax(along)]]
+        return -_distance_to_segments(c, ends[:1], ends[1:])
     edges = np.roll(ring, -1, axis=0) - ring
     inward = np.stack([-edges[:, 1], edges[:, 0]], axis=1) / np.linalg.norm(edges, axis=1, keepdims=True)
     signed = ((c - ring) * inward).sum(axis=1)  # >= 0 on the inner side of every edge
     if (signed >= 0.0).all():
         return float(signed.min())
-    # Outside: the distance to the polygon is the least distance to its edges (segments).
-    t = np.clip(((c - ring) * edges).sum(axis=1) / (edges * edges).sum(axis=1), 0.0, 1.0)
-    return -float(np.linalg.norm(ring + t[:, None] * edges - c, axis=1).min())
+    return -_distance_to_segments(c, ring, ring + edges)
+
+
+def _distance_to_segments(point: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> float:
+    """Least distance from ``point`` (2,) to the segments ``starts`` -> ``ends`` (S, 2); a segment may be a point."""
+    span = ends - starts
+    length2 = np.maximum((span * span).sum(axis=1), 1e-30)
+    t = np.clip(((point - starts) * span).sum(axis=1) / length2, 0.0, 1.0)
+    return float(np.linalg.norm(starts + t[:, None] * span - point, axis=1).min())
