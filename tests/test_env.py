@@ -69,7 +69,7 @@ def _quat_rotate(q, v):
 def test_clutter_rests_on_the_receptacle_after_settling(env8):
     """Right after construction every placed object rests on the top: its lowest point is on the
     surface (nothing fell through, nothing sank in or floats), it stayed on the top, and the world
-    is at rest. Objects may tip over (a teddy or a lemon does), they may not interpenetrate."""
+    is at rest. They may not interpenetrate."""
     from gamma_newton.assets import load_object_mesh
 
     poses = env8.object_poses().numpy().astype(np.float64)
@@ -96,6 +96,30 @@ def test_clutter_rests_on_the_receptacle_after_settling(env8):
         linear = objects_qd.reshape(-1, 6)[:, :3]
         assert np.linalg.norm(linear, axis=1).max() < 0.1, f"world {w}: an object still slides or falls"
     assert checked >= 8 * 9  # about ten objects per receptacle
+
+
+def _world_up_in_body(q) -> np.ndarray:
+    """World +z in the frame of unit quaternion q = (x, y, z, w): the third row of its rotation."""
+    x, y, z, w = q
+    return np.array([2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)])
+
+
+def test_objects_keep_their_spawn_orientation_after_settling(env8):
+    """Every object is authored in a rest pose (tools/check_assets.py), so settling leaves it as
+    spawned: world up in its frame moves by less than 3 deg. The ground-truth grasps are annotated
+    with the support plane at the object's z = 0, which only holds in that pose (the teddy, authored
+    standing, used to tip over by about 105 deg in every scene)."""
+    poses = env8.object_poses().numpy().astype(np.float64)
+    checked = 0
+    for w, scene in enumerate(env8.world.scenes):
+        ep = env8.world.episodes[w][0]
+        for slot in np.flatnonzero(ep.object_placed):
+            spawned = _world_up_in_body(ep.object_poses[slot, 3:])
+            settled = _world_up_in_body(poses[w, slot, 3:])
+            tilt = math.degrees(math.acos(float(np.clip(spawned @ settled, -1.0, 1.0))))
+            assert tilt < 3.0, f"world {w} {scene.object_names[slot]}: tilted {tilt:.1f} deg while settling"
+            checked += 1
+    assert checked >= 8 * 9
 
 
 def test_base_velocity_commands_move_along_heading(env8):

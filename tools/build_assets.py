@@ -502,8 +502,12 @@ OBJECTS = {
     "milk": ("robosuite", f"{RS_OBJ}/milk.stl", (0, 0, 0), (1.3, 1.3, 1.0), 0.55, "0.5 l milk carton (full)"),
     "mug": ("pybullet", "pybullet_data/objects/mug.obj", (0, 0, 0), (1.0, 1.0, 1.0), 0.35, "ceramic mug"),
     "duck": ("pybullet", "pybullet_data/duck.obj", (90, 0, 0), (0.05, 0.05, 0.05), 0.05, "rubber duck"),
-    "teddy": ("pybullet", "pybullet_data/teddy2_VHACD_CHs.obj", (90, 0, 0), (0.13, 0.13, 0.13), 0.08,
-              "small plush teddy bear (union of V-HACD convex pieces)"),
+    # The teddy is built lying on its side: its upright pose is not a rest pose (the centre of mass
+    # projects 1.6 cm outside a 0.26 cm^2 support) and it tipped into this pose in every scene. The
+    # rotation is the source's x 90 followed by the convex hull's stable pose with that world up
+    # (trimesh.poses.compute_stable_poses, probability 0.15), its yaw dropped (docs/PERCEPTION.md).
+    "teddy": ("pybullet", "pybullet_data/teddy2_VHACD_CHs.obj", (-161.9, 30.6, 0), (0.13, 0.13, 0.13), 0.08,
+              "small plush teddy bear lying on its side (union of V-HACD convex pieces)"),
     "domino": ("pybullet", "pybullet_data/domino/domino.obj", (0, 0, 0), (1.0, 1.0, 1.0), 0.015, "domino tile, standing on its short edge"),
     "toy_brick": ("pybullet", "pybullet_data/lego/lego.obj", (90, 0, 0), (0.1, 0.1, 0.1), 0.012, "2x2 toy brick (Duplo-sized)"),
 }

@@ -79,10 +79,10 @@ objects:
     source: "pybullet: pybullet_data/teddy2_VHACD_CHs.obj"
     license: "zlib"
     mass_kg: 0.08
-    bbox_m: [0.0989, 0.0818, 0.1211]
+    bbox_m: [0.0881, 0.1121, 0.0826]
     triangles: 1500
     watertight: true
-    description: "small plush teddy bear (union of V-HACD convex pieces)"
+    description: "small plush teddy bear lying on its side (union of V-HACD convex pieces)"
   - name: domino
     file: "domino/domino.usda"
     source: "pybullet: pybullet_data/domino/domino.obj"
