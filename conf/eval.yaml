@@ -14,6 +14,7 @@ episodes: non_cluttered
 eval:
   num_episodes: null      # N episodes from first_episode on (null = to the end of the set)
   first_episode: 0        # where they start: with num_episodes, a shard of the set for one job
+  targets: null           # only the episodes with these targets, e.g. [teddy] (null = all)
   out: null               # null = the Hydra run folder
   method: null            # name in the results row; null = from the run (GAMMA, ReachMM, GAMMA w/o fusion)
   max_steps: null

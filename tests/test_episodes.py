@@ -84,6 +84,29 @@ def test_round_trip_order_and_subsets(tmp_path):
         back.subset(2, first_episode=15)
     with pytest.raises(ValueError, match="from episode 10 give 1..5"):
         back.subset(6, first_episode=10)
+    # A target filter: of the ids asked for, exactly those whose target is among the names, in both
+    # layouts; each world plays its kept rounds first.
+    names = sorted({back.target_name(i) for i in range(15)})
+    for keep in ([names[0]], names[:2]):
+        for first, n in ((0, None), (4, 8)):
+            ids = range(first, 15 if n is None else first + n)
+            want = [i for i in ids if back.target_name(i) in keep]
+            if not want:
+                continue
+            for one_world in (False, True):
+                scenes, episodes, rounds = back.subset(n, one_world_per_episode=one_world, first_episode=first, targets=keep)
+                played = sorted(back.episode_id(e.scene_index, e.episode_index)
+                                for bank, k in zip(episodes, rounds) for e in bank[:k])
+                assert played == want, (keep, first, n, one_world)
+                assert all(len(bank) == 3 and len({e.episode_index for e in bank}) == 3 for bank in episodes)
+                assert all(sc is back.scenes[bank[0].scene_index] for sc, bank in zip(scenes, episodes))
+    with pytest.raises(ValueError, match="unknown kettle; the targets of the cluttered set of b1z1 are"):
+        back.subset(None, targets=["kettle"])
+    with pytest.raises(ValueError, match="empty"):
+        back.subset(None, targets=[])
+    other = next(name for name in names if name != back.target_name(0))
+    with pytest.raises(ValueError, match="no episode among 0..0"):
+        back.subset(1, targets=[other])
 
 
 def test_bad_names_and_files_fail_clearly(tmp_path):

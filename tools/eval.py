@@ -37,6 +37,9 @@ class EvalCfg:
     first_episode: int = 0
     """Index of the first episode played: with ``num_episodes`` a shard of the set, for jobs that
     split it (their JSON files hold ``per_episode.episode_id``)."""
+    targets: list[str] | None = None
+    """Play only the episodes (of those chosen above) whose target is one of these objects, e.g.
+    ``'eval.targets=[teddy]'`` (null = every target)."""
     out: str | None = None
     """Folder of the JSON result and the markdown row (null = the Hydra run folder)."""
     method: str | None = None
@@ -105,7 +108,8 @@ def main(cfg: DictConfig) -> None:
     if one_world_per_episode is None:
         one_world_per_episode = resolve_device(cfg.device).startswith("cuda")
     scenes, episodes, rounds = episode_set.subset(cfg.eval.num_episodes, one_world_per_episode=bool(one_world_per_episode),
-                                                  first_episode=cfg.eval.first_episode)
+                                                  first_episode=cfg.eval.first_episode,
+                                                  targets=None if cfg.eval.targets is None else list(cfg.eval.targets))
     with open_dict(cfg):
         cfg.scene = OmegaConf.merge(cfg.scene, episode_set.meta["scene"])
     out = run_dir(cfg.eval.out)
@@ -122,8 +126,11 @@ def main(cfg: DictConfig) -> None:
     stem = f"eval_{cfg.robot.name}_{episode_set.name}_{slug}"
     if cfg.eval.first_episode:  # shards of one set written to one folder keep apart
         stem += f"_from{int(cfg.eval.first_episode)}"
+    if cfg.eval.targets is not None:
+        stem += "_" + "-".join(cfg.eval.targets)
     record = {**summary, "robot": cfg.robot.name, "episode_set": episode_set.name, "method": method,
-              "checkpoint": cfg.checkpoint, "first_episode": int(cfg.eval.first_episode), "seed": int(cfg.seed), "commit": commit, "device": env.device,
+              "checkpoint": cfg.checkpoint, "first_episode": int(cfg.eval.first_episode),
+              "targets": None if cfg.eval.targets is None else list(cfg.eval.targets), "seed": int(cfg.seed), "commit": commit, "device": env.device,
               "num_envs": env.num_envs, "one_world_per_episode": bool(one_world_per_episode), **timing, "blow_up_resets": env.sim.nan_reset_count(),
               "per_episode": {k: v.tolist() for k, v in results.items()}}
     tol_d, tol_a = (float(v) for v in cfg.task.grasp_sr_tolerance)

@@ -14,6 +14,7 @@ Files: ``episodes/<robot>/<name>.npz`` (``name`` = ``non_cluttered`` or ``clutte
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -76,8 +77,8 @@ class EpisodeSet:
         scene, round_ = episode_id % self.num_scenes, episode_id // self.num_scenes
         return self.scenes[scene].object_names[self.episodes[scene][round_].target_slot]
 
-    def subset(self, num_episodes: int | None, one_world_per_episode: bool = False, first_episode: int = 0
-               ) -> tuple[list[Scene], list[list[Episode]], np.ndarray]:
+    def subset(self, num_episodes: int | None, one_world_per_episode: bool = False, first_episode: int = 0,
+               targets: Sequence[str] | None = None) -> tuple[list[Scene], list[list[Episode]], np.ndarray]:
         """The worlds that play episodes ``first_episode .. first_episode + num_episodes - 1``
         (``num_episodes=None``: to the end of the set).
 
@@ -89,7 +90,9 @@ class EpisodeSet:
         round asked for. With ``one_world_per_episode`` every episode gets a world of its own (world
         ``i`` plays episode ``first_episode + i``: a copy of its scene whose list starts at its
         round): the same episodes in a quarter of the steps, for a GPU, where more worlds cost little.
-        ``first_episode`` cuts a set into shards that separate jobs play."""
+        ``first_episode`` cuts a set into shards that separate jobs play. ``targets`` (object names)
+        keeps, of those episodes, only the ones whose target is one of them; each world then plays
+        its scene's kept rounds first, in round order."""
         total = len(self)
         first = int(first_episode)
         if not 0 <= first < total:
@@ -100,6 +103,8 @@ class EpisodeSet:
             raise ValueError(f"eval.num_episodes={num_episodes}: the {self.name} set of {self.robot} has {total} episodes; "
                              f"from episode {first} give 1..{total - first} or null for all")
         s = self.num_scenes
+        if targets is not None:
+            return self._subset_by_target(range(first, first + n), list(targets), one_world_per_episode)
         if one_world_per_episode:
             ids = range(first, first + n)
             scenes = [self.scenes[i % s] for i in ids]
@@ -113,6 +118,34 @@ class EpisodeSet:
                 scenes.append(self.scenes[w])
                 episodes.append(self.episodes[w][r0:] + self.episodes[w][:r0])
                 rounds.append(r1 - r0)
+        return scenes, episodes, np.array(rounds, dtype=np.int64)
+
+    def _subset_by_target(self, ids: range, targets: list[str], one_world_per_episode: bool
+                          ) -> tuple[list[Scene], list[list[Episode]], np.ndarray]:
+        """:meth:`subset` of the episodes ``ids`` whose target is in ``targets``."""
+        present = sorted({self.target_name(i) for i in range(len(self))})
+        unknown = sorted(set(targets) - set(present))
+        if not targets or unknown:
+            raise ValueError(f"eval.targets={targets}: {'unknown ' + ', '.join(unknown) if unknown else 'empty'}; "
+                             f"the targets of the {self.name} set of {self.robot} are {', '.join(present)}")
+        kept = [i for i in ids if self.target_name(i) in targets]
+        if not kept:
+            raise ValueError(f"eval.targets={targets}: no episode among {ids.start}..{ids.stop - 1} of the {self.name} "
+                             f"set of {self.robot} has such a target; widen eval.first_episode / eval.num_episodes")
+        s = self.num_scenes
+        if one_world_per_episode:
+            scenes = [self.scenes[i % s] for i in kept]
+            episodes = [self.episodes[i % s][i // s:] + self.episodes[i % s][:i // s] for i in kept]
+            return scenes, episodes, np.ones(len(kept), dtype=np.int64)
+        by_scene: dict[int, list[int]] = {}
+        for i in kept:  # ascending ids: each scene's rounds in order
+            by_scene.setdefault(i % s, []).append(i // s)
+        scenes, episodes, rounds = [], [], []
+        for w, kept_rounds in sorted(by_scene.items()):
+            rest = [r for r in range(self.num_rounds) if r not in kept_rounds]
+            scenes.append(self.scenes[w])
+            episodes.append([self.episodes[w][r] for r in kept_rounds + rest])
+            rounds.append(len(kept_rounds))
         return scenes, episodes, np.array(rounds, dtype=np.int64)
 
     def save(self, path: Path) -> None:
