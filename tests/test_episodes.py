@@ -100,10 +100,12 @@ def test_round_trip_order_and_subsets(tmp_path):
                 assert played == want, (keep, first, n, one_world)
                 assert all(len(bank) == 3 and len({e.episode_index for e in bank}) == 3 for bank in episodes)
                 assert all(sc is back.scenes[bank[0].scene_index] for sc, bank in zip(scenes, episodes))
-    with pytest.raises(ValueError, match="unknown kettle; the targets of the cluttered set of b1z1 are"):
+    with pytest.raises(ValueError, match="kettle is not a target in the cluttered set of b1z1; its targets are"):
         back.subset(None, targets=["kettle"])
-    with pytest.raises(ValueError, match="empty"):
+    with pytest.raises(ValueError, match="selects no episode: name at least one target"):
         back.subset(None, targets=[])
+    with pytest.raises(TypeError, match="give a list of object names"):
+        back.subset(None, targets=names[0])
     other = next(name for name in names if name != back.target_name(0))
     with pytest.raises(ValueError, match="no episode among 0..0"):
         back.subset(1, targets=[other])
@@ -141,3 +143,13 @@ def test_env_plays_a_world_per_episode_from_its_rotated_list():
     np.testing.assert_allclose(env.p_goal.cpu().numpy(), goals(0), atol=1e-5)
     env.reset(torch.arange(5))
     np.testing.assert_allclose(env.p_goal.cpu().numpy(), goals(1), atol=1e-5)
+
+
+def test_results_row_names_the_targets_of_a_filtered_evaluation():
+    from gamma_newton.eval.runner import results_row
+
+    record = {"robot": "b1z1", "episode_set": "non_cluttered", "method": "GAMMA", "gaze_sr": 0.0, "grasp_sr": 0.174,
+              "lift_sr": 0.022, "success": 0.967, "episodes": 92, "seed": 0, "commit": "abc"}
+    assert "| non_cluttered | GAMMA |" in results_row(record)
+    assert "| non_cluttered (teddy only) | GAMMA |" in results_row({**record, "targets": ["teddy"]})
+    assert "| non_cluttered | GAMMA |" in results_row({**record, "targets": None})

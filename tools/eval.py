@@ -3,8 +3,10 @@
     python tools/eval.py checkpoint=outputs/.../model_1499.pt episodes=cluttered
     python tools/eval.py policy=oracle episodes=non_cluttered eval.num_episodes=100 eval.out=DIR
     python tools/eval.py policy=oracle eval.first_episode=100 eval.num_episodes=100   # a shard: episodes 100-199
+    python tools/eval.py checkpoint=CKPT 'eval.targets=[teddy]'   # only the episodes whose target is the teddy
 
-Writes ``DIR/eval_<robot>_<set>_<method>.json`` (the rates, ``episodes``, per-episode values, timing,
+Writes ``DIR/eval_<robot>_<set>_<method>.json`` (``..._from<K>`` for a shard from episode K,
+``..._<target>-<target>`` for some targets only; the rates, ``episodes``, per-episode values, timing,
 seed, commit) and ``DIR/eval_<robot>_<set>_<method>.md``, one markdown row of the results table
 (robot, episode set, method, GazeSR, GraspSR, LiftSR, episodes, seed, commit), and prints the row.
 """
@@ -126,11 +128,12 @@ def main(cfg: DictConfig) -> None:
     stem = f"eval_{cfg.robot.name}_{episode_set.name}_{slug}"
     if cfg.eval.first_episode:  # shards of one set written to one folder keep apart
         stem += f"_from{int(cfg.eval.first_episode)}"
-    if cfg.eval.targets is not None:
-        stem += "_" + "-".join(cfg.eval.targets)
+    targets = None if cfg.eval.targets is None else sorted(set(cfg.eval.targets))
+    if targets is not None:
+        stem += "_" + "-".join(targets)
     record = {**summary, "robot": cfg.robot.name, "episode_set": episode_set.name, "method": method,
               "checkpoint": cfg.checkpoint, "first_episode": int(cfg.eval.first_episode),
-              "targets": None if cfg.eval.targets is None else list(cfg.eval.targets), "seed": int(cfg.seed), "commit": commit, "device": env.device,
+              "targets": targets, "seed": int(cfg.seed), "commit": commit, "device": env.device,
               "num_envs": env.num_envs, "one_world_per_episode": bool(one_world_per_episode), **timing, "blow_up_resets": env.sim.nan_reset_count(),
               "per_episode": {k: v.tolist() for k, v in results.items()}}
     tol_d, tol_a = (float(v) for v in cfg.task.grasp_sr_tolerance)

@@ -91,8 +91,10 @@ class EpisodeSet:
         ``i`` plays episode ``first_episode + i``: a copy of its scene whose list starts at its
         round): the same episodes in a quarter of the steps, for a GPU, where more worlds cost little.
         ``first_episode`` cuts a set into shards that separate jobs play. ``targets`` (object names)
-        keeps, of those episodes, only the ones whose target is one of them; each world then plays
-        its scene's kept rounds first, in round order."""
+        keeps, of those episodes, only the ones whose target is one of them: per scene, a world whose
+        list holds its kept rounds first and then the others, each in round order; with
+        ``one_world_per_episode``, world ``i`` plays the i-th kept episode (ValueError for a name
+        that is no target of the set, an empty list, or no kept episode in the range)."""
         total = len(self)
         first = int(first_episode)
         if not 0 <= first < total:
@@ -104,6 +106,8 @@ class EpisodeSet:
                              f"from episode {first} give 1..{total - first} or null for all")
         s = self.num_scenes
         if targets is not None:
+            if isinstance(targets, str):
+                raise TypeError(f"targets={targets!r}: give a list of object names, e.g. [{targets!r}]")
             return self._subset_by_target(range(first, first + n), list(targets), one_world_per_episode)
         if one_world_per_episode:
             ids = range(first, first + n)
@@ -123,15 +127,20 @@ class EpisodeSet:
     def _subset_by_target(self, ids: range, targets: list[str], one_world_per_episode: bool
                           ) -> tuple[list[Scene], list[list[Episode]], np.ndarray]:
         """:meth:`subset` of the episodes ``ids`` whose target is in ``targets``."""
+        shown = f"eval.targets=[{','.join(targets)}]"
         present = sorted({self.target_name(i) for i in range(len(self))})
+        if not targets:
+            raise ValueError(f"{shown} selects no episode: name at least one target (of the {self.name} set of "
+                             f"{self.robot}: {', '.join(present)}), or null for all")
         unknown = sorted(set(targets) - set(present))
-        if not targets or unknown:
-            raise ValueError(f"eval.targets={targets}: {'unknown ' + ', '.join(unknown) if unknown else 'empty'}; "
-                             f"the targets of the {self.name} set of {self.robot} are {', '.join(present)}")
+        if unknown:
+            raise ValueError(f"{shown}: {', '.join(unknown)} is not a target in the {self.name} set of {self.robot}; "
+                             f"its targets are {', '.join(present)}")
         kept = [i for i in ids if self.target_name(i) in targets]
         if not kept:
-            raise ValueError(f"eval.targets={targets}: no episode among {ids.start}..{ids.stop - 1} of the {self.name} "
-                             f"set of {self.robot} has such a target; widen eval.first_episode / eval.num_episodes")
+            raise ValueError(f"{shown}: no episode among {ids.start}..{ids.stop - 1} of the {self.name} set of "
+                             f"{self.robot} has such a target; play the whole set (eval.first_episode=0 "
+                             "eval.num_episodes=null) or name other targets")
         s = self.num_scenes
         if one_world_per_episode:
             scenes = [self.scenes[i % s] for i in kept]

@@ -32,8 +32,12 @@ RESULTS_TABLE_HEADER = ("| robot | episodes | method | GazeSR | GraspSR | LiftSR
 
 
 def results_row(record: dict) -> str:
-    """The markdown row of an evaluation record (the JSON that ``tools/eval.py`` writes)."""
-    return (f"| {record['robot']} | {record['episode_set']} | {record['method']} | {record['gaze_sr']:.3f} | "
+    """The markdown row of an evaluation record (the JSON that ``tools/eval.py`` writes); a record
+    of some targets only (``eval.targets``) names them beside its set."""
+    episodes = record["episode_set"]
+    if record.get("targets"):
+        episodes += f" ({', '.join(record['targets'])} only)"
+    return (f"| {record['robot']} | {episodes} | {record['method']} | {record['gaze_sr']:.3f} | "
             f"{record['grasp_sr']:.3f} | {record['lift_sr']:.3f} | {record['success']:.3f} | {record['episodes']} | "
             f"{record['seed']} | {record['commit']} |")
 
