@@ -153,3 +153,21 @@ def test_results_row_names_the_targets_of_a_filtered_evaluation():
     assert "| non_cluttered | GAMMA |" in results_row(record)
     assert "| non_cluttered (teddy only) | GAMMA |" in results_row({**record, "targets": ["teddy"]})
     assert "| non_cluttered | GAMMA |" in results_row({**record, "targets": None})
+
+
+def test_digest_names_the_episodes_not_the_file(tmp_path):
+    """The same episodes written at another commit keep their digest; one moved pose changes it."""
+    index = load_object_index()
+    infos = {n: index[n].info for n in index}
+    scene_cfg = compose(["scene=non_cluttered"]).scene
+    made = generate_episode_set("non_cluttered", "b1z1", scene_cfg, infos, resolve_object_pool(list(scene_cfg.objects)), 7, 4, 2)
+    made.meta["commit"] = "aaaaaaa"
+    made.save(tmp_path / "a.npz")
+    made.meta["commit"] = "bbbbbbb"
+    made.save(tmp_path / "b.npz")
+    first = load_episode_set("b1z1", "non_cluttered", tmp_path / "a.npz")
+    assert (tmp_path / "a.npz").read_bytes() != (tmp_path / "b.npz").read_bytes()
+    assert len(first.digest) == 12 and first.digest == load_episode_set("b1z1", "non_cluttered", tmp_path / "b.npz").digest
+    made.episodes[1][0].object_poses[0, 0] += 1e-6
+    made.save(tmp_path / "c.npz")
+    assert load_episode_set("b1z1", "non_cluttered", tmp_path / "c.npz").digest != first.digest

@@ -131,7 +131,8 @@ def main(cfg: DictConfig) -> None:
     targets = None if cfg.eval.targets is None else sorted(set(cfg.eval.targets))
     if targets is not None:
         stem += "_" + "-".join(targets)
-    record = {**summary, "robot": cfg.robot.name, "episode_set": episode_set.name, "method": method,
+    record = {**summary, "robot": cfg.robot.name, "episode_set": episode_set.name, "episode_set_digest": episode_set.digest,
+              "method": method,
               "checkpoint": cfg.checkpoint, "first_episode": int(cfg.eval.first_episode),
               "targets": targets, "seed": int(cfg.seed), "commit": commit, "device": env.device,
               "num_envs": env.num_envs, "one_world_per_episode": bool(one_world_per_episode), **timing, "blow_up_resets": env.sim.nan_reset_count(),

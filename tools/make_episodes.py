@@ -43,7 +43,7 @@ class MakeEpisodesCfg:
 def main(cfg: DictConfig) -> None:
     check_section(cfg, "make_episodes", MakeEpisodesCfg)
     from gamma_newton.assets import load_object_index, resolve_object_pool
-    from gamma_newton.eval.episodes import EPISODE_SETS, episode_set_path, generate_episode_set
+    from gamma_newton.eval.episodes import EPISODE_SETS, episode_set_path, generate_episode_set, load_episode_set
     from gamma_newton.utils.git import commit_id
 
     index = load_object_index()
@@ -60,8 +60,10 @@ def main(cfg: DictConfig) -> None:
         episodes.save(path)
         targets = [sc.object_names[e.target_slot] for row, sc in zip(episodes.episodes, episodes.scenes) for e in row]
         names, counts = np.unique(targets, return_counts=True)
-        print(f"wrote {path} ({path.stat().st_size / 1024:.0f} KiB): {len(episodes)} episodes = {episodes.num_scenes} "
-              f"scenes x {episodes.num_rounds} rounds; targets " + ", ".join(f"{n} {c}" for n, c in zip(names, counts)))
+        digest = load_episode_set(cfg.robot.name, name, path).digest
+        print(f"wrote {path} ({path.stat().st_size / 1024:.0f} KiB, digest {digest}): {len(episodes)} episodes = "
+              f"{episodes.num_scenes} scenes x {episodes.num_rounds} rounds; targets "
+              + ", ".join(f"{n} {c}" for n, c in zip(names, counts)))
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ Files: ``episodes/<robot>/<name>.npz`` (``name`` = ``non_cluttered`` or ``clutte
 
 from __future__ import annotations
 
+import hashlib
 import json
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -22,7 +23,7 @@ import numpy as np
 
 from gamma_newton.sim.scene import Box, Episode, Scene
 
-__all__ = ["EPISODE_SETS", "EpisodeSet", "episode_set_path", "generate_episode_set", "load_episode_set"]
+__all__ = ["EPISODE_SETS", "EpisodeSet", "episode_set_digest", "episode_set_path", "generate_episode_set", "load_episode_set"]
 
 EPISODE_SETS = ("non_cluttered", "cluttered")
 """Names ``episodes=`` takes; each names the scene config (``conf/scene/<name>.yaml``) it was made with."""
@@ -33,6 +34,19 @@ _FORMAT = 1
 def episode_set_path(robot: str, name: str) -> Path:
     """``episodes/<robot>/<name>.npz`` in the repository."""
     return _ROOT / robot / f"{name}.npz"
+
+
+def episode_set_digest(arrays: dict[str, np.ndarray]) -> str:
+    """A 12-hex-digit SHA-256 of an episode set's arrays (every stored array but ``meta``, whose
+    generator commit changes with the tree): the same episodes give the same digest whenever and
+    wherever the file was written, and any changed pose, target or scene gives another. Evaluation
+    records carry it, so that results name the episodes they were measured on."""
+    h = hashlib.sha256()
+    for key in sorted(arrays):
+        a = np.ascontiguousarray(arrays[key])
+        h.update(f"{key}:{a.dtype.str}:{a.shape};".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()[:12]
 
 
 def _boxes_to_array(boxes: tuple[Box, ...], count: int) -> np.ndarray:
@@ -57,6 +71,8 @@ class EpisodeSet:
     scenes: list[Scene]
     episodes: list[list[Episode]]
     """episodes[s][r]: round r of scene s."""
+    digest: str = ""
+    """:func:`episode_set_digest` of the stored arrays (empty for a set not read from a file)."""
 
     @property
     def num_scenes(self) -> int:
@@ -228,7 +244,8 @@ def load_episode_set(robot: str, name: str, path: Path | None = None) -> Episode
             p_goal=arrays["p_goal"][i].astype(np.float64),
             robot_pose=arrays["robot_pose"][i].astype(np.float64),
         ))
-    return EpisodeSet(name=name, robot=robot, meta=meta, scenes=scenes, episodes=episodes)
+    return EpisodeSet(name=name, robot=robot, meta=meta, scenes=scenes, episodes=episodes,
+                      digest=episode_set_digest(arrays))
 
 
 def generate_episode_set(name: str, robot: str, scene_cfg, objects: dict, pool: list[str], seed: int,
