@@ -49,7 +49,7 @@ def check_objects() -> bool:
         ok &= bool(good)
         print(f"  {e['name']:10s} tris={len(f):5d} bbox=({ext[0]*100:5.1f},{ext[1]*100:5.1f},{ext[2]*100:5.1f}) cm "
               f"mass={mass:.3f} kg vol={vol*1e6:8.1f} cm3 watertight={tm.is_watertight} "
-              f"rests upright={'yes' if rests > 0 else 'NO'} (margin {rests*100:+.2f} cm) {'OK' if good else 'FAIL'}")
+              f"rests as spawned={'yes' if rests > 0 else 'NO'} (margin {rests*100:+.2f} cm) {'OK' if good else 'FAIL'}")
     return ok
 
 
