@@ -314,7 +314,9 @@ def test_merge_evals_joins_shards_and_rejects_mismatches(tmp_path):
     assert "| b1z1 | cluttered | GAMMA | 0.000 | 0.500 |" in (tmp_path / "all.md").read_text()
     assert sum(row["episodes"] for row in merged["by_target"].values()) == 6
     for bad, message in ((_shard(2, [1.0, 1.0]), "appear in more than one shard"),
-                         (_shard(6, [1.0], method="ReachMM"), "differ in 'method'")):
+                         (_shard(6, [1.0], method="ReachMM"), "differ in 'method'"),
+                         ({**_shard(6, [1.0]), "episode_set_digest": "1dfba4b42c17"}, "differ in 'episode_set_digest'"),
+                         ({**_shard(6, [1.0]), "targets": ["teddy"]}, "differ in 'targets'")):
         (tmp_path / "bad.json").write_text(json.dumps(bad))
         run = subprocess.run([sys.executable, str(REPO / "tools" / "merge_evals.py"), str(tmp_path / "x.json"),
                               *map(str, paths), str(tmp_path / "bad.json")], capture_output=True, text=True, timeout=120, cwd=REPO)

@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from gamma_newton.eval.episodes import load_episode_set  # noqa: E402
 from gamma_newton.eval.runner import RESULTS_TABLE_HEADER, EpisodeResults, results_by_target, results_row  # noqa: E402
 
-SAME = ("robot", "episode_set", "method", "checkpoint", "seed", "targets")  # shards of one evaluation agree on these
+SAME = ("robot", "episode_set", "episode_set_digest", "method", "checkpoint", "seed", "targets")  # shards of one evaluation agree on these
 
 
 def merge(records: list[dict], names: list[str]) -> dict:
