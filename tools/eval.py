@@ -109,9 +109,9 @@ def main(cfg: DictConfig) -> None:
     one_world_per_episode = cfg.eval.one_world_per_episode
     if one_world_per_episode is None:
         one_world_per_episode = resolve_device(cfg.device).startswith("cuda")
+    targets = None if cfg.eval.targets is None else sorted(set(cfg.eval.targets))
     scenes, episodes, rounds = episode_set.subset(cfg.eval.num_episodes, one_world_per_episode=bool(one_world_per_episode),
-                                                  first_episode=cfg.eval.first_episode,
-                                                  targets=None if cfg.eval.targets is None else list(cfg.eval.targets))
+                                                  first_episode=cfg.eval.first_episode, targets=targets)
     with open_dict(cfg):
         cfg.scene = OmegaConf.merge(cfg.scene, episode_set.meta["scene"])
     out = run_dir(cfg.eval.out)
@@ -128,7 +128,6 @@ def main(cfg: DictConfig) -> None:
     stem = f"eval_{cfg.robot.name}_{episode_set.name}_{slug}"
     if cfg.eval.first_episode:  # shards of one set written to one folder keep apart
         stem += f"_from{int(cfg.eval.first_episode)}"
-    targets = None if cfg.eval.targets is None else sorted(set(cfg.eval.targets))
     if targets is not None:
         stem += "_" + "-".join(targets)
     record = {**summary, "robot": cfg.robot.name, "episode_set": episode_set.name, "episode_set_digest": episode_set.digest,

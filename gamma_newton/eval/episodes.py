@@ -126,10 +126,7 @@ class EpisodeSet:
                 raise TypeError(f"targets={targets!r}: give a list of object names, e.g. [{targets!r}]")
             return self._subset_by_target(range(first, first + n), list(targets), one_world_per_episode)
         if one_world_per_episode:
-            ids = range(first, first + n)
-            scenes = [self.scenes[i % s] for i in ids]
-            episodes = [self.episodes[i % s][i // s:] + self.episodes[i % s][:i // s] for i in ids]
-            return scenes, episodes, np.ones(n, dtype=np.int64)
+            return self._world_per_episode(range(first, first + n))
         scenes, episodes, rounds = [], [], []
         for w in range(s):
             # Episode r * S + w is round r of scene w: the rounds asked for are r0 .. r1 - 1.
@@ -139,6 +136,13 @@ class EpisodeSet:
                 episodes.append(self.episodes[w][r0:] + self.episodes[w][:r0])
                 rounds.append(r1 - r0)
         return scenes, episodes, np.array(rounds, dtype=np.int64)
+
+    def _world_per_episode(self, ids: Sequence[int]) -> tuple[list[Scene], list[list[Episode]], np.ndarray]:
+        """One world per episode id: a copy of its scene whose list starts at its round."""
+        s = self.num_scenes
+        scenes = [self.scenes[i % s] for i in ids]
+        episodes = [self.episodes[i % s][i // s:] + self.episodes[i % s][:i // s] for i in ids]
+        return scenes, episodes, np.ones(len(ids), dtype=np.int64)
 
     def _subset_by_target(self, ids: range, targets: list[str], one_world_per_episode: bool
                           ) -> tuple[list[Scene], list[list[Episode]], np.ndarray]:
@@ -157,11 +161,9 @@ class EpisodeSet:
             raise ValueError(f"{shown}: no episode among {ids.start}..{ids.stop - 1} of the {self.name} set of "
                              f"{self.robot} has such a target; play the whole set (eval.first_episode=0 "
                              "eval.num_episodes=null) or name other targets")
-        s = self.num_scenes
         if one_world_per_episode:
-            scenes = [self.scenes[i % s] for i in kept]
-            episodes = [self.episodes[i % s][i // s:] + self.episodes[i % s][:i // s] for i in kept]
-            return scenes, episodes, np.ones(len(kept), dtype=np.int64)
+            return self._world_per_episode(kept)
+        s = self.num_scenes
         by_scene: dict[int, list[int]] = {}
         for i in kept:  # ascending ids: each scene's rounds in order
             by_scene.setdefault(i % s, []).append(i // s)
