@@ -29,6 +29,7 @@ __all__ = [
     "PerceptionCfg",
     "RobotCfg",
     "SceneCfg",
+    "RenderCfg",
     "SimCfg",
     "check_section",
     "register_configs",
@@ -253,6 +254,21 @@ class SceneCfg:
 
 
 @dataclass
+class RenderCfg:
+    """How Newton's ray tracer maps threads to the depth cameras' pixels: a speed choice only (every
+    order casts the same rays and writes the same depths; ``tests/test_cameras.py``)."""
+
+    order: str = MISSING
+    """``pixel_priority`` (consecutive threads take one pixel of consecutive views, Newton's
+    default), ``view_priority`` (consecutive pixels of one view, row by row) or ``tiled`` (tiles of
+    ``tile`` pixels of one view)."""
+    tile: list[int] = MISSING
+    """[width, height] of a tile for ``order: tiled`` [px]."""
+    block_dim: int = MISSING
+    """Threads per block of the render kernel (launch-time only: no recompile)."""
+
+
+@dataclass
 class SimCfg:
     solver: str = MISSING
     """``mujoco`` (SolverMuJoCo, default) or ``steel`` (SolverSteel, experimental)."""
@@ -280,6 +296,8 @@ class SimCfg:
     :class:`gamma_newton.envs.gamma_env.GammaEnv`). Run configs saved before the option read false."""
     nan_guard_max_speed: float = MISSING
     """A joint speed above this (or any non-finite value) counts as a blow-up [m/s or rad/s]."""
+    render: RenderCfg = MISSING
+    """The depth cameras' ray-tracing launch (``RenderCfg``)."""
     cuda_output: str | None = None
     """Warp's CUDA binary format: null (Warp's choice) or ``cubin``, to load the kernel cache that
     ``tools/precompile_kernels.py`` builds without a GPU (point ``WARP_CACHE_PATH`` at it)."""
@@ -575,6 +593,8 @@ class Config:
     """``tools/bench_train.py``'s section (its ``BenchTrainCfg``, beside the tool), validated there."""
     bench_update: Any = None
     """``tools/bench_update.py``'s section (its ``BenchUpdateCfg``, beside the tool), validated there."""
+    bench_render: Any = None
+    """``tools/bench_render.py``'s section (its ``BenchRenderCfg``, beside the tool), validated there."""
     record: Any = None
     """``tools/record.py``'s section (its ``RecordCfg``, beside the tool), validated there."""
 

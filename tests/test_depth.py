@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import torch
 import warp as wp
 
 import newton
@@ -89,3 +90,61 @@ def test_range_is_along_the_optical_axis_even_at_the_image_corners():
     (their rays are ~30% longer than the axis distance)."""
     depth = _scene(_camera(max_range=DIST + 0.01), half=5.0)
     np.testing.assert_allclose(depth, DIST, atol=1e-4)
+
+
+def _cluttered_worlds(num_worlds: int, seed: int = 0):
+    """Worlds of random boxes, spheres, capsules and a mesh in front of a camera body, each world its
+    own draw; returns (model, state, camera body index per world)."""
+    rng = np.random.default_rng(seed)
+    builder = newton.ModelBuilder()
+    vertices = np.array([[0, 0, 0], [0.2, 0, 0], [0, 0.2, 0], [0, 0, 0.2]], dtype=np.float32) - 0.05
+    faces = np.array([0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3], dtype=np.int32)
+    mesh = newton.Mesh(vertices, faces)
+    bodies = []
+    for _ in range(num_worlds):
+        builder.begin_world()
+        bodies.append(builder.add_body(xform=wp.transform((0.0, 0.0, 1.0), wp.quat_identity()), mass=1.0, label="cam"))
+        for k in range(6):
+            pos = (float(rng.uniform(0.5, 2.5)), float(rng.uniform(-0.8, 0.8)), float(rng.uniform(0.5, 1.5)))
+            axis = rng.normal(size=3)
+            q = wp.quat_from_axis_angle(wp.vec3(*(axis / np.linalg.norm(axis)).tolist()), float(rng.uniform(0, np.pi)))
+            xf = wp.transform(pos, q)
+            size = float(rng.uniform(0.05, 0.3))
+            kind = k % 4
+            if kind == 0:
+                builder.add_shape_box(-1, xform=xf, hx=size, hy=size / 2, hz=size / 3)
+            elif kind == 1:
+                builder.add_shape_sphere(-1, xform=xf, radius=size)
+            elif kind == 2:
+                builder.add_shape_capsule(-1, xform=xf, radius=size / 3, half_height=size)
+            else:
+                builder.add_shape_mesh(-1, xform=xf, mesh=mesh)
+        builder.end_world()
+    model = builder.finalize(device="cpu")
+    state = model.state()
+    newton.eval_fk(model, model.joint_q, model.joint_qd, state)
+    return model, state, np.array(bodies)
+
+
+def test_every_render_order_writes_the_same_depths():
+    """sim.render only maps threads to pixels: each order and tile gives the default's depths exactly,
+    in scenes of boxes, spheres, capsules and a mesh that differ per world."""
+    from gamma_newton.config import RenderCfg
+
+    model, state, bodies = _cluttered_worlds(5)
+    cams = DepthCameras(model, {"c": _camera()}, {"c": bodies})
+    cams.render(state)
+    reference = cams.depth.clone()
+    assert (reference > 0).float().mean() > 0.1, "the scenes should fill a good part of the images"
+    assert not torch.equal(reference[0, 0], reference[0, 1]), "worlds should differ"
+    for order, tile in [("view_priority", [8, 8]), ("tiled", [8, 8]), ("tiled", [16, 4]), ("tiled", [5, 3]),
+                        ("pixel_priority", [8, 8])]:
+        cams.set_render(RenderCfg(order=order, tile=tile, block_dim=32))
+        assert cams._configs[0].render_order.name == order.upper() and cams._configs[0].tile_width == tile[0]
+        cams.depth.zero_()
+        cams.render(state)
+        assert torch.equal(cams.depth, reference), f"{order} {tile} changed the depths"
+    with pytest.raises(ValueError, match="sim.render.order"):
+        cams.set_render(RenderCfg(order="rows", tile=[8, 8], block_dim=64))
+    with pytest.raises(ValueError, match="sim.render.tile"):
+        cams.set_render(RenderCfg(order="tiled", tile=[0, 8], block_dim=64))

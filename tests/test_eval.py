@@ -452,6 +452,18 @@ def test_a_run_config_saved_before_the_silhouette_inset_plays_without_it():
     assert OmegaConf.load(REPO / "conf" / "grasp" / "antipodal.yaml").silhouette_inset == 1.0
 
 
+def test_a_run_config_saved_before_sim_render_renders_with_the_present_launch():
+    """The ray tracer's launch changes no image: runs saved before sim.render existed render with the
+    present conf/sim/mujoco.yaml's."""
+    from omegaconf import OmegaConf
+
+    from gamma_newton.rl.policy import load_run_config
+
+    run = REPO / "checkpoints" / "b1z1" / "gamma"
+    assert "render" not in OmegaConf.load(run / "train_config.yaml").sim
+    assert load_run_config(run)[0].sim.render == OmegaConf.load(REPO / "conf" / "sim" / "mujoco.yaml").render
+
+
 def test_the_lift_test_rejects_a_lift_without_lift_steps_or_with_negative_phases():
     from omegaconf import OmegaConf
 

@@ -14,4 +14,8 @@ contact_gap: 0.01     # Newton's 0.1 m default costs ~17% physics speed (STACK.m
 cuda_graph: true
 capture_step: false   # the whole GAMMA step as CUDA graphs (one per step kind); off: 0.95x collection at 4096 worlds (docs/BENCHMARKS.md)
 nan_guard_max_speed: 100.0
+render:               # the depth cameras' ray-tracing launch: speed only, the same depths in every order
+  order: pixel_priority   # pixel_priority | view_priority | tiled (tools/bench_render.py times them)
+  tile: [8, 8]        # [width, height] px, for order: tiled
+  block_dim: 64
 cuda_output: null      # cubin: load a kernel cache precompiled by tools/precompile_kernels.py (WARP_CACHE_PATH)

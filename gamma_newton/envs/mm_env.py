@@ -140,7 +140,8 @@ class MobileManipEnv:
         with self.build_timer.phase("solver"):
             self._make_solver()
         with self.build_timer.phase("cameras"):
-            self.cameras = DepthCameras(model, dict(cfg.robot.cameras), lay.camera_body_idx) if cfg.env.cameras else None
+            self.cameras = (DepthCameras(model, dict(cfg.robot.cameras), lay.camera_body_idx, render=cfg.sim.render)
+                            if cfg.env.cameras else None)
         self.render_cameras = self.cameras is not None
         """Render depth every step; switch off at run time to step physics only (depth then goes stale)."""
 

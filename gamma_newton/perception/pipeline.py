@@ -57,7 +57,8 @@ class PerceptionPipeline:
             from gamma_newton.sensors.depth import DepthCameras
 
             cameras = DepthCameras(env.model, {perception.camera: cam},
-                                   {perception.camera: env.world.layout.camera_body_idx[perception.camera]})
+                                   {perception.camera: env.world.layout.camera_body_idx[perception.camera]},
+                                   render=env.cfg.sim.get("render"))
         predictor, grasps = make_predictor(env, grasp, ground_truth)
         return cls(perception.camera, roi, predictor, grasps, fusion, cameras)
 

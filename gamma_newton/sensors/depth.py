@@ -14,10 +14,27 @@ import torch
 import warp as wp
 
 import newton
-from gamma_newton.config import CameraCfg
+from gamma_newton.config import CameraCfg, RenderCfg
 from gamma_newton.sim.kernels import compose_mount_transforms, depth_valid_range
 
-__all__ = ["DepthCameras", "camera_mount_transform", "pinhole_intrinsics"]
+__all__ = ["DepthCameras", "RENDER_ORDERS", "check_render", "camera_mount_transform", "pinhole_intrinsics"]
+
+RENDER_ORDERS = {
+    "pixel_priority": newton.sensors.SensorCamera.RenderOrder.PIXEL_PRIORITY,
+    "view_priority": newton.sensors.SensorCamera.RenderOrder.VIEW_PRIORITY,
+    "tiled": newton.sensors.SensorCamera.RenderOrder.TILED,
+}
+"""``sim.render.order`` values and Newton's render orders."""
+
+
+def check_render(render: RenderCfg) -> None:
+    """Raise ValueError, naming the key and its allowed values, for a ``sim.render`` Newton cannot run."""
+    if str(render.order) not in RENDER_ORDERS:
+        raise ValueError(f"sim.render.order={str(render.order)!r} is not one of {sorted(RENDER_ORDERS)}")
+    if len(render.tile) != 2 or min(int(v) for v in render.tile) < 1:
+        raise ValueError(f"sim.render.tile={list(render.tile)} must be [width, height] with both >= 1 px")
+    if not 1 <= int(render.block_dim) <= 1024:
+        raise ValueError(f"sim.render.block_dim={render.block_dim} must be in 1..1024 (CUDA's block limit)")
 
 
 def pinhole_intrinsics(cam: CameraCfg) -> tuple[float, float, float, float]:
@@ -51,9 +68,11 @@ class DepthCameras:
         model: The Newton model.
         cameras: Camera configs by name (rendering order = dict order).
         body_idx: Per camera name, the mount body index in every world, shape (N,).
+        render: The ray tracer's launch (``sim.render``); None keeps Newton's defaults.
     """
 
-    def __init__(self, model: newton.Model, cameras: dict[str, CameraCfg], body_idx: dict[str, np.ndarray]):
+    def __init__(self, model: newton.Model, cameras: dict[str, CameraCfg], body_idx: dict[str, np.ndarray],
+                 render: RenderCfg | None = None):
         if not cameras:
             raise ValueError("robot.cameras is empty: configure at least one depth camera")
         sizes = {(c.width, c.height) for c in cameras.values()}
@@ -95,9 +114,25 @@ class DepthCameras:
                     self.sensor.default_render_config, max_distance=float(cam.max_range) * corner * 1.01, enable_particles=False
                 )
             )
+        if render is not None:
+            self.set_render(render)
         self._views = [self._depth[i * self.num_worlds : (i + 1) * self.num_worlds] for i in range(n_cams)]
         self.depth = wp.to_torch(self._depth).view(n_cams, self.num_worlds, self.height, self.width)
         """(camera, world, H, W) float32 depth [m] along the optical axis; 0 = invalid. Zero-copy."""
+
+    def set_render(self, render: RenderCfg) -> None:
+        """Use ``render``'s thread order, tile and block size for every camera from the next render on.
+
+        A new order or tile compiles a render kernel of its own on first use; a captured render graph
+        keeps the launch it was recorded with.
+        """
+        check_render(render)
+        order, tile = str(render.order), [int(v) for v in render.tile]
+        self._configs = [
+            dataclasses.replace(c, render_order=RENDER_ORDERS[order], tile_width=tile[0], tile_height=tile[1],
+                                block_dim=int(render.block_dim))
+            for c in self._configs
+        ]
 
     def depth_view(self, name: str) -> wp.array:
         """(N, H, W) Warp view of camera ``name``'s depth (shares memory with :attr:`depth`)."""
