@@ -15,7 +15,7 @@ cuda_graph: true
 capture_step: false   # the whole GAMMA step as CUDA graphs (one per step kind); off: 0.95x collection at 4096 worlds (docs/BENCHMARKS.md)
 nan_guard_max_speed: 100.0
 render:               # the depth cameras' ray-tracing launch: speed only, the same depths in every order
-  order: pixel_priority   # pixel_priority | view_priority | tiled (tools/bench_render.py times them)
+  order: tiled        # pixel_priority | view_priority | tiled: tiled 3.2x faster than pixel_priority (docs/BENCHMARKS.md)
   tile: [8, 8]        # [width, height] px, for order: tiled
   block_dim: 64
 cuda_output: null      # cubin: load a kernel cache precompiled by tools/precompile_kernels.py (WARP_CACHE_PATH)
