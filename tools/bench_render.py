@@ -105,7 +105,7 @@ def main(cfg: DictConfig) -> None:
                          "rays_per_s": rays / ms * 1e3, "first_render_s": first_s, "same_depths": same,
                          "max_abs_diff_m": float((depth - reference).abs().max()),
                          "valid_pixel_share": float((depth > 0).float().mean())}
-        print(f"{name:>16}: {ms:9.2f} ms per render of {views} views ({rays / ms / 1e6:8.1f} M rays/s; "
+        print(f"{name:>16}: {ms:9.2f} ms per render of {views} views ({rays / ms / 1e3:8.1f} M rays/s; "
               f"first render {first_s:.1f} s){'' if same else '  DEPTHS DIFFER'}", flush=True)
     result = {"gpu": torch.cuda.get_device_name() if env.device.startswith("cuda") else None, "device": env.device,
               "num_envs": env.num_envs, "views": views, "image_hw": [cams.height, cams.width], "scene": cfg.scene.name,
