@@ -48,6 +48,38 @@ def test_pointnet_output_is_invariant_to_grasp_order():
         torch.testing.assert_close(model(permuted), model(obs), atol=1e-6, rtol=0)
 
 
+@pytest.mark.parametrize("activation", ["elu", "relu", "tanh", "gelu", "swish"])
+@pytest.mark.parametrize("dims", [[64, 128, 256], [32]])
+def test_pointnet_pools_before_its_last_bias_and_activation_with_the_plain_results(activation, dims):
+    """The encoder's pooled form (last bias and activation after the max) against the plain one (every
+    layer on every point, then the max) in float64: the same latent and the same gradients for every
+    parameter and the input, for monotonic activations and the non-monotonic ones (plain order)."""
+    from gamma_newton.rl.models import PointNetEncoder
+
+    torch.manual_seed(3)
+    encoder = PointNetEncoder(19, dims, activation).double()
+    with torch.no_grad():  # biases away from 0 and mixed signs, so pooling order would matter if it could
+        for layer in encoder.point_mlp:
+            if isinstance(layer, torch.nn.Linear):
+                layer.bias.uniform_(-1.0, 1.0)
+    points = torch.randn(6, 40, 19, dtype=torch.float64, requires_grad=True)
+    weights = torch.randn(6, dims[-1], dtype=torch.float64)
+
+    def grads(latent):
+        params = [points, *encoder.parameters()]
+        return torch.autograd.grad((latent * weights).sum(), params)
+
+    pooled = encoder(points)
+    plain = encoder.point_mlp(points).amax(dim=-2)
+    torch.testing.assert_close(pooled, plain, atol=1e-12, rtol=0)
+    for got, want in zip(grads(pooled), grads(plain)):
+        torch.testing.assert_close(got, want, atol=1e-10, rtol=0)
+    if activation in ("gelu", "swish") and len(dims) > 1:  # the pooled order would be wrong here: it is not taken
+        layers = encoder.point_mlp
+        reordered = layers[-1](torch.matmul(layers[:-2](points), layers[-2].weight.t()).amax(-2) + layers[-2].bias)
+        assert not torch.allclose(reordered, plain)
+
+
 @pytest.mark.parametrize("groups", [["state", "grasp", "depth"], ["state", "grasp"], ["grasp", "depth"], ["depth"]])
 def test_output_shapes_for_group_subsets(groups):
     obs = make_obs(5, tuple(groups))

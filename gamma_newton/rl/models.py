@@ -55,6 +55,10 @@ VECTOR_INPUT_NAME = "obs"
 """ONNX input name of the concatenated 1D groups (the name rsl-rl's own exports use)."""
 
 
+_MONOTONIC_ACTIVATIONS = (nn.ELU, nn.SELU, nn.ReLU, nn.CELU, nn.LeakyReLU, nn.Tanh, nn.Sigmoid, nn.Softplus, nn.Identity)
+"""Activations of rsl-rl's ``resolve_nn_activation`` that never decrease (GELU, SiLU and Mish dip)."""
+
+
 class PointNetEncoder(nn.Module):
     """Permutation-invariant encoder of a point set: a shared per-point MLP, then a max-pool over the points.
 
@@ -82,8 +86,21 @@ class PointNetEncoder(nn.Module):
         self.output_dim = int(hidden_dims[-1])
 
     def forward(self, points: torch.Tensor) -> torch.Tensor:
-        """Encode ``points`` of shape (B, K, F) into a latent of shape (B, output_dim)."""
-        return self.point_mlp(points).amax(dim=-2)
+        """Encode ``points`` of shape (B, K, F) into a latent of shape (B, output_dim).
+
+        With a monotonic activation (ELU, ReLU, tanh, ...) the last layer's bias and activation come
+        after the max-pool: both are the same for every point, so ``max_k act(z_k + b) ==
+        act(max_k z_k + b)``, bit for bit (rounding is monotonic too). The widest tensor, (B, K, last
+        width), then skips the bias add, the activation and their backward passes, which dominate the
+        PPO update's memory traffic. GELU, SiLU and Mish are not monotonic and take the plain order.
+        """
+        layers = self.point_mlp
+        if not isinstance(layers[-1], _MONOTONIC_ACTIVATIONS):
+            return layers(points).amax(dim=-2)
+        hidden = layers[:-2](points)
+        last = layers[-2]
+        pooled = torch.matmul(hidden, last.weight.t()).amax(dim=-2)
+        return layers[-1](pooled + last.bias)
 
 
 class ImageEncoder(nn.Module):
