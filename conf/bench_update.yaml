@@ -12,5 +12,7 @@ bench_update:
     fp32: [train.tf32=false]
     tf32: [train.tf32=true]
     bf16: [train.tf32=true, train.runner.algorithm.use_mixed_precision=true]
+    tf32_cudnn_benchmark: [train.tf32=true, train.cudnn_benchmark=true]
+    critic_state_only: [train.tf32=true, 'train.runner.obs_groups.critic=[state]']   # the critic's encoders' share of the update
   only: null            # names of the variants to time (null = all)
   out: null

@@ -542,6 +542,9 @@ class TrainCfg:
     tf32: bool = MISSING
     """Matrix products and convolutions of the policy's training in TF32 on CUDA (``torch.backends``):
     10-bit mantissa inputs, float32 accumulation. No effect on a CPU."""
+    cudnn_benchmark: bool = MISSING
+    """Let cuDNN time its convolution algorithms at each input shape's first call and keep the
+    fastest (``torch.backends.cudnn.benchmark``); the shapes of training are fixed. No effect on a CPU."""
     runner: dict[str, Any] = MISSING
     """The rsl-rl 5.5.1 runner config (num_steps_per_env, save_interval, obs_groups, algorithm, actor, critic, logger)."""
 

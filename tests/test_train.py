@@ -371,3 +371,21 @@ def test_bench_update_times_each_variant_of_the_real_update(tmp_path):
     bad = _run(*common, "+bench_update.variants.x=['train.tf33=false']", "bench_update.only=[x]",
                f"bench_update.out={tmp_path}")
     assert bad.returncode != 0 and "train.tf33 is not a config key" in bad.stderr
+
+
+def test_set_backends_sets_torch_math_from_the_train_section():
+    """train.tf32 and train.cudnn_benchmark reach torch's process-wide switches, both ways."""
+    import torch
+    from omegaconf import OmegaConf
+
+    from gamma_newton.rl.train import set_backends
+
+    before = (torch.backends.cuda.matmul.allow_tf32, torch.backends.cudnn.allow_tf32, torch.backends.cudnn.benchmark)
+    try:
+        for tf32, bench in ((True, False), (False, True)):
+            set_backends(OmegaConf.create({"tf32": tf32, "cudnn_benchmark": bench}))
+            assert torch.backends.cuda.matmul.allow_tf32 is tf32 and torch.backends.cudnn.allow_tf32 is tf32
+            assert torch.backends.cudnn.benchmark is bench
+    finally:
+        torch.backends.cuda.matmul.allow_tf32, torch.backends.cudnn.allow_tf32, torch.backends.cudnn.benchmark = before
+    assert OmegaConf.load(REPO / "conf" / "train" / "ppo.yaml").cudnn_benchmark is False

@@ -90,9 +90,9 @@ def time_update(cfg: DictConfig, meta: dict, device: str, warmup: int, iteration
     import torch
     from rsl_rl.algorithms import PPO
 
-    from gamma_newton.rl.train import dedupe_optimizer_params, set_tf32
+    from gamma_newton.rl.train import dedupe_optimizer_params, set_backends
 
-    set_tf32(bool(cfg.train.tf32))
+    set_backends(cfg.train)
     runner = OmegaConf.to_container(cfg.train.runner, resolve=True)
     runner.setdefault("multi_gpu", None)
     n, steps = int(cfg.env.num_envs), int(runner["num_steps_per_env"])
@@ -133,7 +133,7 @@ def time_update(cfg: DictConfig, meta: dict, device: str, warmup: int, iteration
     return {"update_s": update_s, "optimizer_step_ms": 1e3 * update_s / optimizer_steps,
             "optimizer_steps": optimizer_steps, "samples": n * steps,
             "mini_batch": n * steps // int(algorithm["num_mini_batches"]),
-            "tf32": bool(cfg.train.tf32), "mixed_precision": bool(algorithm.get("use_mixed_precision", False)),
+            "tf32": bool(cfg.train.tf32), "cudnn_benchmark": bool(cfg.train.cudnn_benchmark), "mixed_precision": bool(algorithm.get("use_mixed_precision", False)),
             "torch_peak_gib": torch.cuda.max_memory_allocated(device) / 2**30 if device.startswith("cuda") else None}
 
 

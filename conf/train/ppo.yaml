@@ -8,6 +8,7 @@ resume_widen_inputs: false   # true: resume a checkpoint whose first layers take
 max_wall_s: null          # seconds since start (build included); stop and save after the iteration that passes it
 log_dir: null
 tf32: true                # the PPO update's matmuls on tensor cores (docs/BENCHMARKS.md: update time, same card)
+cudnn_benchmark: false    # true: cuDNN times its convolution algorithms once per shape (tools/bench_update.py variant)
 runner:
   num_steps_per_env: 24
   save_interval: 50

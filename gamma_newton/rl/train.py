@@ -16,7 +16,7 @@ from pathlib import Path
 import torch
 from omegaconf import OmegaConf
 
-__all__ = ["action_std", "clamp_action_std", "dedupe_optimizer_params", "load_checkpoint", "make_runner", "policy_metadata", "set_tf32",
+__all__ = ["action_std", "clamp_action_std", "dedupe_optimizer_params", "load_checkpoint", "make_runner", "policy_metadata", "set_backends",
            "train", "widen_checkpoint_inputs"]
 
 CHECKPOINT_KEYS = ("actor_state_dict", "critic_state_dict", "optimizer_state_dict", "iter")
@@ -96,7 +96,7 @@ def make_runner(cfg, env, log_dir: str | Path | None):
     from rsl_rl.runners import OnPolicyRunner
 
     runner_cfg = OmegaConf.to_container(cfg.train.runner, resolve=True)
-    set_tf32(bool(cfg.train.tf32))
+    set_backends(cfg.train)
     runner = OnPolicyRunner(env, runner_cfg, log_dir=None if log_dir is None else str(log_dir), device=env.device)
     dedupe_optimizer_params(runner.alg.optimizer)  # before a resumed optimizer state is loaded
     # Checkpoints carry the env's training state (the curriculum levels) in rsl-rl's ``infos``.
@@ -202,10 +202,13 @@ def _pad_columns(tensor: torch.Tensor, width: int) -> torch.Tensor:
     return torch.cat([tensor, tensor.new_zeros(tensor.shape[0], width - tensor.shape[1])], 1)
 
 
-def set_tf32(enabled: bool) -> None:
-    """TF32 for torch's CUDA matmuls and cuDNN convolutions (process-wide; ``train.tf32``)."""
-    torch.backends.cuda.matmul.allow_tf32 = enabled
-    torch.backends.cudnn.allow_tf32 = enabled
+def set_backends(train) -> None:
+    """torch's process-wide math settings of the policy's training from the ``train`` section: TF32 for
+    CUDA matmuls and cuDNN convolutions (``train.tf32``), and cuDNN's benchmark of the convolution
+    algorithms at the first call of each input shape (``train.cudnn_benchmark``)."""
+    torch.backends.cuda.matmul.allow_tf32 = bool(train.tf32)
+    torch.backends.cudnn.allow_tf32 = bool(train.tf32)
+    torch.backends.cudnn.benchmark = bool(train.cudnn_benchmark)
 
 
 class _WallBudgetReached(Exception):
