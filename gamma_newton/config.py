@@ -29,7 +29,7 @@ __all__ = [
     "PerceptionCfg",
     "RobotCfg",
     "SceneCfg",
-    "RenderCfg",
+    "RayTraceCfg",
     "SimCfg",
     "check_section",
     "register_configs",
@@ -254,9 +254,9 @@ class SceneCfg:
 
 
 @dataclass
-class RenderCfg:
+class RayTraceCfg:
     """How Newton's ray tracer maps threads to the depth cameras' pixels: a speed choice only (every
-    order casts the same rays and writes the same depths; ``tests/test_cameras.py``)."""
+    order casts the same rays and writes the same depths; ``tests/test_depth.py``)."""
 
     order: str = MISSING
     """``pixel_priority`` (consecutive threads take one pixel of consecutive views, Newton's
@@ -296,8 +296,8 @@ class SimCfg:
     :class:`gamma_newton.envs.gamma_env.GammaEnv`). Run configs saved before the option read false."""
     nan_guard_max_speed: float = MISSING
     """A joint speed above this (or any non-finite value) counts as a blow-up [m/s or rad/s]."""
-    render: RenderCfg = MISSING
-    """The depth cameras' ray-tracing launch (``RenderCfg``)."""
+    render: RayTraceCfg = MISSING
+    """The depth cameras' ray-tracing launch (``RayTraceCfg``)."""
     cuda_output: str | None = None
     """Warp's CUDA binary format: null (Warp's choice) or ``cubin``, to load the kernel cache that
     ``tools/precompile_kernels.py`` builds without a GPU (point ``WARP_CACHE_PATH`` at it)."""

@@ -129,7 +129,7 @@ def _cluttered_worlds(num_worlds: int, seed: int = 0):
 def test_every_render_order_writes_the_same_depths():
     """sim.render only maps threads to pixels: each order and tile gives the default's depths exactly,
     in scenes of boxes, spheres, capsules and a mesh that differ per world."""
-    from gamma_newton.config import RenderCfg
+    from gamma_newton.config import RayTraceCfg
 
     model, state, bodies = _cluttered_worlds(5)
     cams = DepthCameras(model, {"c": _camera()}, {"c": bodies})
@@ -139,12 +139,12 @@ def test_every_render_order_writes_the_same_depths():
     assert not torch.equal(reference[0, 0], reference[0, 1]), "worlds should differ"
     for order, tile in [("view_priority", [8, 8]), ("tiled", [8, 8]), ("tiled", [16, 4]), ("tiled", [5, 3]),
                         ("pixel_priority", [8, 8])]:
-        cams.set_render(RenderCfg(order=order, tile=tile, block_dim=32))
+        cams.set_render(RayTraceCfg(order=order, tile=tile, block_dim=32))
         assert cams._configs[0].render_order.name == order.upper() and cams._configs[0].tile_width == tile[0]
         cams.depth.zero_()
         cams.render(state)
         assert torch.equal(cams.depth, reference), f"{order} {tile} changed the depths"
     with pytest.raises(ValueError, match="sim.render.order"):
-        cams.set_render(RenderCfg(order="rows", tile=[8, 8], block_dim=64))
+        cams.set_render(RayTraceCfg(order="rows", tile=[8, 8], block_dim=64))
     with pytest.raises(ValueError, match="sim.render.tile"):
-        cams.set_render(RenderCfg(order="tiled", tile=[0, 8], block_dim=64))
+        cams.set_render(RayTraceCfg(order="tiled", tile=[0, 8], block_dim=64))

@@ -69,11 +69,19 @@ def test_pointnet_pools_before_its_last_bias_and_activation_with_the_plain_resul
         params = [points, *encoder.parameters()]
         return torch.autograd.grad((latent * weights).sum(), params)
 
+    activation_inputs = []
+    hook = encoder.point_mlp[-1].register_forward_hook(lambda module, args, out: activation_inputs.append(args[0].dim()))
     pooled = encoder(points)
+    hook.remove()
+    # The pooled order gives the last activation (B, width), the plain one (B, K, width).
+    assert activation_inputs == [3 if activation in ("gelu", "swish") else 2]
     plain = encoder.point_mlp(points).amax(dim=-2)
     torch.testing.assert_close(pooled, plain, atol=1e-12, rtol=0)
     for got, want in zip(grads(pooled), grads(plain)):
         torch.testing.assert_close(got, want, atol=1e-10, rtol=0)
+    single = PointNetEncoder(19, dims, activation)  # float32 on the CPU: the same latents exactly
+    x = torch.randn(5, 64, 19)
+    assert torch.equal(single(x), single.point_mlp(x).amax(dim=-2))
     if activation in ("gelu", "swish") and len(dims) > 1:  # the pooled order would be wrong here: it is not taken
         layers = encoder.point_mlp
         reordered = layers[-1](torch.matmul(layers[:-2](points), layers[-2].weight.t()).amax(-2) + layers[-2].bias)

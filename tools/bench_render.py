@@ -27,7 +27,7 @@ import hydra  # noqa: E402
 import torch  # noqa: E402
 from omegaconf import MISSING, DictConfig, OmegaConf  # noqa: E402
 
-from gamma_newton.config import RenderCfg, check_section, register_configs  # noqa: E402
+from gamma_newton.config import RayTraceCfg, check_section, register_configs  # noqa: E402
 from gamma_newton.utils.runs import run_dir, synchronize  # noqa: E402
 
 register_configs()
@@ -39,7 +39,7 @@ class BenchRenderCfg:
     """Random-action policy steps before the renders (arms and objects away from their spawn)."""
     renders: int = MISSING
     """Timed renders per variant."""
-    variants: dict[str, RenderCfg] = field(default_factory=dict)
+    variants: dict[str, RayTraceCfg] = field(default_factory=dict)
     """name -> a ``sim.render`` section (order, tile, block_dim); the first timed is the reference.
     Add one on the command line with ``+bench_render.variants.NAME={order: tiled, tile: [8, 8], block_dim: 64}``."""
     only: list[str] | None = None
@@ -64,7 +64,7 @@ def main(cfg: DictConfig) -> None:
         raise SystemExit(f"bench_render.only names {unknown}, not among bench_render.variants {list(configured)}")
     if not names:
         raise SystemExit("no variant to time: bench_render.variants or bench_render.only is empty")
-    variants = {name: RenderCfg(**OmegaConf.to_container(configured[name], resolve=True)) for name in names}
+    variants = {name: RayTraceCfg(**OmegaConf.to_container(configured[name], resolve=True, throw_on_missing=True)) for name in names}
     for name, render in variants.items():
         try:
             check_render(render)
@@ -105,7 +105,7 @@ def main(cfg: DictConfig) -> None:
                          "rays_per_s": rays / ms * 1e3, "first_render_s": first_s, "same_depths": same,
                          "max_abs_diff_m": float((depth - reference).abs().max()),
                          "valid_pixel_share": float((depth > 0).float().mean())}
-        print(f"{name:>16}: {ms:9.2f} ms per render of {views} views ({rays / ms / 1e3:8.1f} M rays/s; "
+        print(f"{name:>20}: {ms:9.2f} ms per render of {views} views ({rays / ms / 1e3:8.1f} M rays/s; "
               f"first render {first_s:.1f} s){'' if same else '  DEPTHS DIFFER'}", flush=True)
     result = {"gpu": torch.cuda.get_device_name() if env.device.startswith("cuda") else None, "device": env.device,
               "num_envs": env.num_envs, "views": views, "image_hw": [cams.height, cams.width], "scene": cfg.scene.name,

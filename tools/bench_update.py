@@ -177,7 +177,7 @@ def main(cfg: DictConfig) -> None:
                 OmegaConf.update(variant, key, yaml.safe_load(value) if value.strip() else None, force_add=True)
         results[name] = time_update(variant, meta, device, int(bench.warmup), int(bench.iterations))
         r = results[name]
-        print(f"{name:>10} | {r['update_s']:7.3f} s per update | {r['optimizer_step_ms']:7.1f} ms per optimizer step "
+        print(f"{name:>20} | {r['update_s']:7.3f} s per update | {r['optimizer_step_ms']:7.1f} ms per optimizer step "
               f"({r['optimizer_steps']} of {r['mini_batch']} samples)"
               + (f" | peak {r['torch_peak_gib']:.1f} GiB" if r["torch_peak_gib"] is not None else ""), flush=True)
     card = torch.cuda.get_device_name(device) if device.startswith("cuda") else "cpu"

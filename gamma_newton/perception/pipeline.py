@@ -58,7 +58,7 @@ class PerceptionPipeline:
 
             cameras = DepthCameras(env.model, {perception.camera: cam},
                                    {perception.camera: env.world.layout.camera_body_idx[perception.camera]},
-                                   render=env.cfg.sim.get("render"))
+                                   render=env.cfg.sim.render)
         predictor, grasps = make_predictor(env, grasp, ground_truth)
         return cls(perception.camera, roi, predictor, grasps, fusion, cameras)
 

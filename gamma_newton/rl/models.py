@@ -90,9 +90,12 @@ class PointNetEncoder(nn.Module):
 
         With a monotonic activation (ELU, ReLU, tanh, ...) the last layer's bias and activation come
         after the max-pool: both are the same for every point, so ``max_k act(z_k + b) ==
-        act(max_k z_k + b)``, bit for bit (rounding is monotonic too). The widest tensor, (B, K, last
-        width), then skips the bias add, the activation and their backward passes, which dominate the
-        PPO update's memory traffic. GELU, SiLU and Mish are not monotonic and take the plain order.
+        act(max_k z_k + b)``, and rounding is monotonic too. The widest tensor, (B, K, last width),
+        then skips the bias add, the activation and their backward passes, which dominate the PPO
+        update's memory traffic. The latents are the plain order's; so are the gradients, except where
+        adding the bias rounds two points' different values to one (the plain order then splits the
+        gradient between them, this one gives it to the larger). GELU, SiLU and Mish are not
+        monotonic and take the plain order.
         """
         layers = self.point_mlp
         if not isinstance(layers[-1], _MONOTONIC_ACTIVATIONS):
@@ -100,7 +103,7 @@ class PointNetEncoder(nn.Module):
         hidden = layers[:-2](points)
         last = layers[-2]
         pooled = torch.matmul(hidden, last.weight.t()).amax(dim=-2)
-        return layers[-1](pooled + last.bias)
+        return layers[-1](pooled + last.bias.to(pooled.dtype))  # under autocast: the plain order's dtype
 
 
 class ImageEncoder(nn.Module):

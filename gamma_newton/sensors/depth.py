@@ -14,7 +14,7 @@ import torch
 import warp as wp
 
 import newton
-from gamma_newton.config import CameraCfg, RenderCfg
+from gamma_newton.config import CameraCfg, RayTraceCfg
 from gamma_newton.sim.kernels import compose_mount_transforms, depth_valid_range
 
 __all__ = ["DepthCameras", "RENDER_ORDERS", "check_render", "camera_mount_transform", "pinhole_intrinsics"]
@@ -27,7 +27,7 @@ RENDER_ORDERS = {
 """``sim.render.order`` values and Newton's render orders."""
 
 
-def check_render(render: RenderCfg) -> None:
+def check_render(render: RayTraceCfg) -> None:
     """Raise ValueError, naming the key and its allowed values, for a ``sim.render`` Newton cannot run."""
     if str(render.order) not in RENDER_ORDERS:
         raise ValueError(f"sim.render.order={str(render.order)!r} is not one of {sorted(RENDER_ORDERS)}")
@@ -72,7 +72,7 @@ class DepthCameras:
     """
 
     def __init__(self, model: newton.Model, cameras: dict[str, CameraCfg], body_idx: dict[str, np.ndarray],
-                 render: RenderCfg | None = None):
+                 render: RayTraceCfg | None = None):
         if not cameras:
             raise ValueError("robot.cameras is empty: configure at least one depth camera")
         sizes = {(c.width, c.height) for c in cameras.values()}
@@ -120,7 +120,7 @@ class DepthCameras:
         self.depth = wp.to_torch(self._depth).view(n_cams, self.num_worlds, self.height, self.width)
         """(camera, world, H, W) float32 depth [m] along the optical axis; 0 = invalid. Zero-copy."""
 
-    def set_render(self, render: RenderCfg) -> None:
+    def set_render(self, render: RayTraceCfg) -> None:
         """Use ``render``'s thread order, tile and block size for every camera from the next render on.
 
         A new order or tile compiles a render kernel of its own on first use; a captured render graph
