@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 import warp as wp
 
 from gamma_newton.perception.match_kernels import fused_grasp_errors, ground_truth_errors, init_errors
@@ -30,8 +31,9 @@ def _errors(n):
     return errors
 
 
-def _gt_errors(gt_p, gt_q, type_start, slot_type, target, obj_pose, grip, mask, dist=0.10, angle_deg=10.0):
-    """(4, N) min_distance, angle_within, min_angle, distance_within of the ground-truth kernel."""
+def _gt_errors(gt_p, gt_q, type_start, slot_type, target, obj_pose, grip, mask, dist=0.10, angle_deg=10.0, chunks=3):
+    """(4, N) min_distance, angle_within, min_angle, distance_within of the ground-truth kernel, with
+    ``chunks`` threads per world (3: fewer than most worlds' grasps, so each thread takes several)."""
     n = len(grip)
     k = slot_type.shape[1]
     object_body = np.arange(n * k, dtype=np.int32).reshape(n, k)
@@ -40,12 +42,12 @@ def _gt_errors(gt_p, gt_q, type_start, slot_type, target, obj_pose, grip, mask, 
         body_q[object_body[w, target[w]]] = obj_pose[w]
     errors = _errors(n)
     i32 = lambda a: wp.array(np.asarray(a, np.int32), dtype=wp.int32, device=DEVICE)  # noqa: E731
-    wp.launch(ground_truth_errors, dim=n,
+    wp.launch(ground_truth_errors, dim=(n, chunks),
               inputs=[wp.array(np.asarray(gt_p, np.float32), dtype=wp.vec3, device=DEVICE),
                       wp.array(np.asarray(gt_q, np.float32), dtype=wp.quat, device=DEVICE), i32(type_start),
                       i32(slot_type), i32(target), i32(object_body), wp.array(body_q, dtype=wp.transform, device=DEVICE),
                       wp.array(np.asarray(grip, np.float32), dtype=wp.transform, device=DEVICE), i32(mask), dist,
-                      math.radians(angle_deg), 1],
+                      math.radians(angle_deg), 1, chunks],
               outputs=errors, device=DEVICE)
     return np.stack([e.numpy() for e in errors])
 
@@ -93,7 +95,8 @@ def test_boundaries_and_sign():
     np.testing.assert_array_equal(got, [1, 0, 1, 0, 1, 1, 0])
 
 
-def test_matches_numpy_reference_and_respects_mask():
+@pytest.mark.parametrize("chunks", [1, 3, 64])  # one thread per world, several grasps per thread, more threads than grasps
+def test_matches_numpy_reference_and_respects_mask(chunks):
     rng = np.random.default_rng(0)
     n, types = 40, 3
     counts = [50, 80, 30]
@@ -115,7 +118,7 @@ def test_matches_numpy_reference_and_respects_mask():
         grip.append(np.concatenate([p, q]))
     grip = np.array(grip)
     mask = rng.random(n) < 0.8
-    got = _gt_errors(gt_p, gt_q, type_start, slot_type, target, obj_pose, grip, mask)
+    got = _gt_errors(gt_p, gt_q, type_start, slot_type, target, obj_pose, grip, mask, chunks=chunks)
     expected = np.full((4, n), np.inf)
     for w in range(n):
         if not mask[w]:

@@ -15,7 +15,8 @@ import warp as wp
 from gamma_newton.mdp.observations import gaze_success
 from gamma_newton.mdp.stats import EpisodeStats
 from gamma_newton.perception.fusion import ERROR_NAMES
-from gamma_newton.perception.match_kernels import fused_grasp_precision, ground_truth_errors, init_errors
+from gamma_newton.perception.match_kernels import (GROUND_TRUTH_CHUNKS, fused_grasp_precision, ground_truth_errors,
+                                                   init_errors)
 
 __all__ = ["AT_CALL", "CallMetrics", "DIAGNOSIS", "GraspCallTests"]
 
@@ -72,10 +73,10 @@ class GraspCallTests:
         call_mask_wp = self.call_mask_wp
         gt, sim = self.ground_truth, self.sim
         wp.launch(init_errors, dim=sim.num_envs, inputs=list(self._errors_wp), device=sim.device)
-        wp.launch(ground_truth_errors, dim=sim.num_envs,
+        wp.launch(ground_truth_errors, dim=(sim.num_envs, GROUND_TRUTH_CHUNKS),
                   inputs=[gt.position, gt.quat, gt.type_start, gt.slot_type, sim._target_slot, sim._obj_body_idx,
                           sim.state_0.body_q, gripper_wp, call_mask_wp, self.distance, self.angle,
-                          int(self.fusion.symmetric)],
+                          int(self.fusion.symmetric), GROUND_TRUTH_CHUNKS],
                   outputs=list(self._errors_wp), device=sim.device)
         return self.errors["angle_within"] <= self.angle
 

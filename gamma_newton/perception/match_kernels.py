@@ -23,7 +23,7 @@ import warp as wp
 
 from gamma_newton.perception.fusion_kernels import rotation_angle
 
-__all__ = ["fused_grasp_errors", "fused_grasp_precision", "ground_truth_errors", "init_errors"]
+__all__ = ["GROUND_TRUTH_CHUNKS", "fused_grasp_errors", "fused_grasp_precision", "ground_truth_errors", "init_errors"]
 
 
 @wp.kernel(enable_backward=False)
@@ -85,6 +85,24 @@ def fused_grasp_errors(
     _record(w, d, a, max_distance, max_angle, min_distance, angle_within, min_angle, distance_within)
 
 
+@wp.func
+def _record_minima(w: int, min_d: float, angle_near: float, min_a: float, distance_aligned: float,
+                   min_distance: wp.array[wp.float32], angle_within: wp.array[wp.float32],
+                   min_angle: wp.array[wp.float32], distance_within: wp.array[wp.float32]):
+    wp.atomic_min(min_distance, w, min_d)
+    wp.atomic_min(min_angle, w, min_a)
+    if angle_near < wp.inf:
+        wp.atomic_min(angle_within, w, angle_near)
+    if distance_aligned < wp.inf:
+        wp.atomic_min(distance_within, w, distance_aligned)
+
+
+GROUND_TRUTH_CHUNKS = 64
+"""Threads per world of :func:`ground_truth_errors`: a target holds up to 12,000 ground-truth grasps,
+which one thread per world would walk alone while the card idles (4096 worlds fill 1.5 % of an
+H100's thread slots)."""
+
+
 @wp.kernel(enable_backward=False)
 def ground_truth_errors(
     gt_position: wp.array[wp.vec3],
@@ -99,6 +117,7 @@ def ground_truth_errors(
     max_distance: float,
     max_angle: float,
     symmetric: int,
+    chunks: int,
     min_distance: wp.array[wp.float32],
     angle_within: wp.array[wp.float32],
     min_angle: wp.array[wp.float32],
@@ -107,8 +126,10 @@ def ground_truth_errors(
     """Errors of gripper w (grasp frame, world) against the ground-truth grasps of its target: the
     object in slot ``target_slot[w]``, of type ``slot_type[w, slot]`` (grasps ``type_start[t] ..
     type_start[t + 1]``, object frame), at ``body_q[object_body[w, slot]]``. Only worlds with
-    ``world_mask[w] != 0`` (an empty mask: all). Launch dim: worlds."""
-    w = wp.tid()
+    ``world_mask[w] != 0`` (an empty mask: all). Launch dim (worlds, ``chunks``), e.g.
+    (N, :data:`GROUND_TRUTH_CHUNKS`): thread c of a world takes every chunks-th grasp from the c-th
+    on, keeps its own minima and writes each with one atomic min."""
+    w, c = wp.tid()
     if world_mask.shape[0] > 0:
         if world_mask[w] == 0:
             return
@@ -117,10 +138,22 @@ def ground_truth_errors(
     p_local = wp.transform_get_translation(local)
     q_local = wp.transform_get_rotation(local)
     t = slot_type[w, target_slot[w]]
-    for g in range(type_start[t], type_start[t + 1]):
+    best_distance = float(wp.inf)
+    best_angle = float(wp.inf)
+    best_angle_near = float(wp.inf)
+    best_distance_aligned = float(wp.inf)
+    for g in range(type_start[t] + c, type_start[t + 1], chunks):
         d = wp.length(gt_position[g] - p_local)
         a = rotation_angle(gt_quat[g], q_local, symmetric)
-        _record(w, d, a, max_distance, max_angle, min_distance, angle_within, min_angle, distance_within)
+        best_distance = wp.min(best_distance, d)
+        best_angle = wp.min(best_angle, a)
+        if d <= max_distance:
+            best_angle_near = wp.min(best_angle_near, a)
+        if a <= max_angle:
+            best_distance_aligned = wp.min(best_distance_aligned, d)
+    if best_distance < wp.inf:  # this thread saw a grasp
+        _record_minima(w, best_distance, best_angle_near, best_angle, best_distance_aligned,
+                       min_distance, angle_within, min_angle, distance_within)
 
 
 @wp.kernel(enable_backward=False)
