@@ -481,6 +481,10 @@ class TaskCfg:
     as ``task.grasp_frame=gripper``) after its 10 features in ``grasp_frame``: (K, 19) per world."""
     state: list[str] = MISSING
     """The state vector's terms in order (``gamma_newton/mdp/observations.py: STATE_TERMS``)."""
+    privileged: list[str] = MISSING
+    """Terms of the ``privileged`` observation group, in order (``gamma_newton/envs/gamma_env.py:
+    PRIVILEGED_TERMS``): simulator knowledge for a critic (``train.runner.obs_groups.critic``), never
+    for the actor. Empty: no such group."""
     reach_score: float = MISSING
     """Score of the S_reach fallback grasps (paper: 0.1)."""
     depth_scale: float = MISSING

@@ -381,3 +381,38 @@ def test_a_resumed_action_std_outside_std_range_is_moved_into_it(std_type):
     grad = actor.distribution.std_param.grad if std_type == "scalar" else actor.distribution.log_std_param.grad
     assert bool((grad != 0).all())
     assert clamp_action_std(actor) is None
+
+
+def test_raw_groups_come_last_unnormalized_and_a_checkpoint_without_them_widens_to_the_same_output():
+    """A critic's privileged group (raw_groups): appended after the encoder latents, outside the
+    normalizer; a checkpoint of the critic without it resumes (train.resume_widen_inputs) into one with
+    it and computes the same values until the new columns learn; such a model does not export."""
+    from types import SimpleNamespace
+
+    from gamma_newton.rl.train import widen_checkpoint_inputs
+
+    obs = make_obs(6)
+    obs["privileged"] = torch.rand(6, 4) * 5.0
+    torch.manual_seed(1)
+    old = GammaModel(obs, {"critic": ["state", "grasp", "depth"]}, "critic", 1, obs_normalization=True,
+                     raw_groups=["privileged"], **SMALL_MODEL)
+    old.update_normalization(obs)
+    new = GammaModel(obs, {"critic": ["state", "grasp", "depth", "privileged"]}, "critic", 1, obs_normalization=True,
+                     raw_groups=["privileged"], **SMALL_MODEL)
+    assert new.raw_groups == ["privileged"] and new.obs_groups == ["state"] and new.obs_dim == STATE_DIM
+    latent = new.get_latent(obs)
+    assert latent.shape[-1] == old.get_latent(obs).shape[-1] + 4
+    torch.testing.assert_close(latent[:, -4:], obs["privileged"])  # raw: the normalizer never sees it
+    alg = SimpleNamespace(_raw_actor=torch.nn.Linear(1, 1), _raw_critic=new, optimizer=None)
+    checkpoint = {"actor_state_dict": alg._raw_actor.state_dict(), "critic_state_dict": old.state_dict()}
+    widened, notes = widen_checkpoint_inputs(checkpoint, alg)
+    assert len(notes) == 1 and "mlp.0.weight" in notes[0]
+    new.load_state_dict(widened["critic_state_dict"])
+    with torch.no_grad():
+        torch.testing.assert_close(new(obs), old(obs), atol=1e-6, rtol=0)
+        obs["privileged"] += 1.0  # the new inputs start with zero weights: no effect yet
+        torch.testing.assert_close(new(obs), old(obs), atol=1e-6, rtol=0)
+    with pytest.raises(ValueError, match="raw groups"):
+        new.as_onnx()
+    with pytest.raises(ValueError, match="rank-2"):
+        GammaModel(obs, {"critic": ["state", "grasp"]}, "critic", 1, raw_groups=["grasp"], **SMALL_MODEL)

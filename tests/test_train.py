@@ -111,6 +111,28 @@ def test_resume_continues_and_bad_checkpoints_fail_clearly(trained, tmp_path):
     assert proc.returncode != 0 and "corrupt or not an rsl-rl checkpoint" in proc.stderr
 
 
+def test_resume_into_a_critic_with_the_privileged_group_widens_it_and_the_actor_still_exports(trained, tmp_path):
+    """A run trained without task.privileged resumes into a critic that also reads the privileged group
+    (train.resume_widen_inputs: the critic's head gains 4 zero columns); the actor is unchanged and
+    still exports to ONNX; the run's metadata names the group for evaluation and benches."""
+    out, _ = trained
+    run = tmp_path / "privileged"
+    proc = _run("train.py", "device=cpu", "env.num_envs=8", "train.max_iterations=50", "train.max_wall_s=1",
+                "train.runner.num_steps_per_env=8", "reward=o2g", f"train.resume={out / 'model_1.pt'}",
+                f"train.log_dir={run}", "task.privileged=[gt_grasp_errors]",
+                "train.runner.obs_groups.critic=[state,grasp,depth,privileged]", "train.resume_widen_inputs=true")
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    assert "critic mlp.0.weight:" in proc.stdout and "(new weights 0)" in proc.stdout
+    assert "actor " not in proc.stdout.split("train.resume_widen_inputs:")[1].split("\n\n")[0]
+    saved, resumed = (torch.load(p, weights_only=True) for p in (out / "model_1.pt", run / "model_2.pt"))
+    assert resumed["critic_state_dict"]["mlp.0.weight"].shape[1] == saved["critic_state_dict"]["mlp.0.weight"].shape[1] + 4
+    assert resumed["actor_state_dict"]["mlp.0.weight"].shape == saved["actor_state_dict"]["mlp.0.weight"].shape
+    assert json.loads((run / "policy_meta.json").read_text())["observation_groups"]["privileged"] == [4]
+    proc = _run("tools/export_onnx.py", f"checkpoint={run / 'model_2.pt'}", f"out={tmp_path / 'policy.onnx'}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert float(proc.stdout.split("largest |onnxruntime - torch| = ")[1].split()[0]) < 1e-4
+
+
 @pytest.mark.parametrize("override, listed", [("robot=foo", "b1z1"), ("reward=foo", "o2g")])
 def test_unknown_robot_or_reward_lists_the_options(override, listed):
     proc = _run("train.py", "device=cpu", override)

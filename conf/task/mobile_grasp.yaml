@@ -9,6 +9,8 @@ grasp_relative_features: true    # true: each S_grasp point also holds its grasp
                            # max-pool over trunk-frame poses does not give the policy (docs/RESULTS.md)
 state: [arm_q, gripper_q, base_velocity_body, goal_in_frame, gripper_position_in_frame, gripper_rotation_6d,
         previous_actions, episode_progress]   # the state vector's terms in order (mdp/observations.py)
+privileged: []             # simulator knowledge for the critic only, e.g. [gt_grasp_errors] with
+                           # 'train.runner.obs_groups.critic=[state,grasp,depth,privileged]' (envs/gamma_env.py)
 reach_score: 0.1           # S_reach fallback score (paper)
 depth_scale: 4.0           # depth observations in units of 4 m
 grasp_action_threshold: 0.0  # gripper action > 0 calls the grasp

@@ -44,6 +44,7 @@ runner:
     distribution_cfg: {class_name: GaussianDistribution, init_std: 1.0, std_range: [1.0e-6, 1.0e6]}
   critic:
     class_name: gamma_newton.rl.models:GammaModel
+    raw_groups: [privileged]   # task.privileged's group, when the critic's obs_groups list it: unnormalized, last
     hidden_dims: [256, 128, 64]
     activation: elu
     obs_normalization: true

@@ -35,6 +35,7 @@ from gamma_newton.mdp.curriculum import SpawnCurriculum
 from gamma_newton.mdp.grasp_call import DIAGNOSIS, CallMetrics, GraspCallTests
 from gamma_newton.mdp.observations import TaskObservations
 from gamma_newton.mdp.rewards import RewardContext, make_reward
+from gamma_newton.mdp.terms import check_term_names
 from gamma_newton.mdp.terminations import Ending, TerminationContext, make_terminations
 from gamma_newton.perception.fusion import GraspFusion
 from gamma_newton.perception.ground_truth import GroundTruthGrasps
@@ -42,7 +43,21 @@ from gamma_newton.perception.pipeline import PerceptionPipeline
 from gamma_newton.sim.grasp_frame import GraspFramePoses
 from gamma_newton.utils.graphs import device_generator_state, recover_from_failed_capture
 
-__all__ = ["DIAGNOSIS", "GammaEnv"]  # DIAGNOSIS: gamma_newton.mdp.grasp_call's, re-exported
+__all__ = ["DIAGNOSIS", "GammaEnv", "PRIVILEGED_TERMS"]  # DIAGNOSIS: gamma_newton.mdp.grasp_call's, re-exported
+
+
+def _gt_grasp_errors(env: GammaEnv) -> torch.Tensor:
+    """(N, 4) the gripper's errors to its target's ground-truth grasps in every world: the distance to
+    the nearest [m], the smallest angle among those within GraspSR's distance [rad], the smallest
+    angle to any [rad] and the smallest distance among those within GraspSR's angle [m]; where none
+    qualifies, 1 m and pi rad. What GraspSR and the ``ground_truth_grasp`` reward read at a call."""
+    errors = env.call_tests.errors_everywhere(env.gripper.pose_wp)
+    return torch.minimum(errors.T, env._gt_error_caps)
+
+
+PRIVILEGED_TERMS = {"gt_grasp_errors": _gt_grasp_errors}
+"""Terms of the ``privileged`` observation group (``task.privileged``), each ``term(env) -> (N, k)``:
+what the simulator knows and a deployed robot does not, for a critic only (asymmetric actor-critic)."""
 
 
 class GammaEnv:
@@ -98,10 +113,14 @@ class GammaEnv:
         self.curriculum = SpawnCurriculum(self.sim.curriculum_level, self.sim.curriculum_levels, int(cfg.seed))
         self.metrics = CallMetrics(self.sim, task, cfg.perception.camera, self.call_tests, self.curriculum)
         self.extras: dict = {}
+        self.privileged_terms = (check_term_names(task.privileged, PRIVILEGED_TERMS, "task.privileged", "privileged term")
+                                 if list(task.get("privileged", [])) else [])
+        """``task.privileged``: the terms of the ``privileged`` observation group (none: no such group)."""
+        self._gt_error_caps = torch.tensor([1.0, math.pi, math.pi, 1.0], device=d)
         self.gripper.update()
         self.build_timer.end("task")
         self.prev_ee_distance.copy_(self.gripper.distance_to(self.sim.target_centre()))
-        self._obs = self.observations(self.gripper.pose, self.prev_actions)
+        self._obs = self._observe()
         self._step_graphs: dict[bool, _StepGraph] | None = (
             {} if self.device.startswith("cuda") and bool(cfg.sim.get("capture_step", False)) else None)
         """Captured steps by kind (a perception step or not); None: eager steps only."""
@@ -134,6 +153,13 @@ class GammaEnv:
 
     def get_observations(self) -> TensorDict:
         return self._obs
+
+    def _observe(self) -> TensorDict:
+        """The step's observations: the task's groups, and ``privileged`` (N, k) with ``task.privileged``."""
+        obs = self.observations(self.gripper.pose, self.prev_actions)
+        if self.privileged_terms:
+            obs["privileged"] = torch.cat([PRIVILEGED_TERMS[name](self) for name in self.privileged_terms], -1)
+        return obs
 
     def _reward(self, grasp_called, distance, ee_distance, on_ground_truth) -> tuple[torch.Tensor, dict]:
         sim = self.sim
@@ -302,7 +328,7 @@ class GammaEnv:
         self.curriculum.advance(done, metrics["success"])  # before the reset below, which spawns at it
         self._reset_ended(done, ended, distance, actions)
         with timer.phase("observations"):
-            self._obs = self.observations(self.gripper.pose, self.prev_actions)
+            self._obs = self._observe()
         episode_end = self.metrics.episode_end(metrics, blown & ~lifting)
         self.extras = {"time_outs": time_out & ~calls & ~failed, "log": self.metrics.log(parts, self.reward.sub_parts),
                        "episode_end": {"done": ended, "blown_up": blown, **episode_end}}

@@ -54,6 +54,9 @@ class GraspCallTests:
         self.diagnosis = {k: torch.full((n,), math.inf, device=d) for k in DIAGNOSIS}
         """Each world's diagnosis of its last episode end (read at ``episode_end``)."""
         self.diagnosis["fused_precision"].fill_(math.nan)
+        self._everywhere = torch.zeros((len(ERROR_NAMES), n), device=d)
+        self._everywhere_wp = tuple(wp.from_torch(row) for row in self._everywhere)
+        self._no_mask = wp.empty(0, dtype=wp.int32, device=d)
 
     def begin(self, calls: torch.Tensor) -> None:
         """Start a step's tests: ``calls`` (N,) bool, the worlds that call the grasp (and did not blow up)."""
@@ -79,6 +82,20 @@ class GraspCallTests:
                           int(self.fusion.symmetric), GROUND_TRUTH_CHUNKS],
                   outputs=list(self._errors_wp), device=sim.device)
         return self.errors["angle_within"] <= self.angle
+
+    def errors_everywhere(self, gripper_wp) -> torch.Tensor:
+        """(4, N) the gripper's errors to the target's ground truth in every world, whether it calls or
+        not (``ERROR_NAMES`` order: min_distance [m], angle_within [rad], min_angle [rad],
+        distance_within [m]; +inf where no grasp qualifies). A view of a buffer the next call
+        overwrites; the call-step errors (:attr:`errors`) are left alone."""
+        gt, sim = self.ground_truth, self.sim
+        wp.launch(init_errors, dim=sim.num_envs, inputs=list(self._everywhere_wp), device=sim.device)
+        wp.launch(ground_truth_errors, dim=(sim.num_envs, GROUND_TRUTH_CHUNKS),
+                  inputs=[gt.position, gt.quat, gt.type_start, gt.slot_type, sim._target_slot, sim._obj_body_idx,
+                          sim.state_0.body_q, gripper_wp, self._no_mask, self.distance, self.angle,
+                          int(self.fusion.symmetric), GROUND_TRUTH_CHUNKS],
+                  outputs=list(self._everywhere_wp), device=sim.device)
+        return self._everywhere
 
     def record(self, gripper_wp, calls: torch.Tensor, at_call: torch.Tensor) -> None:
         """Keep the diagnosis of the worlds whose episode is measured this step (``at_call`` (N,) bool:

@@ -168,9 +168,10 @@ class GammaModel(MLPModel):
 
     1. the rank-2 groups concatenated in group order, normalized when ``obs_normalization`` is set;
     2. one :class:`PointNetEncoder` latent per rank-3 group, in group order;
-    3. one :class:`ImageEncoder` latent per rank-4 group, in group order.
+    3. one :class:`ImageEncoder` latent per rank-4 group, in group order;
+    4. the ``raw_groups`` (rank 2), unnormalized, in group order.
 
-    "Group order" is the order of ``obs_groups[obs_set]``. Only the rank-2 part is normalized.
+    "Group order" is the order of ``obs_groups[obs_set]``. Only the rank-2 part of item 1 is normalized.
     """
 
     def __init__(
@@ -189,6 +190,7 @@ class GammaModel(MLPModel):
         cnn_kernel_sizes: tuple[int, ...] | list[int] = (5, 3, 3),
         cnn_stride: int = 2,
         cnns: nn.ModuleDict | dict[str, nn.Module] | None = None,
+        raw_groups: tuple[str, ...] | list[str] = (),
     ) -> None:
         """Build the encoders and the MLP head.
 
@@ -209,9 +211,13 @@ class GammaModel(MLPModel):
             cnn_stride: Stride of every convolution.
             cnns: Image encoders to reuse, keyed by image group. rsl-rl's ``PPO.construct_algorithm`` passes the
                 actor's ``cnns`` here when the algorithm config sets ``share_cnn_encoders: true``.
+            raw_groups: Rank-2 groups that skip the normalizer and come last in the head's input, after the
+                encoder latents (a critic's ``privileged`` group): a checkpoint without them resumes with
+                ``train.resume_widen_inputs``, whose new columns are appended at the end of the head's first layer.
         """
         # Encoders are built before MLPModel.__init__ because it sizes the head via _get_latent_dim(); they can only
         # be registered as submodules after nn.Module.__init__ (called inside MLPModel.__init__) has run.
+        self._raw_group_names = list(raw_groups)
         self._get_obs_dim(obs, obs_groups, obs_set)
 
         pointnets = {
@@ -238,7 +244,7 @@ class GammaModel(MLPModel):
             }
         self.encoded_dim = sum(enc.output_dim for enc in pointnets.values()) + sum(
             int(cnns[group].output_dim) for group in self.image_groups
-        )
+        ) + sum(int(self.group_shapes[group][-1]) for group in self.raw_groups)
 
         super().__init__(
             obs, obs_groups, obs_set, output_dim, hidden_dims, activation, obs_normalization, distribution_cfg
@@ -256,6 +262,7 @@ class GammaModel(MLPModel):
             parts.append(super().get_latent(obs))
         parts += [self.pointnets[group](obs[group]) for group in self.point_set_groups]
         parts += [self.cnns[group](obs[group]) for group in self.image_groups]
+        parts += [obs[group] for group in self.raw_groups]
         return torch.cat(parts, dim=-1)
 
     def update_normalization(self, obs: TensorDict) -> None:
@@ -277,18 +284,23 @@ class GammaModel(MLPModel):
     def _get_obs_dim(self, obs: TensorDict, obs_groups: dict[str, list[str]], obs_set: str) -> tuple[list[str], int]:
         """Sort the groups of ``obs_set`` by rank; return the rank-2 groups and their total width.
 
-        Also stores ``point_set_groups`` and ``image_groups`` (each in group order) and ``group_shapes``, the
-        per-sample shape (without the batch axis) of every group.
+        Also stores ``raw_groups``, ``point_set_groups`` and ``image_groups`` (each in group order) and
+        ``group_shapes``, the per-sample shape (without the batch axis) of every group.
         """
         vector_groups: list[str] = []
         vector_dim = 0
+        self.raw_groups: list[str] = []
         self.point_set_groups: list[str] = []
         self.image_groups: list[str] = []
         self.group_shapes: dict[str, tuple[int, ...]] = {}
         for group in obs_groups[obs_set]:
             shape = tuple(obs[group].shape)
             self.group_shapes[group] = shape[1:]
-            if len(shape) == VECTOR_RANK:
+            if group in self._raw_group_names and len(shape) != VECTOR_RANK:
+                raise ValueError(f"GammaModel: raw group '{group}' has shape {shape}; raw_groups must be rank-2 (B, D)")
+            if group in self._raw_group_names:
+                self.raw_groups.append(group)
+            elif len(shape) == VECTOR_RANK:
                 vector_groups.append(group)
                 vector_dim += shape[-1]
             elif len(shape) == POINT_SET_RANK:
@@ -324,6 +336,9 @@ class _OnnxGammaModel(nn.Module):
 
     def __init__(self, model: GammaModel, verbose: bool = False) -> None:
         """Copy the normalizer, encoders and head of ``model`` (later training does not affect the copy)."""
+        if model.raw_groups:
+            raise ValueError(f"this model reads the raw groups {model.raw_groups} (a critic's simulator knowledge); "
+                             "only an actor without raw_groups exports to ONNX")
         super().__init__()
         self.verbose = verbose
         self.has_vector_input = bool(model.obs_groups)

@@ -46,6 +46,9 @@ def load_run_config(run: Path) -> tuple[DictConfig, dict]:
     if "sim" in cfg and "render" not in cfg.sim:
         # Runs from before sim.render: the ray tracer's launch changes the speed only, not the images.
         cfg.sim.render = OmegaConf.load(conf_file("sim", "mujoco")).render
+    if "task" in cfg and "privileged" not in cfg.task:
+        # Runs from before task.privileged had no privileged observation group.
+        cfg.task.privileged = []
     if "task" in cfg and "terminations" not in cfg.task:
         # Runs from before task.terminations ended their episodes at the grasp call and at t_max.
         cfg.task.terminations = ["grasp_call", "time_out"]
