@@ -38,15 +38,30 @@ def init_errors(min_distance: wp.array[wp.float32], angle_within: wp.array[wp.fl
 
 
 @wp.func
+def _record_minima(w: int, min_d: float, angle_near: float, min_a: float, distance_aligned: float,
+                   min_distance: wp.array[wp.float32], angle_within: wp.array[wp.float32],
+                   min_angle: wp.array[wp.float32], distance_within: wp.array[wp.float32]):
+    """Lower world w's four errors to the given candidates (+inf: none for that error)."""
+    wp.atomic_min(min_distance, w, min_d)
+    wp.atomic_min(min_angle, w, min_a)
+    if angle_near < wp.inf:
+        wp.atomic_min(angle_within, w, angle_near)
+    if distance_aligned < wp.inf:
+        wp.atomic_min(distance_within, w, distance_aligned)
+
+
+@wp.func
 def _record(w: int, d: float, a: float, max_distance: float, max_angle: float,
             min_distance: wp.array[wp.float32], angle_within: wp.array[wp.float32],
             min_angle: wp.array[wp.float32], distance_within: wp.array[wp.float32]):
-    wp.atomic_min(min_distance, w, d)
-    wp.atomic_min(min_angle, w, a)
+    """One grasp at distance d and angle a: the four errors' candidates, as :func:`_record_minima`."""
+    angle_near = float(wp.inf)
     if d <= max_distance:
-        wp.atomic_min(angle_within, w, a)
+        angle_near = a
+    distance_aligned = float(wp.inf)
     if a <= max_angle:
-        wp.atomic_min(distance_within, w, d)
+        distance_aligned = d
+    _record_minima(w, d, angle_near, a, distance_aligned, min_distance, angle_within, min_angle, distance_within)
 
 
 @wp.func
@@ -83,18 +98,6 @@ def fused_grasp_errors(
     d = wp.length(wp.transform_get_translation(tf) - position[w, s])
     a = rotation_angle(wp.transform_get_rotation(tf), quat[w, s], symmetric)
     _record(w, d, a, max_distance, max_angle, min_distance, angle_within, min_angle, distance_within)
-
-
-@wp.func
-def _record_minima(w: int, min_d: float, angle_near: float, min_a: float, distance_aligned: float,
-                   min_distance: wp.array[wp.float32], angle_within: wp.array[wp.float32],
-                   min_angle: wp.array[wp.float32], distance_within: wp.array[wp.float32]):
-    wp.atomic_min(min_distance, w, min_d)
-    wp.atomic_min(min_angle, w, min_a)
-    if angle_near < wp.inf:
-        wp.atomic_min(angle_within, w, angle_near)
-    if distance_aligned < wp.inf:
-        wp.atomic_min(distance_within, w, distance_aligned)
 
 
 GROUND_TRUTH_CHUNKS = 64
