@@ -336,10 +336,12 @@ def test_bench_train_times_the_real_iteration_and_every_phase(tmp_path):
                "train.runner.num_steps_per_env=11", f"bench_train.out={tmp_path}")
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-3000:]
     result = json.loads((tmp_path / "bench_train.json").read_text())
-    from gamma_newton.rl.bench import ENV_PHASES
+    from gamma_newton.rl.bench import ENV_PHASES, ENV_SUBPHASES
 
     phases = result["phase_ms_per_step"]
-    assert set(ENV_PHASES) | {"policy", "ppo_update"} == set(phases) and all(v > 0 for v in phases.values())
+    assert set(ENV_PHASES) | set(ENV_SUBPHASES) | {"policy", "ppo_update"} == set(phases)
+    assert all(v > 0 for v in phases.values())
+    assert phases["rewards.ground_truth"] + phases["rewards.contacts"] < phases["rewards"]  # parts of it
     # The phase pass plays steps 11-21 after the timed iteration's 0-10: perception and fusion run at
     # step 20 only (grasp_every 10), physics every step
     assert result["phase_calls"]["perception"] == result["phase_calls"]["fusion"] == 1

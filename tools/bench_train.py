@@ -10,7 +10,8 @@ groups and overrides). ``bench_train.warmup`` untimed iterations (kernel compile
 timer on (each phase synchronised: device time plus launch overhead). Prints a table and writes
 ``DIR/bench_train.json``: card, worlds, env-steps/s of collection alone and of collection + update,
 simulated seconds per second, ms per env step of each phase (physics, cameras, perception, fusion,
-D_gg, rewards, metrics, resets, observations, the policy's forward pass) and of the PPO update per
+D_gg, rewards, metrics, resets, observations, the policy's forward pass; and two parts of the rewards
+phase, also counted in it: ``rewards.ground_truth`` and ``rewards.contacts``) and of the PPO update per
 iteration, GPU memory, commit.
 """
 
@@ -84,12 +85,12 @@ def main(cfg: DictConfig) -> None:
     result.update({"build_s": build_s, "commit": commit, "reward": cfg.reward.name, "fusion": bool(cfg.fusion.enabled),
                    "scene": cfg.scene.name, "image_hw": [env.sim.cameras.height, env.sim.cameras.width]})
     (out / "bench_train.json").write_text(json.dumps(result, indent=1))
-    print(f"{'phase':>14} | {'ms / step':>9} | {'env-steps/s':>12}")
+    print(f"{'phase':>20} | {'ms / step':>9} | {'env-steps/s':>12}")
     for name, ms in result["phase_ms_per_step"].items():
         if name != "ppo_update":
-            print(f"{name:>14} | {ms:9.3f} | {result['phase_env_steps_per_s'].get(name, float('nan')):12.0f}")
+            print(f"{name:>20} | {ms:9.3f} | {result['phase_env_steps_per_s'].get(name, float('nan')):12.0f}")
     if "ppo_update" in result["phase_ms_per_step"]:
-        print(f"{'PPO update':>14} | {result['phase_ms_per_step']['ppo_update']:9.1f} ms per iteration")
+        print(f"{'PPO update':>20} | {result['phase_ms_per_step']['ppo_update']:9.1f} ms per iteration")
     print(f"collection {result['env_steps_per_s_collection']:.0f} env-steps/s; collection + update "
           f"{result['env_steps_per_s']:.0f} env-steps/s ({result['collect_s_per_iteration']:.2f} s + "
           f"{result['update_s_per_iteration']:.2f} s per iteration of {result['steps_per_iteration']} env-steps); "

@@ -163,8 +163,9 @@ class GammaEnv:
 
     def _reward(self, grasp_called, distance, ee_distance, on_ground_truth) -> tuple[torch.Tensor, dict]:
         sim = self.sim
-        sim.update_contact_sensor()
-        force = torch.linalg.norm(sim.robot_contact_force().sum(dim=1), dim=-1)
+        with sim.timer.phase("rewards.contacts"):
+            sim.update_contact_sensor()
+            force = torch.linalg.norm(sim.robot_contact_force().sum(dim=1), dim=-1)
         return self.reward(RewardContext(
             episode_step=sim.episode_length_buf, max_episode_steps=self.max_episode_length,
             score_sum=self.fusion.score_sum, prev_score_sum=self.prev_score_sum, gripper_distance=distance,
@@ -315,7 +316,8 @@ class GammaEnv:
         tests.begin(calls & ~blown)  # the grasp-pose tests look at the worlds that call only
         with timer.phase("rewards"):
             # GraspSR (and the ground_truth_grasp reward term) at a grasp call only: a time-out fails it.
-            on_ground_truth = tests.on_ground_truth(self.gripper.pose_wp)
+            with timer.phase("rewards.ground_truth"):  # within "rewards": its parts, for the benches
+                on_ground_truth = tests.on_ground_truth(self.gripper.pose_wp)
             reward, parts = self._reward(ends[Ending.CALL], distance, ee_distance, on_ground_truth)
             # A blown-up world's step is meaningless: no reward, the episode just ends; so is a lift test's.
             reward = torch.where(blown | lifting, torch.zeros_like(reward), reward)

@@ -16,11 +16,15 @@ import torch
 
 from gamma_newton.utils.runs import synchronize
 
-__all__ = ["ENV_PHASES", "bench_training"]
+__all__ = ["ENV_PHASES", "ENV_SUBPHASES", "bench_training"]
 
 ENV_PHASES = ("physics", "cameras", "perception", "fusion", "d_gg", "rewards", "metrics", "resets", "observations")
 """The env-step phases timed (``perception``: RoI + grasp prediction and ``fusion``: insert +
 cluster pass run every ``grasp_every`` steps; their per-step figure averages over all steps)."""
+ENV_SUBPHASES = ("rewards.ground_truth", "rewards.contacts")
+"""Parts of a phase, timed inside it (``rewards.ground_truth``: GraspSR's match of the calling worlds'
+grippers with their targets' ground truth; ``rewards.contacts``: the contact sensor and the robot's
+contact force): their time is also in their phase's."""
 
 
 def _gpu_memory(device: str) -> dict | None:
@@ -88,7 +92,7 @@ def _bench(runner, env, records: list[dict], warmup: int, iterations: int, phase
         finally:
             timer.enabled = False
         env_steps = phase_iterations * int(runner.cfg["num_steps_per_env"])
-        for name in (*ENV_PHASES, "policy"):
+        for name in (*ENV_PHASES, "policy", *ENV_SUBPHASES):
             if name in timer.seconds:
                 phases[name] = 1e3 * timer.seconds[name] / env_steps  # ms per env step (all worlds)
                 calls[name] = timer.calls[name]
