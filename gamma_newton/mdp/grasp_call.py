@@ -73,14 +73,7 @@ class GraspCallTests:
     def on_ground_truth(self, gripper_wp) -> torch.Tensor:
         """(N,) bool: the gripper (``gripper_wp`` (N,) wp.transform, the grasp frame) within GraspSR's
         tolerances of a ground-truth grasp of the target, in the worlds that call this step."""
-        call_mask_wp = self.call_mask_wp
-        gt, sim = self.ground_truth, self.sim
-        wp.launch(init_errors, dim=sim.num_envs, inputs=list(self._errors_wp), device=sim.device)
-        wp.launch(ground_truth_errors, dim=(sim.num_envs, GROUND_TRUTH_CHUNKS),
-                  inputs=[gt.position, gt.quat, gt.type_start, gt.slot_type, sim._target_slot, sim._obj_body_idx,
-                          sim.state_0.body_q, gripper_wp, call_mask_wp, self.distance, self.angle,
-                          int(self.fusion.symmetric), GROUND_TRUTH_CHUNKS],
-                  outputs=list(self._errors_wp), device=sim.device)
+        self._ground_truth_errors(gripper_wp, self.call_mask_wp, self._errors_wp)
         return self.errors["angle_within"] <= self.angle
 
     def errors_everywhere(self, gripper_wp) -> torch.Tensor:
@@ -88,14 +81,19 @@ class GraspCallTests:
         not (``ERROR_NAMES`` order: min_distance [m], angle_within [rad], min_angle [rad],
         distance_within [m]; +inf where no grasp qualifies). A view of a buffer the next call
         overwrites; the call-step errors (:attr:`errors`) are left alone."""
+        self._ground_truth_errors(gripper_wp, self._no_mask, self._everywhere_wp)
+        return self._everywhere
+
+    def _ground_truth_errors(self, gripper_wp, world_mask, outputs) -> None:
+        """The four errors of ``gripper_wp`` against the targets' ground truth into ``outputs`` (four (N,)
+        arrays), in the worlds of ``world_mask`` (empty: all), at GraspSR's tolerances."""
         gt, sim = self.ground_truth, self.sim
-        wp.launch(init_errors, dim=sim.num_envs, inputs=list(self._everywhere_wp), device=sim.device)
+        wp.launch(init_errors, dim=sim.num_envs, inputs=list(outputs), device=sim.device)
         wp.launch(ground_truth_errors, dim=(sim.num_envs, GROUND_TRUTH_CHUNKS),
                   inputs=[gt.position, gt.quat, gt.type_start, gt.slot_type, sim._target_slot, sim._obj_body_idx,
-                          sim.state_0.body_q, gripper_wp, self._no_mask, self.distance, self.angle,
+                          sim.state_0.body_q, gripper_wp, world_mask, self.distance, self.angle,
                           int(self.fusion.symmetric), GROUND_TRUTH_CHUNKS],
-                  outputs=list(self._everywhere_wp), device=sim.device)
-        return self._everywhere
+                  outputs=list(outputs), device=sim.device)
 
     def record(self, gripper_wp, calls: torch.Tensor, at_call: torch.Tensor) -> None:
         """Keep the diagnosis of the worlds whose episode is measured this step (``at_call`` (N,) bool:
