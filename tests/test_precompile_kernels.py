@@ -53,3 +53,15 @@ def test_archive_unpacks_into_the_folder_warp_reads(tmp_path):
     assert unpacked == ["9.9.9/wp_kernels_abc1234/wp_kernels_abc1234.meta",
                         "9.9.9/wp_kernels_abc1234/wp_kernels_abc1234.sm90.cubin"]
     assert (tool.kernel_cache_dir(target, "9.9.9") / "wp_kernels_abc1234").is_dir()
+
+
+def test_arguments_beside_the_tools_own_are_overrides_of_the_compiled_training_config():
+    import pytest
+
+    tool = _tool()
+    opts, overrides = tool._options(["out=/tmp/wc", "robot=spot", "sim.render.order=pixel_priority", "arch=90"])
+    assert opts == {"out": "/tmp/wc", "arch": "90", "archive": ""}
+    assert overrides == ["robot=spot", "sim.render.order=pixel_priority"]
+    assert tool._options([]) == ({"out": "warpcache", "arch": "90", "archive": ""}, [])
+    with pytest.raises(SystemExit, match="'spot' is not key=value"):
+        tool._options(["spot"])

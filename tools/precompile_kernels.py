@@ -3,13 +3,16 @@ GPU, so that compute nodes start from a warm kernel cache instead of compiling f
 
     python tools/precompile_kernels.py out=/shared/warpcache              # on a login node (no GPU)
     python tools/precompile_kernels.py out=/shared/warpcache archive=warpcache.tgz   # also a tarball to copy
+    python tools/precompile_kernels.py out=/shared/warpcache robot=spot grasp=oracle # the kernels of that config too
     WARP_CACHE_PATH=/shared/warpcache python train.py sim.cuda_output=cubin           # on the GPU node
 
 A fresh GPU node spends minutes compiling Warp kernels (Newton, MuJoCo-Warp, perception, fusion)
 before the first training step: 238.9 s for a 1024-world env on one H100 (docs/BENCHMARKS.md).
 NVRTC ships inside Warp and needs no GPU, so this tool
 1. trains one tiny iteration on the CPU (``reward=o2g``, a superset of the paper's terms;
-   fusion on), which launches every kernel of a training step and fixes the overloads of the generic
+   fusion on; any other ``key=value`` argument overrides that config, so that a run with another
+   robot, predictor or render order finds its kernels too; runs into one ``out`` add up), which
+   launches every kernel of a training step and fixes the overloads of the generic
    kernels, recording the ``block_dim`` that each launch asks for, then
 2. compiles each launched module as CUDA CUBIN for ``arch`` (90 = H100 and H200), in Warp's
    kernel-cache layout, into ``out/<warp version>``: the folder Warp reads when
@@ -64,19 +67,27 @@ def write_archive(out: Path, cache: Path, archive: Path) -> int:
     return count
 
 
-def _options(argv: list[str]) -> dict[str, str]:
+def _options(argv: list[str]) -> tuple[dict[str, str], list[str]]:
+    """``(options, overrides)``: this tool's own ``out``, ``arch`` and ``archive``, and every other
+    ``key=value`` as a Hydra override of the training config whose kernels are compiled (e.g.
+    ``robot=spot``, ``grasp=oracle``, ``sim.render.order=pixel_priority``)."""
     known = {"out": "warpcache", "arch": "90", "archive": ""}
+    overrides = []
     for arg in argv:
         key, sep, value = arg.partition("=")
-        if not sep or key not in known:
-            raise SystemExit(f"precompile_kernels: unknown argument {arg!r}; known: "
-                             + ", ".join(f"{k}=<{v}>" for k, v in known.items()))
-        known[key] = value
-    return known
+        if not sep:
+            raise SystemExit(f"precompile_kernels: {arg!r} is not key=value; give "
+                             + ", ".join(f"{k}=<{v}>" for k, v in known.items())
+                             + " and any training override (robot=spot, grasp=oracle, ...)")
+        if key in known:
+            known[key] = value
+        else:
+            overrides.append(arg)
+    return known, overrides
 
 
 def main(argv: list[str]) -> None:
-    opts = _options(argv)
+    opts, overrides = _options(argv)
     import warp as wp
     from hydra import compose, initialize_config_dir
 
@@ -98,7 +109,7 @@ def main(argv: list[str]) -> None:
     register_configs()
     with initialize_config_dir(version_base=None, config_dir=str(REPO / "conf")):
         cfg = compose(config_name="train", overrides=["device=cpu", "env.num_envs=2", "train.max_iterations=1",
-                                                      "train.runner.num_steps_per_env=12", "reward=o2g"])
+                                                      "train.runner.num_steps_per_env=12", "reward=o2g", *overrides])
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as run_dir:
         train(cfg, run_dir)
