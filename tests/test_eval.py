@@ -364,6 +364,7 @@ def test_run_overrides_change_the_checkpoints_run_config_and_reject_unknown_keys
     assert run_cfg.reward.name == "reach"  # the rest is the run's own
     plain = task_config(compose(["device=cpu"], config_name="eval"), checkpoint, None)
     assert plain.perception.get("roi_max_range") is None and plain.task.grasp_every == 10
+    assert plain.task.privileged == []  # the critic's simulator knowledge: never built for a played actor
     for bad, message in (("perception.roi_max_rang=0.7", "is not a config key"),
                          ("seed=3", "on the command line directly"), ("perception.roi_max_range", "is not key=value")):
         with pytest.raises(ValueError, match=message):

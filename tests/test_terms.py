@@ -73,7 +73,7 @@ def test_terminations_fail_on_unknown_repeated_or_without_the_grasp_call():
 
 def test_the_privileged_group_holds_the_grippers_ground_truth_errors_in_every_world():
     """task.privileged=[gt_grasp_errors]: a (N, 4) group beside the actor's, in every world and step,
-    equal to GraspSR's own errors where a world calls (capped where no grasp qualifies); unknown names
+    equal to GraspSR's own errors where a world calls (1 m and pi where no grasp qualifies); unknown names
     fail with the known ones; without it there is no such group."""
     import math
 
@@ -83,7 +83,7 @@ def test_the_privileged_group_holds_the_grippers_ground_truth_errors_in_every_wo
     env = GammaEnv(compose([*base, "task.privileged=[gt_grasp_errors]"], config_name="train"))
     privileged = env.get_observations()["privileged"]
     assert privileged.shape == (3, 4) and set(env.get_observations().keys()) == {"grasp", "depth", "state", "privileged"}
-    assert torch.all(privileged[:, [0, 3]] <= 1.0) and torch.all(privileged[:, [1, 2]] <= math.pi)
+    assert torch.isfinite(privileged).all()
     actions = torch.zeros((3, env.num_actions))
     actions[:, -1] = 1.0  # every world calls: GraspSR's errors are computed in all three
     before = env.get_observations()["privileged"].clone()
@@ -91,8 +91,8 @@ def test_the_privileged_group_holds_the_grippers_ground_truth_errors_in_every_wo
     env.call_tests.on_ground_truth(env.gripper.pose_wp)
     at_call = torch.stack([env.call_tests.errors[k] for k in ("min_distance", "angle_within", "min_angle",
                                                                "distance_within")], -1)
-    caps = torch.tensor([1.0, math.pi, math.pi, 1.0])
-    torch.testing.assert_close(before, torch.minimum(at_call, caps))
+    caps = torch.tensor([1.0, math.pi, math.pi, 1.0]).expand_as(at_call)
+    torch.testing.assert_close(before, torch.where(torch.isinf(at_call), caps, at_call))
     assert torch.all(at_call[:, 0] < 1.0), "the gripper starts within a metre of its target's grasps"
     obs, _, _, _ = env.step(actions)
     assert obs["privileged"].shape == (3, 4) and torch.isfinite(obs["privileged"]).all()

@@ -133,6 +133,13 @@ def test_resume_into_a_critic_with_the_privileged_group_widens_it_and_the_actor_
     assert float(proc.stdout.split("largest |onnxruntime - torch| = ")[1].split()[0]) < 1e-4
 
 
+def test_the_actor_may_not_read_the_privileged_group():
+    proc = _run("train.py", "device=cpu", "env.num_envs=2", "train.max_iterations=1", "task.privileged=[gt_grasp_errors]",
+                "train.runner.obs_groups.actor=[state,grasp,depth,privileged]")
+    assert proc.returncode != 0
+    assert "train.runner.obs_groups.actor lists 'privileged'" in proc.stderr + proc.stdout
+
+
 @pytest.mark.parametrize("override, listed", [("robot=foo", "b1z1"), ("reward=foo", "o2g")])
 def test_unknown_robot_or_reward_lists_the_options(override, listed):
     proc = _run("train.py", "device=cpu", override)

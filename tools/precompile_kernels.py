@@ -108,8 +108,9 @@ def main(argv: list[str]) -> None:
     wp.launch = wpc.launch = recording_launch
     register_configs()
     with initialize_config_dir(version_base=None, config_dir=str(REPO / "conf")):
-        cfg = compose(config_name="train", overrides=["device=cpu", "env.num_envs=2", "train.max_iterations=1",
-                                                      "train.runner.num_steps_per_env=12", "reward=o2g", *overrides])
+        # The user's overrides may change the config, not the tiny CPU run that launches its kernels.
+        cfg = compose(config_name="train", overrides=["reward=o2g", *overrides, "device=cpu", "env.num_envs=2",
+                                                      "train.max_iterations=1", "train.runner.num_steps_per_env=12"])
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as run_dir:
         train(cfg, run_dir)

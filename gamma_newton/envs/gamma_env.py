@@ -50,9 +50,9 @@ def _gt_grasp_errors(env: GammaEnv) -> torch.Tensor:
     """(N, 4) the gripper's errors to its target's ground-truth grasps in every world: the distance to
     the nearest [m], the smallest angle among those within GraspSR's distance [rad], the smallest
     angle to any [rad] and the smallest distance among those within GraspSR's angle [m]; where none
-    qualifies, 1 m and pi rad. What GraspSR and the ``ground_truth_grasp`` reward read at a call."""
-    errors = env.call_tests.errors_everywhere(env.gripper.pose_wp)
-    return torch.minimum(errors.T, env._gt_error_caps)
+    qualifies (+inf), 1 m and pi rad. What GraspSR and the ``ground_truth_grasp`` reward read at a call."""
+    errors = env.call_tests.errors_everywhere(env.gripper.pose_wp).T
+    return torch.where(torch.isinf(errors), env._gt_error_caps, errors)
 
 
 PRIVILEGED_TERMS = {"gt_grasp_errors": _gt_grasp_errors}

@@ -68,6 +68,7 @@ def task_config(cfg: DictConfig, checkpoint: str | None, policy: str | None) -> 
         run_cfg.checkpoint, run_cfg.policy = checkpoint, None
         run_cfg.task.lift = cfg.task.lift
         run_cfg.task.call_diagnosis = bool(cfg.task.get("call_diagnosis", False))
+        run_cfg.task.privileged = []  # the critic's simulator knowledge: a played actor never reads it
         predictor = (cfg.get("eval") or {}).get("grasp_predictor")
         if predictor:
             run_cfg.grasp = grasp_predictor_config(str(predictor))

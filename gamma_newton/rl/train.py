@@ -11,6 +11,7 @@ import contextlib
 import io
 import json
 import time
+import warnings
 from pathlib import Path
 
 import torch
@@ -96,6 +97,13 @@ def make_runner(cfg, env, log_dir: str | Path | None):
     from rsl_rl.runners import OnPolicyRunner
 
     runner_cfg = OmegaConf.to_container(cfg.train.runner, resolve=True)
+    groups = runner_cfg.get("obs_groups", {})
+    if "privileged" in groups.get("actor", []):
+        raise ValueError("train.runner.obs_groups.actor lists 'privileged', the simulator's knowledge that a robot "
+                         "does not have: give it to the critic only (train.runner.obs_groups.critic)")
+    if getattr(env, "privileged_terms", None) and "privileged" not in groups.get("critic", []):
+        warnings.warn(f"task.privileged={env.privileged_terms} is computed every step but no model reads it: add "
+                      f"'privileged' to train.runner.obs_groups.critic, or drop task.privileged", stacklevel=2)
     set_backends(cfg.train)
     runner = OnPolicyRunner(env, runner_cfg, log_dir=None if log_dir is None else str(log_dir), device=env.device)
     dedupe_optimizer_params(runner.alg.optimizer)  # before a resumed optimizer state is loaded
