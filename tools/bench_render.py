@@ -28,7 +28,7 @@ import torch  # noqa: E402
 from omegaconf import MISSING, DictConfig, OmegaConf  # noqa: E402
 
 from gamma_newton.config import RayTraceCfg, check_section, register_configs  # noqa: E402
-from gamma_newton.utils.runs import run_dir, synchronize  # noqa: E402
+from gamma_newton.utils.runs import run_dir, select_variants, synchronize  # noqa: E402
 
 register_configs()
 
@@ -58,12 +58,8 @@ def main(cfg: DictConfig) -> None:
     if not cfg.env.cameras:
         raise SystemExit("bench_render: env.cameras=false leaves nothing to render; drop the override")
     configured = cfg.bench_render.variants
-    names = list(cfg.bench_render.only) if cfg.bench_render.only is not None else list(configured)
-    unknown = [name for name in names if name not in configured]
-    if unknown:
-        raise SystemExit(f"bench_render.only names {unknown}, not among bench_render.variants {list(configured)}")
-    if not names:
-        raise SystemExit("no variant to time: bench_render.variants or bench_render.only is empty")
+    names = select_variants("bench_render", configured, cfg.bench_render.only,
+                            "+bench_render.variants.NAME={order: tiled, tile: [8, 8], block_dim: 64}")
     variants = {name: RayTraceCfg(**OmegaConf.to_container(configured[name], resolve=True, throw_on_missing=True)) for name in names}
     for name, render in variants.items():
         try:

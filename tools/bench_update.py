@@ -142,17 +142,13 @@ def main(cfg: DictConfig) -> None:
     import torch
 
     from gamma_newton.utils.git import commit_id
-    from gamma_newton.utils.runs import resolve_device, run_dir
+    from gamma_newton.utils.runs import resolve_device, run_dir, select_variants
 
     check_section(cfg, "bench_update", BenchUpdateCfg)
     bench = cfg.bench_update
     if int(bench.iterations) < 1 or int(bench.warmup) < 0:
         raise ValueError(f"bench_update: iterations >= 1 and warmup >= 0 needed, got {bench.iterations}, {bench.warmup}")
-    names = list(bench.only) if bench.only is not None else list(bench.variants)
-    unknown = [n for n in names if n not in bench.variants]
-    if unknown or not names:
-        raise ValueError(f"bench_update.only={names}: {'unknown ' + ', '.join(unknown) if unknown else 'empty'}; "
-                         f"variants: {', '.join(bench.variants)} (add one with +bench_update.variants.NAME=['k=v',...])")
+    names = select_variants("bench_update", bench.variants, bench.only, "+bench_update.variants.NAME=['k=v',...]")
     meta_path = Path(hydra.utils.to_absolute_path(str(bench.policy_meta)))
     if not meta_path.is_file():
         raise FileNotFoundError(f"bench_update.policy_meta={bench.policy_meta}: no such file (train.py writes "

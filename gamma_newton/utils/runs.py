@@ -7,7 +7,7 @@ from pathlib import Path
 import torch
 import warp as wp
 
-__all__ = ["resolve_device", "run_dir", "synchronize"]
+__all__ = ["resolve_device", "run_dir", "select_variants", "synchronize"]
 
 
 def resolve_device(device: str) -> str:
@@ -43,3 +43,15 @@ def synchronize(device: str) -> None:
     wp.synchronize_device(device)
     if device.startswith("cuda"):
         torch.cuda.synchronize(device)
+
+
+def select_variants(section: str, variants, only, how_to_add: str) -> list[str]:
+    """The names of a bench tool's variants to time, in order: ``only`` (a list, or None for all of
+    ``variants``). ValueError naming an unknown or empty selection, the variants there are and
+    ``how_to_add`` one (``section``: the tool's config section, e.g. ``bench_update``)."""
+    names = list(only) if only is not None else list(variants)
+    unknown = [n for n in names if n not in variants]
+    if unknown or not names:
+        raise ValueError(f"{section}.only={names}: {'unknown ' + ', '.join(unknown) if unknown else 'empty'}; "
+                         f"variants: {', '.join(variants)} (add one with {how_to_add})")
+    return names
