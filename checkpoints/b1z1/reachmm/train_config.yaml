@@ -6,6 +6,7 @@ robot:
   base_body: trunk
   base_height: 0.465127
   base_max_lin_vel: 1.0
+  base_max_lat_vel: 1.0
   base_max_yaw_rate: 1.0
   base_drive_kd: 4000.0
   base_drive_kd_yaw: 1500.0
@@ -54,6 +55,7 @@ robot:
   - 12.0
   arm_armature: 0.01
   gripper_joint: jointGripper
+  gripper_mimic_joints: []
   gripper_open: -1.55
   gripper_closed: 0.0
   gripper_stiffness: 40.0
@@ -90,6 +92,11 @@ robot:
       - 0.11
       - 0.545
       - 2.0
+    arm_link_radius: null
+    arm_gain: null
+    approach_swing: null
+    transit_height: null
+    arm_step: null
   cameras:
     gripper:
       body: link06
@@ -191,7 +198,15 @@ sim:
   multiccd: true
   contact_gap: 0.01
   cuda_graph: true
+  capture_step: false
+  compile_observations: false
   nan_guard_max_speed: 100.0
+  render:
+    order: tiled
+    tile:
+    - 8
+    - 8
+    block_dim: 64
   cuda_output: cubin
 env:
   num_envs: null
@@ -241,6 +256,7 @@ grasp:
   crease_angle_deg: 20.0
   face_radius: 0.03
   planar_angle_deg: 2.0
+  silhouette_inset: 1.0
 eval: null
 episodes: null
 checkpoint: null
@@ -253,6 +269,7 @@ eval_fusion: null
 task:
   grasp_every: 10
   grasp_frame: base
+  grasp_relative_features: true
   state:
   - arm_q
   - gripper_q
@@ -262,6 +279,7 @@ task:
   - gripper_rotation_6d
   - previous_actions
   - episode_progress
+  privileged: []
   reach_score: 0.1
   depth_scale: 4.0
   grasp_action_threshold: 0.0
@@ -314,10 +332,13 @@ reward:
       weight: 10.0
 train:
   max_iterations: 1500
-  resume: /tmp/runs/reach2/model_364.pt
-  max_wall_s: 285.0
-  log_dir: /tmp/runs/reach3
+  resume: /tmp/gn/train/model_585.pt
+  resume_widen_inputs: false
+  max_wall_s: 455.0
+  log_dir: /tmp/gn/train
   tf32: true
+  cudnn_benchmark: false
+  compile_encoders: true
   runner:
     num_steps_per_env: 24
     save_interval: 50
@@ -362,6 +383,8 @@ train:
       - 32
       - 32
       cnn_latent_dim: 128
+      cnn_channels_last: false
+      cnn_input_channel_multiple: 1
       distribution_cfg:
         class_name: GaussianDistribution
         init_std: 1.0
@@ -370,6 +393,8 @@ train:
         - 1000000.0
     critic:
       class_name: gamma_newton.rl.models:GammaModel
+      raw_groups:
+      - privileged
       hidden_dims:
       - 256
       - 128
@@ -385,6 +410,10 @@ train:
       - 32
       - 32
       cnn_latent_dim: 128
+      cnn_channels_last: false
+      cnn_input_channel_multiple: 1
 bench: null
 bench_train: null
 bench_update: null
+bench_render: null
+record: null
