@@ -1,6 +1,7 @@
 """GraphedCall (gamma_newton.utils.graphs): eager on the CPU; on CUDA (``GAMMA_TEST_DEVICE=cuda:0``)
-the captured oracle arm IK equals the eager one on new inputs, and a function that synchronises with
-the host falls back to eager with the reason recorded."""
+the captured oracle arm IK and the planner's padded IK equal the eager ones on new inputs, and a
+function that synchronises with the host falls back to eager with the reason recorded. The IK's rows
+are independent, which the planner's padding needs (every device)."""
 
 from __future__ import annotations
 
@@ -72,6 +73,42 @@ def test_captured_arm_ik_equals_eager(kin):
     inputs = _ik_inputs(kin, 64, seed=4)
     torch.testing.assert_close(call(*inputs), solve(*inputs), atol=1e-4, rtol=0)
     assert call.captured
+
+
+@pytest.mark.parametrize("move_base", [False, True])
+def test_ik_rows_are_independent_so_the_planner_may_pad_them(kin, move_base):
+    """The oracle's planner pads its IK batch to a power of two on CUDA (OracleArmPolicy._plan_solve):
+    that is sound only if a row's solution does not depend on the other rows of the batch."""
+    target, base, seed_arm = _ik_inputs(kin, 5, seed=7)
+    alone = kin.solve(target, base, seed_arm, move_base=move_base, iterations=20)
+    padded = [torch.cat([x, x[:1].expand(3, -1)]) for x in (target, base, seed_arm)]
+    together = kin.solve(*padded, move_base=move_base, iterations=20)
+    for a, b in zip(alone, together):
+        torch.testing.assert_close(b[:5], a)
+
+
+@cuda_only
+@pytest.mark.slow
+def test_planner_ik_replays_padded_graphs_equal_to_eager(kin):
+    from types import SimpleNamespace
+
+    from gamma_newton.eval.oracle_policy import OracleArmPolicy
+
+    planner = SimpleNamespace(cfg=SimpleNamespace(cuda_graph=True), kin=kin, _plan_solvers={})
+    settings = dict(move_base=True, iterations=60, base_weight=1.0)
+    for rows, seed in ((192, 1), (200, 2), (256, 3), (192, 4)):  # 256 rows: one graph for all four
+        inputs = _ik_inputs(kin, rows, seed=seed)
+        got = OracleArmPolicy._plan_solve(planner, *inputs, **settings)
+        want = kin.solve(*inputs, **settings)
+        assert all(g.shape == w.shape for g, w in zip(got, want))
+        for g, w in zip(got, want):
+            torch.testing.assert_close(g, w, atol=1e-4, rtol=0)
+    assert list(planner._plan_solvers) == [(True, 60, 1.0, 256)]
+    assert planner._plan_solvers[(True, 60, 1.0, 256)].captured
+    # Past the cap: eager, no graph.
+    inputs = _ik_inputs(kin, 300, seed=5)
+    OracleArmPolicy._plan_solve(planner, *inputs, **settings, graph_max_rows=256)
+    assert len(planner._plan_solvers) == 1
 
 
 @cuda_only

@@ -77,6 +77,10 @@ DRIVE, TRANSIT, PREGRASP, APPROACH, CALL = 0, 1, 2, 3, 4
 PLAN_CHECKS = ("clear_of_top", "ik_converged", "pregrasp_reached", "off_receptacle", "footprint_off_obstacles", "entry_found",
                "arm_off_receptacle")
 """The feasibility checks of a candidate (see the module docstring), in the order they are made."""
+PLAN_GRAPH_MAX_ROWS = 32768
+"""Largest IK batch of a plan (worlds x candidates) that is replayed as a CUDA graph. Rows are padded to
+the next power of two, so a few graphs serve every replan; the first plan of all worlds at once runs once,
+eagerly (a graph of it would cost more to capture than it saves)."""
 ARM_SAMPLES_PER_LINK = 8
 """Points per link (joint to joint) where the arm's tube (``robot.planner.arm_link_radius``) is checked."""
 PREGRASP_STAGES = 3
@@ -163,7 +167,9 @@ class OraclePolicyCfg:
     """Share of the IK joint step commanded per policy step (``robot.planner.arm_gain`` overrides it per robot)."""
     cuda_graph: bool = MISSING
     """On CUDA, replay the per-step arm IK (about 24,000 small operators) as one captured CUDA graph
-    (:class:`gamma_newton.utils.graphs.GraphedCall`; eager if the capture fails or disagrees)."""
+    (:class:`gamma_newton.utils.graphs.GraphedCall`; eager if the capture fails or disagrees), and
+    the planner's IK solves too (about 380,000 operators per plan) where a plan has at most
+    :data:`PLAN_GRAPH_MAX_ROWS` candidate rows: the replans of a few worlds."""
 
 
 def _wrap(angle: torch.Tensor) -> torch.Tensor:
@@ -202,6 +208,8 @@ class OracleArmPolicy:
         self.kin = env.lift.kinematics if env.lift is not None else ArmKinematics.from_model(sim.model, sim.world.layout, env.cfg.robot, d)
         self.arm_ik = GraphedCall(self._solve_arm, "oracle arm IK", enabled=bool(cfg.cuda_graph))
         """The per-step arm IK (:meth:`_solve_arm`), replayed as a CUDA graph on CUDA when ``cuda_graph`` is set."""
+        self._plan_solvers: dict[tuple, GraphedCall] = {}
+        """The planner's IK solves as CUDA graphs, one per (solve settings, padded rows): :meth:`_plan_solve`."""
         gt = env.ground_truth.torch_views()
         self._gt_position = gt["position"]
         self._gt_quat = gt["quat_xyzw"]
@@ -483,10 +491,10 @@ class OracleArmPolicy:
         # (the whole-body IK often pulls the base in over the receptacle).
         flat_n = w_count * c
         arm0 = self._arm_init.expand(flat_n, -1)
-        base_a, arm_a, pos_a, ang_a = self.kin.solve(world.reshape(flat_n, 7), guess.reshape(flat_n, 3), arm0,
-                                                     move_base=True, iterations=60, base_weight=cfg.base_weight)
-        base_b, arm_b, pos_b, ang_b = self.kin.solve(world.reshape(flat_n, 7), guess.reshape(flat_n, 3), arm0,
-                                                     move_base=False, iterations=60)
+        base_a, arm_a, pos_a, ang_a = self._plan_solve(world.reshape(flat_n, 7), guess.reshape(flat_n, 3), arm0,
+                                                       move_base=True, iterations=60, base_weight=cfg.base_weight)
+        base_b, arm_b, pos_b, ang_b = self._plan_solve(world.reshape(flat_n, 7), guess.reshape(flat_n, 3), arm0,
+                                                       move_base=False, iterations=60)
         c2 = 2 * c
         base = torch.cat([base_a.view(w_count, c, 3), base_b.view(w_count, c, 3)], 1)
         arm = torch.cat([arm_a.view(w_count, c, -1), arm_b.view(w_count, c, -1)], 1)
@@ -535,8 +543,8 @@ class OracleArmPolicy:
             for stage in range(1, PREGRASP_STAGES + 1):
                 back = offset * stage / PREGRASP_STAGES
                 pre = torch.cat([world[..., :3] - back * approach, world[..., 3:]], -1)
-                _, pre_arm, pre_pos, pre_ang = self.kin.solve(pre.reshape(flat_n, 7), base.reshape(flat_n, 3), pre_arm,
-                                                              move_base=False, iterations=30 // PREGRASP_STAGES)
+                _, pre_arm, pre_pos, pre_ang = self._plan_solve(pre.reshape(flat_n, 7), base.reshape(flat_n, 3), pre_arm,
+                                                                move_base=False, iterations=30 // PREGRASP_STAGES)
             reached.append(((pre_pos < cfg.ik_tolerance[0]) & (pre_ang < math.radians(cfg.ik_tolerance[1]))
                             & self._on_branch(pre_arm, arm.reshape(flat_n, -1))).view(w_count, c2))
             pre_arms.append(pre_arm.view(w_count, c2, -1))
@@ -673,6 +681,30 @@ class OracleArmPolicy:
         self._entered |= ((base[:, :2] - self.base_entry).norm(dim=-1) < 0.05) & (
             _wrap(self.base_goal[:, 2] - base[:, 2]).abs() < math.radians(10.0))
         return torch.where(self._entered[:, None], self.base_goal[:, :2], self.path[rows, self.path_index])
+
+    def _plan_solve(self, target: torch.Tensor, base: torch.Tensor, arm: torch.Tensor, *, move_base: bool,
+                    iterations: int, base_weight: float = 1.0, graph_max_rows: int = PLAN_GRAPH_MAX_ROWS
+                    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``kin.solve`` of the planner: target (M, 7), base (M, 3), arm (M, n_arm) -> base (M, 3), arm
+        (M, n_arm), position error (M,) [m], angle error (M,) [rad].
+
+        On CUDA with ``cuda_graph`` and M <= ``graph_max_rows``, the rows are padded to the next power of
+        two (copies of the first row; the solve is row by row, so they change no other row) and the solve
+        is replayed as the CUDA graph of its settings and padded size. A replan of a few worlds then
+        costs a few graph launches instead of one launch per operator (about 2,100 per iteration)."""
+        def solve(t, b, a):
+            return self.kin.solve(t, b, a, move_base=move_base, iterations=iterations, base_weight=base_weight)
+
+        rows = target.shape[0]
+        if not (self.cfg.cuda_graph and target.is_cuda and 0 < rows <= graph_max_rows):
+            return solve(target, base, arm)
+        padded = 1 << (rows - 1).bit_length()
+        key = (move_base, iterations, float(base_weight), padded)
+        call = self._plan_solvers.get(key)
+        if call is None:
+            call = self._plan_solvers[key] = GraphedCall(solve, f"oracle plan IK ({padded} rows)")
+        inputs = [x if padded == rows else torch.cat([x, x[:1].expand(padded - rows, -1)]) for x in (target, base, arm)]
+        return tuple(o[:rows] for o in call(*inputs))
 
     def _solve_arm(self, target: torch.Tensor, base: torch.Tensor, arm_seed: torch.Tensor) -> torch.Tensor:
         """(N, n_arm) arm-only IK towards the grasp-frame pose ``target`` (N, 7) from ``arm_seed``, the base fixed."""
