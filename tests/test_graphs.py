@@ -84,7 +84,7 @@ def test_ik_rows_are_independent_so_the_planner_may_pad_them(kin, move_base):
     padded = [torch.cat([x, x[:1].expand(3, -1)]) for x in (target, base, seed_arm)]
     together = kin.solve(*padded, move_base=move_base, iterations=20)
     for a, b in zip(alone, together):
-        torch.testing.assert_close(b[:5], a)
+        torch.testing.assert_close(b[:5], a, atol=0.0, rtol=0.0)
 
 
 @cuda_only
@@ -96,18 +96,27 @@ def test_planner_ik_replays_padded_graphs_equal_to_eager(kin):
 
     planner = SimpleNamespace(cfg=SimpleNamespace(cuda_graph=True), kin=kin, _plan_solvers={})
     settings = dict(move_base=True, iterations=60, base_weight=1.0)
-    for rows, seed in ((192, 1), (200, 2), (256, 3), (192, 4)):  # 256 rows: one graph for all four
-        inputs = _ik_inputs(kin, rows, seed=seed)
-        got = OracleArmPolicy._plan_solve(planner, *inputs, **settings)
-        want = kin.solve(*inputs, **settings)
-        assert all(g.shape == w.shape for g, w in zip(got, want))
+
+    def eager_on_padded(target, base, arm):  # the graph's own batch: the same kernels, sliced back
+        rows = target.shape[0]
+        padded = [torch.cat([x, x[:1].expand(256 - rows, -1)]) for x in (target, base, arm)]
+        return tuple(o[:rows] for o in kin.solve(*padded, **settings))
+
+    for rows, seed in ((192, 1), (200, 2), (256, 3), (192, 4)):  # one graph of 256 rows serves all four
+        target, base, _ = _ik_inputs(kin, rows, seed=seed)
+        seed_arm = kin.arm_lower.expand(rows, -1)  # stride 0, as the planner's start
+        got = OracleArmPolicy._plan_solve(planner, target, base, seed_arm, **settings)
+        want = eager_on_padded(target, base, seed_arm)
+        assert [g.shape for g in got] == [w.shape for w in want] and got[0].shape == (rows, 3)
         for g, w in zip(got, want):
             torch.testing.assert_close(g, w, atol=1e-4, rtol=0)
     assert list(planner._plan_solvers) == [(True, 60, 1.0, 256)]
     assert planner._plan_solvers[(True, 60, 1.0, 256)].captured
-    # Past the cap: eager, no graph.
+    # Past the cap: eager and unpadded, no new graph.
     inputs = _ik_inputs(kin, 300, seed=5)
-    OracleArmPolicy._plan_solve(planner, *inputs, **settings, graph_max_rows=256)
+    got = OracleArmPolicy._plan_solve(planner, *inputs, **settings, graph_max_rows=256)
+    for g, w in zip(got, kin.solve(*inputs, **settings)):
+        torch.testing.assert_close(g, w, atol=1e-6, rtol=0.0)
     assert len(planner._plan_solvers) == 1
 
 

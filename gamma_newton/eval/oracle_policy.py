@@ -78,9 +78,9 @@ PLAN_CHECKS = ("clear_of_top", "ik_converged", "pregrasp_reached", "off_receptac
                "arm_off_receptacle")
 """The feasibility checks of a candidate (see the module docstring), in the order they are made."""
 PLAN_GRAPH_MAX_ROWS = 32768
-"""Largest IK batch of a plan (worlds x candidates) that is replayed as a CUDA graph. Rows are padded to
-the next power of two, so a few graphs serve every replan; the first plan of all worlds at once runs once,
-eagerly (a graph of it would cost more to capture than it saves)."""
+"""Largest IK batch of a plan (worlds x candidates, padded to the next power of two) that is replayed
+as a CUDA graph, so a few graphs serve every replan. A plan of every world at once (the first reset)
+runs eagerly: a graph of it would cost more to capture than it saves."""
 ARM_SAMPLES_PER_LINK = 8
 """Points per link (joint to joint) where the arm's tube (``robot.planner.arm_link_radius``) is checked."""
 PREGRASP_STAGES = 3
@@ -168,8 +168,8 @@ class OraclePolicyCfg:
     cuda_graph: bool = MISSING
     """On CUDA, replay the per-step arm IK (about 24,000 small operators) as one captured CUDA graph
     (:class:`gamma_newton.utils.graphs.GraphedCall`; eager if the capture fails or disagrees), and
-    the planner's IK solves too (about 380,000 operators per plan) where a plan has at most
-    :data:`PLAN_GRAPH_MAX_ROWS` candidate rows: the replans of a few worlds."""
+    the planner's IK solves too (about 380,000 operators per plan) in plans of some of the worlds
+    (replans, resets) of at most :data:`PLAN_GRAPH_MAX_ROWS` candidate rows."""
 
 
 def _wrap(angle: torch.Tensor) -> torch.Tensor:
@@ -462,6 +462,9 @@ class OracleArmPolicy:
         sim = self.env.sim
         local, world = self._candidates(worlds)
         w_count, c = local.shape[:2]
+        # Replans (a few worlds) replay their IK as graphs; a plan of every world at once (the first
+        # reset) runs eagerly: capturing it would cost several times the one plan it serves.
+        graph_rows = PLAN_GRAPH_MAX_ROWS if w_count < self.num_envs else 0
         approach = matrix_from_quat(world[..., 3:])[..., :, 0]
         ok = self._clear_of_top(worlds, world)
 
@@ -492,9 +495,10 @@ class OracleArmPolicy:
         flat_n = w_count * c
         arm0 = self._arm_init.expand(flat_n, -1)
         base_a, arm_a, pos_a, ang_a = self._plan_solve(world.reshape(flat_n, 7), guess.reshape(flat_n, 3), arm0,
-                                                       move_base=True, iterations=60, base_weight=cfg.base_weight)
+                                                       move_base=True, iterations=60, base_weight=cfg.base_weight,
+                                                       graph_max_rows=graph_rows)
         base_b, arm_b, pos_b, ang_b = self._plan_solve(world.reshape(flat_n, 7), guess.reshape(flat_n, 3), arm0,
-                                                       move_base=False, iterations=60)
+                                                       move_base=False, iterations=60, graph_max_rows=graph_rows)
         c2 = 2 * c
         base = torch.cat([base_a.view(w_count, c, 3), base_b.view(w_count, c, 3)], 1)
         arm = torch.cat([arm_a.view(w_count, c, -1), arm_b.view(w_count, c, -1)], 1)
@@ -544,7 +548,8 @@ class OracleArmPolicy:
                 back = offset * stage / PREGRASP_STAGES
                 pre = torch.cat([world[..., :3] - back * approach, world[..., 3:]], -1)
                 _, pre_arm, pre_pos, pre_ang = self._plan_solve(pre.reshape(flat_n, 7), base.reshape(flat_n, 3), pre_arm,
-                                                                move_base=False, iterations=30 // PREGRASP_STAGES)
+                                                                move_base=False, iterations=30 // PREGRASP_STAGES,
+                                                                graph_max_rows=graph_rows)
             reached.append(((pre_pos < cfg.ik_tolerance[0]) & (pre_ang < math.radians(cfg.ik_tolerance[1]))
                             & self._on_branch(pre_arm, arm.reshape(flat_n, -1))).view(w_count, c2))
             pre_arms.append(pre_arm.view(w_count, c2, -1))
@@ -688,21 +693,26 @@ class OracleArmPolicy:
         """``kin.solve`` of the planner: target (M, 7), base (M, 3), arm (M, n_arm) -> base (M, 3), arm
         (M, n_arm), position error (M,) [m], angle error (M,) [rad].
 
-        On CUDA with ``cuda_graph`` and M <= ``graph_max_rows``, the rows are padded to the next power of
-        two (copies of the first row; the solve is row by row, so they change no other row) and the solve
-        is replayed as the CUDA graph of its settings and padded size. A replan of a few worlds then
-        costs a few graph launches instead of one launch per operator (about 2,100 per iteration)."""
+        On CUDA with ``cuda_graph``, where M padded to the next power of two is at most
+        ``graph_max_rows``, the rows are padded with copies of the first (the solve is row by row, so
+        they change no other row) and the solve is replayed as the CUDA graph of its settings and
+        padded size. A replan of a few worlds then costs a few graph launches instead of one launch per
+        operator (about 2,100 per iteration). Each graph keeps its own memory pool for the policy's
+        life; at most one per solve setting and power of two up to the cap. After one capture fails,
+        every plan runs eagerly and unpadded."""
         def solve(t, b, a):
             return self.kin.solve(t, b, a, move_base=move_base, iterations=iterations, base_weight=base_weight)
 
         rows = target.shape[0]
-        if not (self.cfg.cuda_graph and target.is_cuda and 0 < rows <= graph_max_rows):
+        padded = 1 << max(rows - 1, 0).bit_length()
+        if (not self.cfg.cuda_graph or not target.is_cuda or rows == 0 or padded > graph_max_rows
+                or any(c.failure is not None for c in self._plan_solvers.values())):
             return solve(target, base, arm)
-        padded = 1 << (rows - 1).bit_length()
         key = (move_base, iterations, float(base_weight), padded)
         call = self._plan_solvers.get(key)
         if call is None:
-            call = self._plan_solvers[key] = GraphedCall(solve, f"oracle plan IK ({padded} rows)")
+            name = f"oracle plan IK ({'whole body' if move_base else 'arm'}, {iterations} iterations, {padded} rows)"
+            call = self._plan_solvers[key] = GraphedCall(solve, name)
         inputs = [x if padded == rows else torch.cat([x, x[:1].expand(padded - rows, -1)]) for x in (target, base, arm)]
         return tuple(o[:rows] for o in call(*inputs))
 
