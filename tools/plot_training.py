@@ -27,7 +27,14 @@ CURRICULUM_TAGS = [("Curriculum/mean_level", "mean spawn level"),
                    ("Curriculum/success_top_level", "success at the task's own spawn")]
 
 
+def is_wall_time_tag(tag: str) -> bool:
+    """rsl-rl also logs some scalars against wall-time seconds (``Train/mean_reward/time``): not iterations."""
+    return tag.endswith("/time")
+
+
 def load_scalars(run: Path) -> dict[str, list[tuple[int, float]]]:
+    """(iteration, value) per tag of a TensorBoard folder's event files (wall-time-indexed tags left out:
+    their steps are seconds, and a resumed part starts at its first iteration)."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     files = sorted(run.glob("events.out.tfevents.*"))
@@ -38,7 +45,8 @@ def load_scalars(run: Path) -> dict[str, list[tuple[int, float]]]:
         acc = EventAccumulator(str(f), size_guidance={"scalars": 0})
         acc.Reload()
         for tag in acc.Tags()["scalars"]:
-            out.setdefault(tag, []).extend((e.step, e.value) for e in acc.Scalars(tag))
+            if not is_wall_time_tag(tag):
+                out.setdefault(tag, []).extend((e.step, e.value) for e in acc.Scalars(tag))
     return {k: sorted(v) for k, v in out.items()}
 
 
@@ -50,7 +58,8 @@ def load_summary(path: Path) -> tuple[dict[str, list[tuple[int, float]]], int]:
     missing = [k for k in ("scalars_by_iteration", "num_envs", "num_steps_per_env") if k not in data]
     if missing:
         raise ValueError(f"{path}: not a training summary (missing {', '.join(missing)})")
-    scalars = {tag: sorted((int(i), float(v)) for i, v in rows) for tag, rows in data["scalars_by_iteration"].items()}
+    scalars = {tag: sorted((int(i), float(v)) for i, v in rows) for tag, rows in data["scalars_by_iteration"].items()
+               if not is_wall_time_tag(tag)}
     return scalars, int(data["num_envs"]) * int(data["num_steps_per_env"])
 
 

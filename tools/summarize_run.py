@@ -1,0 +1,133 @@
+"""A training run's summary JSON (the ``docs/bench/train_*.json`` records) from its log folder.
+
+    python tools/summarize_run.py RUN_DIR --out docs/bench/train_reachmm_h100_4096_it683.json \\
+        --card "NVIDIA H100 80GB HBM3" --tree 3fc0dc6 --previous-env-steps 19636224
+
+RUN_DIR is a ``train.py`` log folder (``train.log_dir``): its TensorBoard event files, one per job of a
+run resumed across time-limited jobs into the same folder, and its ``train_config.yaml`` (worlds,
+steps per iteration, reward, seed, the checkpoint it resumed from; the last job's). The summary holds:
+
+- every iteration-indexed scalar by iteration (rsl-rl's ``.../time`` tags, indexed by wall-time
+  seconds, are left out), the iterations it covers and its env-steps (``--previous-env-steps``: those
+  of the checkpoint the first job resumed from, for the run's total);
+- per job (event file): its logged iterations and the medians of its env-steps/s, collection
+  env-steps/s, collection and update seconds per iteration, from rsl-rl's ``Perf/`` scalars. A job's
+  first iteration pays its warm-up (compiles, caches) and is left out of its medians.
+
+``tools/plot_training.py`` reads the summary (``--chain``, ``--group``). The card, the tree and the
+method are not in the log: pass them (``--card``, ``--tree``, ``--method``; the method defaults to
+the reward's).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import statistics
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from plot_training import is_wall_time_tag, load_scalars  # noqa: E402
+
+METHODS = {"o2g": "GAMMA", "o2g_paper": "GAMMA", "reach": "ReachMM", "reach_paper": "ReachMM"}
+"""Method of a run by its reward, where ``--method`` is not given (no fusion: GAMMA w/o fusion)."""
+
+
+def _event_scalars(path: Path) -> dict[str, list[tuple[int, float]]]:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(path), size_guidance={"scalars": 0})
+    acc.Reload()
+    return {tag: sorted((e.step, e.value) for e in acc.Scalars(tag)) for tag in acc.Tags()["scalars"]
+            if not is_wall_time_tag(tag)}
+
+
+def _iterations(scalars: dict[str, list[tuple[int, float]]]) -> list[int]:
+    return sorted({i for rows in scalars.values() for i, _ in rows})
+
+
+def job_summary(path: Path, env_steps_per_iteration: int) -> dict:
+    """One event file's iterations and the medians of its ``Perf/`` scalars (its first iteration left out)."""
+    scalars = _event_scalars(path)
+    iterations = _iterations(scalars)
+    if not iterations:
+        raise ValueError(f"{path}: no scalars")
+    out = {"event_file": path.name, "logged_iterations": [iterations[0], iterations[-1]]}
+    perf = {tag: dict(scalars.get(tag, [])) for tag in ("Perf/total_fps", "Perf/collection_time", "Perf/learning_time")}
+    body = [i for i in iterations[1:] if all(i in rows for rows in perf.values())]
+    if body:
+        collection = [perf["Perf/collection_time"][i] for i in body]
+        out["median_env_steps_per_s"] = statistics.median(perf["Perf/total_fps"][i] for i in body)
+        out["median_collection_env_steps_per_s"] = env_steps_per_iteration / statistics.median(collection)
+        out["median_collection_s"] = statistics.median(collection)
+        out["median_update_s"] = statistics.median(perf["Perf/learning_time"][i] for i in body)
+    return out
+
+
+def summarize(run: Path, *, card: str, tree: str, method: str | None = None, previous_env_steps: int = 0,
+              resumed_from: str | None = None, date: str | None = None) -> dict:
+    """The summary record of the run folder ``run`` (see the module docstring)."""
+    from omegaconf import OmegaConf
+
+    config_path = run / "train_config.yaml"
+    if not config_path.is_file():
+        raise FileNotFoundError(f"{config_path}: no such file (train.py writes it into train.log_dir); "
+                                f"give the run's log folder")
+    cfg = OmegaConf.load(config_path)
+    num_envs = cfg.env.num_envs if cfg.env.get("num_envs") is not None else cfg.env.num_envs_cuda
+    steps = int(cfg.train.runner.num_steps_per_env)
+    per_iteration = int(num_envs) * steps
+    scalars = {tag: rows for tag, rows in load_scalars(run).items() if not is_wall_time_tag(tag)}
+    iterations = _iterations(scalars)
+    if not iterations:
+        raise ValueError(f"{run}: the event files hold no iteration-indexed scalars")
+    reward = str(cfg.reward.name)
+    if method is None:
+        method = "GAMMA w/o fusion" if not cfg.fusion.get("enabled", True) else METHODS.get(reward, reward)
+    trained = len(iterations)
+    jobs = [job_summary(p, per_iteration) for p in sorted(run.glob("events.out.tfevents.*"))]
+    return {
+        "card": card, "date": date or datetime.date.today().isoformat(), "tree": tree, "method": method,
+        "reward": f"{reward} (reward={reward})", "num_envs": int(num_envs), "num_steps_per_env": steps,
+        "seed": int(cfg.seed),
+        "resumed_from": resumed_from if resumed_from is not None else cfg.train.get("resume"),
+        "iterations": [iterations[0] - 1 if iterations[0] > 0 else 0, iterations[-1]],
+        "env_steps_this_run": trained * per_iteration, "env_steps_total": int(previous_env_steps) + trained * per_iteration,
+        "iterations_note": "TensorBoard steps; a job resumed from model_N.pt logs steps N+1 on; the last "
+                           "checkpoint is saved after the last iteration",
+        "parts": jobs,
+        "scalars_by_iteration": {tag: [[i, v] for i, v in rows] for tag, rows in scalars.items()},
+    }
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("run", type=Path, help="the run's log folder (train.log_dir)")
+    parser.add_argument("--out", type=Path, required=True, help="the summary JSON to write")
+    parser.add_argument("--card", required=True, help="the GPU it ran on, e.g. 'NVIDIA H100 80GB HBM3'")
+    parser.add_argument("--tree", required=True, help="the commit (or tree) it ran")
+    parser.add_argument("--method", default=None, help="name in the results (default: from the reward)")
+    parser.add_argument("--previous-env-steps", type=int, default=0,
+                        help="env-steps of the checkpoint the first job resumed from")
+    parser.add_argument("--resumed-from", default=None, help="text for the record (default: train.resume)")
+    parser.add_argument("--date", default=None, help="YYYY-MM-DD (default: today)")
+    args = parser.parse_args(argv)
+    record = summarize(args.run, card=args.card, tree=args.tree, method=args.method,
+                       previous_env_steps=args.previous_env_steps, resumed_from=args.resumed_from, date=args.date)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(record, indent=1))
+    first, last = record["iterations"]
+    print(f"{args.run}: iterations {first}-{last}, {record['env_steps_this_run']:,} env-steps "
+          f"({record['env_steps_total']:,} in all), {len(record['parts'])} jobs; wrote {args.out}")
+    for job in record["parts"]:
+        rate = job.get("median_env_steps_per_s")
+        print(f"  {job['event_file']}: iterations {job['logged_iterations'][0]}-{job['logged_iterations'][1]}"
+              + (f", {rate:,.0f} env-steps/s (collection {job['median_collection_env_steps_per_s']:,.0f}; "
+                 f"{job['median_collection_s']:.2f} s + update {job['median_update_s']:.2f} s)" if rate else ""))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
