@@ -5,7 +5,8 @@
 
 RUN_DIR is a ``train.py`` log folder (``train.log_dir``): its TensorBoard event files, one per job of a
 run resumed across time-limited jobs into the same folder, and its ``train_config.yaml`` (worlds,
-steps per iteration, reward, seed, the checkpoint it resumed from; the last job's). The summary holds:
+steps per iteration, reward, seed, the checkpoint it resumed from; the last job's; ``env.num_envs``
+null reads ``env.num_envs_cuda``, a GPU run's count). The summary holds:
 
 - every iteration-indexed scalar by iteration (rsl-rl's ``.../time`` tags, indexed by wall-time
   seconds, are left out), the iterations it covers and its env-steps (``--previous-env-steps``: those
