@@ -24,5 +24,6 @@ bench_update:
     cnn_nhwc_pad8: [train.tf32=true, train.runner.actor.cnn_channels_last=true, train.runner.critic.cnn_channels_last=true,
                     train.runner.actor.cnn_input_channel_multiple=8, train.runner.critic.cnn_input_channel_multiple=8]
   only: null            # names of the variants to time (null = all)
+  count_flops: true     # one eager update's matmul and convolution FLOPs per variant, and the TFLOP/s reached
   profile: false        # true: also one profiled update per variant (DIR/profile_<variant>.txt)
   out: null

@@ -386,7 +386,8 @@ def test_resumed_curriculum_levels_keep_the_saved_distribution_at_another_world_
 
 def test_bench_update_times_each_variant_of_the_real_update(tmp_path):
     """tools/bench_update.py on the CPU: every variant's overrides reach the PPO update it times (its
-    optimizer steps and mini-batch follow the runner config), and a misspelt key fails by name."""
+    optimizer steps and mini-batch follow the runner config, its counted FLOPs its epochs), and a
+    misspelt key fails by name."""
     common = ("tools/bench_update.py", "device=cpu", "env.num_envs=4", "train.runner.num_steps_per_env=3",
               "bench_update.warmup=0", "bench_update.iterations=1")
     run = _run(*common, "+bench_update.variants.mb1=['train.runner.algorithm.num_mini_batches=1',"
@@ -400,6 +401,11 @@ def test_bench_update_times_each_variant_of_the_real_update(tmp_path):
     assert (mb1["optimizer_steps"], mb1["mini_batch"], mb1["tf32"]) == (2, 12, False)
     assert all(v["update_s"] > 0 for v in (tf32, mb1)) and result["num_envs"] == 4
     assert list(result["variants"]) == ["tf32", "broken", "mb1"]
+    # the counted operations: per transition and epoch, whatever the mini-batches (5 epochs against 2)
+    assert tf32["update_flops"] > 0 and 2 * tf32["update_flops"] == 5 * mb1["update_flops"]
+    assert tf32["achieved_tflops"] == pytest.approx(tf32["update_flops"] / tf32["update_s"] / 1e12)
+    assert {"aten.convolution", "aten.convolution_backward", "aten.mm"} <= set(tf32["update_flops_by_operator"])
+    assert sum(tf32["update_flops_by_operator"].values()) == tf32["update_flops"]
     # a variant that fails is reported and the ones after it still run
     assert "ZeroDivisionError" in result["variants"]["broken"]["error"] and "broken | failed" in run.stdout
     # the profiled update: its table and top operators, the update's own (Adam's step among them)

@@ -15,7 +15,9 @@ because the update's cost depends on the shapes, not on the values. No simulator
 variant costs seconds. Prints a table; writes ``DIR/bench_update.json`` (card, worlds, per variant
 seconds per update and per optimizer step, torch's peak memory, commit). A variant that fails is
 reported with its error and the others still run. ``bench_update.profile=true`` adds each variant's
-operator table from ``torch.profiler`` (``DIR/profile_<variant>.txt``).
+operator table from ``torch.profiler`` (``DIR/profile_<variant>.txt``). ``bench_update.count_flops``
+(on) counts one eager update's matmul and convolution FLOPs per variant (a count of the model, the
+same on every device) and reports the TFLOP/s its timed updates reach.
 """
 
 from __future__ import annotations
@@ -53,6 +55,10 @@ class BenchUpdateCfg:
     command line with ``+bench_update.variants.NAME=['k=v',...]``."""
     only: list[str] | None = None
     """Names of the variants to time, in this order (null = all)."""
+    count_flops: bool = MISSING
+    """Before a variant's timed updates, count one eager update's floating-point operations
+    (``torch.utils.flop_counter``: matmuls and convolutions, forward and backward) and report them
+    with the rate the timed updates reach (TFLOP/s), to compare with the card's peak."""
     profile: bool = MISSING
     """After a variant's timed updates, run one more under ``torch.profiler`` and write its operators'
     table, by self time on the device, to ``DIR/profile_<variant>.txt`` (the top ones also into the JSON)."""
@@ -123,10 +129,23 @@ def _profile_update(alg, collect, device: str, table_path: Path) -> list[dict]:
     return [{"name": e.key, "calls": int(e.count), "self_ms": self_us(e) / 1e3} for e in ranked]
 
 
+def _count_update_flops(alg, collect) -> dict:
+    """Floating-point operations of one eager update (after one collection): the total and per operator."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    collect()
+    with FlopCounterMode(display=False) as counter:
+        alg.update()
+    by_operator = {str(op): int(n) for op, n in counter.get_flop_counts().get("Global", {}).items()}
+    return {"update_flops": int(counter.get_total_flops()),
+            "update_flops_by_operator": dict(sorted(by_operator.items(), key=lambda kv: -kv[1]))}
+
+
 def time_update(cfg: DictConfig, meta: dict, device: str, warmup: int, iterations: int,
-                profile_path: Path | None = None) -> dict:
+                profile_path: Path | None = None, count_flops: bool = False) -> dict:
     """Seconds per PPO update (mean of ``iterations`` after ``warmup``) of ``cfg.train`` at ``meta``'s shapes;
-    with ``profile_path``, also one profiled update (:func:`_profile_update`)."""
+    with ``profile_path``, also one profiled update (:func:`_profile_update`); with ``count_flops``, the
+    operations of one eager update before them (:func:`_count_update_flops`) and the rate reached."""
     import torch
     from rsl_rl.algorithms import PPO
 
@@ -143,16 +162,6 @@ def time_update(cfg: DictConfig, meta: dict, device: str, warmup: int, iteration
     with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints both models
         alg = PPO.construct_algorithm(obs, _Shapes(obs, len(meta["action_layout"])), runner, device)
     dedupe_optimizer_params(alg.optimizer)
-    compiled = 0
-    if cfg.train.compile_encoders and device.startswith("cuda"):  # as train.py: CUDA only
-        # Every variant's encoders share one code object and so one compile cache, whose entry limit
-        # (8) a run of variants would pass, silently falling back to eager: each variant starts afresh,
-        # and a fallback fails the variant instead.
-        torch._dynamo.reset()
-        torch._dynamo.config.fail_on_recompile_limit_hit = True
-        compiled = compile_encoders(alg)
-    if device.startswith("cuda"):
-        torch.cuda.reset_peak_memory_stats(device)
 
     def collect():
         alg.eval_mode()
@@ -165,6 +174,20 @@ def time_update(cfg: DictConfig, meta: dict, device: str, warmup: int, iteration
                 alg.process_env_step(o, rewards, dones, {})
             alg.compute_returns(o)
         alg.train_mode()
+
+    flops = None
+    if count_flops:  # eager, before any compile: the count is of the model, not of a compiled kernel
+        flops = _count_update_flops(alg, collect)
+    compiled = 0
+    if cfg.train.compile_encoders and device.startswith("cuda"):  # as train.py: CUDA only
+        # Every variant's encoders share one code object and so one compile cache, whose entry limit
+        # (8) a run of variants would pass, silently falling back to eager: each variant starts afresh,
+        # and a fallback fails the variant instead.
+        torch._dynamo.reset()
+        torch._dynamo.config.fail_on_recompile_limit_hit = True
+        compiled = compile_encoders(alg)
+    if device.startswith("cuda"):
+        torch.cuda.reset_peak_memory_stats(device)
 
     times = []
     for i in range(warmup + iterations):
@@ -185,6 +208,7 @@ def time_update(cfg: DictConfig, meta: dict, device: str, warmup: int, iteration
             "mini_batch": n * steps // int(algorithm["num_mini_batches"]),
             "tf32": bool(cfg.train.tf32), "cudnn_benchmark": bool(cfg.train.cudnn_benchmark), "mixed_precision": bool(algorithm.get("use_mixed_precision", False)),
             "compile_encoders": compiled > 0, "torch_peak_gib": peak_gib,
+            **({**flops, "achieved_tflops": flops["update_flops"] / update_s / 1e12} if flops is not None else {}),
             **({"profile_top": top_ops} if top_ops is not None else {})}
 
 
@@ -225,7 +249,8 @@ def main(cfg: DictConfig) -> None:
                 OmegaConf.update(variant, key, yaml.safe_load(value) if value.strip() else None, force_add=True)
         profile_path = out / f"profile_{name}.txt" if bench.profile else None
         try:
-            results[name] = time_update(variant, meta, device, int(bench.warmup), int(bench.iterations), profile_path)
+            results[name] = time_update(variant, meta, device, int(bench.warmup), int(bench.iterations), profile_path,
+                                        count_flops=bool(bench.count_flops))
         except Exception as error:  # one variant's failure (e.g. no compiler for torch.compile) leaves the others timed
             results[name] = {"error": f"{type(error).__name__}: {error}"}
             print(f"{name:>20} | failed: {results[name]['error']}", flush=True)
@@ -233,7 +258,9 @@ def main(cfg: DictConfig) -> None:
         r = results[name]
         print(f"{name:>20} | {r['update_s']:7.3f} s per update | {r['optimizer_step_ms']:7.1f} ms per optimizer step "
               f"({r['optimizer_steps']} of {r['mini_batch']} samples)"
-              + (f" | peak {r['torch_peak_gib']:.1f} GiB" if r["torch_peak_gib"] is not None else ""), flush=True)
+              + (f" | peak {r['torch_peak_gib']:.1f} GiB" if r["torch_peak_gib"] is not None else "")
+              + (f" | {r['update_flops'] / 1e12:.2f} TFLOP, {r['achieved_tflops']:.1f} TFLOP/s" if "update_flops" in r else ""),
+              flush=True)
     card = torch.cuda.get_device_name(device) if device.startswith("cuda") else "cpu"
     (out / "bench_update.json").write_text(json.dumps({"card": card, "num_envs": int(cfg.env.num_envs),
                                                         "num_steps_per_env": int(cfg.train.runner.num_steps_per_env),
