@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -15,7 +14,7 @@ import plot_training  # noqa: E402
 import summarize_run  # noqa: E402
 
 CONFIG = """seed: 3
-env: {num_envs: null, num_envs_cpu: 4, num_envs_cuda: 8}
+env: {num_envs: null, num_envs_cpu: 4, num_envs_cuda: 4096}
 fusion: {enabled: true}
 reward: {name: reach}
 train:
@@ -36,7 +35,6 @@ def _job(run: Path, iterations: range, collection_s: float, update_s: float) -> 
         writer.add_scalar("Episode/grasp_sr", 0.01 * i, i)
         writer.add_scalar("Train/mean_reward/time", 1.0, 5 + k)  # wall-time seconds, not iterations
     writer.close()
-    time.sleep(1.1)  # event file names carry the second they were opened: keep the jobs in order
 
 
 def test_resumed_jobs_become_one_record_that_plot_training_chains(tmp_path):
@@ -47,10 +45,12 @@ def test_resumed_jobs_become_one_record_that_plot_training_chains(tmp_path):
     _job(run, range(410, 420), collection_s=1.0, update_s=1.0)
     record = summarize_run.summarize(run, card="test card", tree="abc1234", previous_env_steps=1000, date="2026-01-01")
 
+    # env.num_envs null: the worlds are read off rsl-rl's rates (8 here, not num_envs_cuda's 4096)
     assert record["method"] == "ReachMM" and record["num_envs"] == 8 and record["seed"] == 3
     assert record["iterations"] == [402, 419]
     assert record["env_steps_this_run"] == 17 * 8 * 24 and record["env_steps_total"] == 1000 + 17 * 8 * 24
-    assert record["resumed_from"] == "checkpoints/b1z1/reachmm/model_402.pt"
+    # the config is the last job's: its train.resume is not the first job's
+    assert record["resumed_from"] == "model_402.pt" and record["superseded_iterations"] == 0
     assert "Train/mean_reward/time" not in record["scalars_by_iteration"]
     first, second = record["parts"]
     assert first["logged_iterations"] == [403, 409] and second["logged_iterations"] == [410, 419]
@@ -76,3 +76,17 @@ def test_wall_time_tags_do_not_move_a_chained_parts_start(tmp_path):
         "Episode/grasp_sr": [[100, 0.5], [101, 0.6]], "Train/mean_reward/time": [[7, 1.0]]}}))
     scalars, _ = plot_training.load_summary(path)
     assert list(scalars) == ["Episode/grasp_sr"]
+
+
+def test_a_job_resumed_from_an_earlier_checkpoint_supersedes_what_it_logs_again(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "train_config.yaml").write_text(CONFIG.replace("num_envs: null", "num_envs: 8"))
+    _job(run, range(0, 10), collection_s=1.0, update_s=1.0)   # saved model_5.pt, then stopped after 9
+    _job(run, range(6, 13), collection_s=1.0, update_s=1.0)   # resumed from model_5.pt
+    record = summarize_run.summarize(run, card="c", tree="t")
+    assert record["iterations"] == [0, 12] and record["superseded_iterations"] == 4
+    assert record["env_steps_this_run"] == 13 * 8 * 24
+    grasp = record["scalars_by_iteration"]["Episode/grasp_sr"]
+    assert [i for i, _ in grasp] == list(range(13))  # each iteration once, the later job's value
+    assert [job["logged_iterations"] for job in record["parts"]] == [[0, 9], [6, 12]]

@@ -177,7 +177,12 @@ def time_update(cfg: DictConfig, meta: dict, device: str, warmup: int, iteration
 
     flops = None
     if count_flops:  # eager, before any compile: the count is of the model, not of a compiled kernel
-        flops = _count_update_flops(alg, collect)
+        try:
+            flops = _count_update_flops(alg, collect)
+        except Exception as error:  # noqa: BLE001 - e.g. out of memory in the eager update: still time it
+            flops = {"update_flops_error": f"{type(error).__name__}: {error}"}
+            if device.startswith("cuda"):
+                torch.cuda.empty_cache()
     compiled = 0
     if cfg.train.compile_encoders and device.startswith("cuda"):  # as train.py: CUDA only
         # Every variant's encoders share one code object and so one compile cache, whose entry limit
@@ -208,7 +213,8 @@ def time_update(cfg: DictConfig, meta: dict, device: str, warmup: int, iteration
             "mini_batch": n * steps // int(algorithm["num_mini_batches"]),
             "tf32": bool(cfg.train.tf32), "cudnn_benchmark": bool(cfg.train.cudnn_benchmark), "mixed_precision": bool(algorithm.get("use_mixed_precision", False)),
             "compile_encoders": compiled > 0, "torch_peak_gib": peak_gib,
-            **({**flops, "achieved_tflops": flops["update_flops"] / update_s / 1e12} if flops is not None else {}),
+            **({**flops, "achieved_tflops": flops["update_flops"] / update_s / 1e12} if flops and "update_flops" in flops
+               else flops or {}),
             **({"profile_top": top_ops} if top_ops is not None else {})}
 
 
