@@ -181,6 +181,7 @@ def time_update(cfg: DictConfig, meta: dict, device: str, warmup: int, iteration
             flops = _count_update_flops(alg, collect)
         except Exception as error:  # noqa: BLE001 - e.g. out of memory in the eager update: still time it
             flops = {"update_flops_error": f"{type(error).__name__}: {error}"}
+            alg.storage.clear()  # the failed update left its transitions; the timed ones collect afresh
             if device.startswith("cuda"):
                 torch.cuda.empty_cache()
     compiled = 0
