@@ -32,21 +32,26 @@ def is_wall_time_tag(tag: str) -> bool:
     return tag.endswith("/time")
 
 
+def load_event_file(path: Path) -> dict[str, list[tuple[int, float]]]:
+    """(iteration, value) per tag of one TensorBoard event file, wall-time-indexed tags left out."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(path), size_guidance={"scalars": 0})
+    acc.Reload()
+    return {tag: sorted((e.step, e.value) for e in acc.Scalars(tag)) for tag in acc.Tags()["scalars"]
+            if not is_wall_time_tag(tag)}
+
+
 def load_scalars(run: Path) -> dict[str, list[tuple[int, float]]]:
     """(iteration, value) per tag of a TensorBoard folder's event files (wall-time-indexed tags left out:
     their steps are seconds, and a resumed part starts at its first iteration)."""
-    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
-
     files = sorted(run.glob("events.out.tfevents.*"))
     if not files:
         raise FileNotFoundError(f"no TensorBoard event file in {run}")
     out: dict[str, list[tuple[int, float]]] = {}
     for f in files:
-        acc = EventAccumulator(str(f), size_guidance={"scalars": 0})
-        acc.Reload()
-        for tag in acc.Tags()["scalars"]:
-            if not is_wall_time_tag(tag):
-                out.setdefault(tag, []).extend((e.step, e.value) for e in acc.Scalars(tag))
+        for tag, rows in load_event_file(f).items():
+            out.setdefault(tag, []).extend(rows)
     return {k: sorted(v) for k, v in out.items()}
 
 

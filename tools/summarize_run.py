@@ -32,19 +32,10 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from plot_training import is_wall_time_tag  # noqa: E402
+from plot_training import load_event_file  # noqa: E402
 
 METHODS = {"o2g": "GAMMA", "o2g_paper": "GAMMA", "reach": "ReachMM", "reach_paper": "ReachMM"}
 """Method of a run by its reward, where ``--method`` is not given (no fusion: GAMMA w/o fusion)."""
-
-
-def _event_scalars(path: Path) -> dict[str, list[tuple[int, float]]]:
-    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
-
-    acc = EventAccumulator(str(path), size_guidance={"scalars": 0})
-    acc.Reload()
-    return {tag: sorted((e.step, e.value) for e in acc.Scalars(tag)) for tag in acc.Tags()["scalars"]
-            if not is_wall_time_tag(tag)}
 
 
 def _iterations(scalars: dict[str, list[tuple[int, float]]]) -> list[int]:
@@ -96,7 +87,7 @@ def summarize(run: Path, *, card: str, tree: str, method: str | None = None, pre
     files = sorted(run.glob("events.out.tfevents.*"))
     if not files:
         raise FileNotFoundError(f"no TensorBoard event file in {run}")
-    jobs = [(f.name, s) for f in files if (s := _event_scalars(f))]
+    jobs = [(f.name, s) for f in files if (s := load_event_file(f))]
     if not jobs:
         raise ValueError(f"{run}: the event files hold no iteration-indexed scalars")
     jobs.sort(key=lambda job: _iterations(job[1])[0])  # in the order they trained
