@@ -65,4 +65,5 @@ oracle:                   # the scripted IK oracle (policy=oracle); gamma_newton
   height_cost: 10.0       # [1/m] plan cost of grasp height above the target's middle
   base_gain: 2.0          # [1/s]
   arm_gain: 0.5
-  cuda_graph: true        # replay the per-step arm IK and the replans' IK as CUDA graphs (eager on the CPU, or if capture fails)
+  ik_kernel: true         # every IK solve as one Warp kernel launch (the torch solve, its reference, issues ~2,100 operators per iteration)
+  cuda_graph: true        # without ik_kernel: replay the per-step arm IK and the replans' IK as CUDA graphs (eager on the CPU, or if capture fails)

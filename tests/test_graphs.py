@@ -94,7 +94,7 @@ def test_planner_ik_replays_padded_graphs_equal_to_eager(kin):
 
     from gamma_newton.eval.oracle_policy import OracleArmPolicy
 
-    planner = SimpleNamespace(cfg=SimpleNamespace(cuda_graph=True), kin=kin, _plan_solvers={})
+    planner = SimpleNamespace(cfg=SimpleNamespace(cuda_graph=True, ik_kernel=False), kin=kin, _plan_solvers={})
     settings = dict(move_base=True, iterations=60, base_weight=1.0)
 
     def eager_on_padded(target, base, arm):  # the graph's own batch: the same kernels, sliced back

@@ -143,6 +143,7 @@ def main(cfg: DictConfig) -> None:
         record["oracle_feasible_plans"] = float(policy.feasible.float().mean())
         record["oracle_misses"] = oracle_misses(results)
         ik = policy.arm_ik
+        record["oracle_ik_kernel"] = bool(cfg.oracle.ik_kernel)
         record["oracle_ik_cuda_graph"] = "captured" if ik.captured else (ik.failure or "off (eager)")
     (out / f"{stem}.json").write_text(json.dumps(record, indent=1))
     row = results_row(record)
@@ -161,7 +162,8 @@ def main(cfg: DictConfig) -> None:
         print(f"  target {name:>10}: {row['episodes']:4d} episodes, GraspSR {row['grasp_sr']:.2f}, success "
               f"{row['success']:.2f}, fused set's precision at the call {precision}")
     if "oracle_ik_cuda_graph" in record:
-        print(f"oracle arm IK on {env.device}: {record['oracle_ik_cuda_graph']}")
+        how = "one Warp kernel launch per solve" if record["oracle_ik_kernel"] else record["oracle_ik_cuda_graph"]
+        print(f"oracle IK on {env.device}: {how}")
     if not timing["complete"]:
         print(f"stopped early (eval.max_steps / eval.max_wall_s): {summary['episodes']} of {int(rounds.sum())} "
               "episodes finished; the quicker ones finish first, so the rates are biased", flush=True)

@@ -165,8 +165,11 @@ class OraclePolicyCfg:
     """Base velocity per metre / radian of error [1/s]."""
     arm_gain: float = MISSING
     """Share of the IK joint step commanded per policy step (``robot.planner.arm_gain`` overrides it per robot)."""
+    ik_kernel: bool = MISSING
+    """Solve the planner's and the per-step IK as one Warp kernel launch per solve
+    (``ArmKinematics.solve(kernel=True)``) instead of torch operators (about 2,100 per iteration)."""
     cuda_graph: bool = MISSING
-    """On CUDA, replay the per-step arm IK (about 24,000 small operators) as one captured CUDA graph
+    """Without ``ik_kernel``: on CUDA, replay the per-step arm IK (about 24,000 small operators) as one captured CUDA graph
     (:class:`gamma_newton.utils.graphs.GraphedCall`; eager if the capture fails or disagrees), and
     the planner's IK solves too (about 380,000 operators per plan) in plans of some of the worlds
     (replans, resets) of at most :data:`PLAN_GRAPH_MAX_ROWS` candidate rows."""
@@ -206,8 +209,9 @@ class OracleArmPolicy:
         d = self.device = env.device
         n = self.num_envs = env.num_envs
         self.kin = env.lift.kinematics if env.lift is not None else ArmKinematics.from_model(sim.model, sim.world.layout, env.cfg.robot, d)
-        self.arm_ik = GraphedCall(self._solve_arm, "oracle arm IK", enabled=bool(cfg.cuda_graph))
-        """The per-step arm IK (:meth:`_solve_arm`), replayed as a CUDA graph on CUDA when ``cuda_graph`` is set."""
+        self.arm_ik = GraphedCall(self._solve_arm, "oracle arm IK", enabled=bool(cfg.cuda_graph) and not cfg.ik_kernel)
+        """The per-step arm IK (:meth:`_solve_arm`): one kernel launch with ``ik_kernel``, else replayed as a
+        CUDA graph on CUDA when ``cuda_graph`` is set."""
         self._plan_solvers: dict[tuple, GraphedCall] = {}
         """The planner's IK solves as CUDA graphs, one per (solve settings, padded rows): :meth:`_plan_solve`."""
         gt = env.ground_truth.torch_views()
@@ -693,7 +697,7 @@ class OracleArmPolicy:
         """``kin.solve`` of the planner: target (M, 7), base (M, 3), arm (M, n_arm) -> base (M, 3), arm
         (M, n_arm), position error (M,) [m], angle error (M,) [rad].
 
-        On CUDA with ``cuda_graph``, where M padded to the next power of two is at most
+        With ``ik_kernel``, one kernel launch. Else on CUDA with ``cuda_graph``, where M padded to the next power of two is at most
         ``graph_max_rows``, the rows are padded with copies of the first (the solve is row by row, so
         they change no other row) and the solve is replayed as the CUDA graph of its settings and
         padded size. A replan of a few worlds then costs a few graph launches instead of one launch per
@@ -701,8 +705,11 @@ class OracleArmPolicy:
         life; at most one per solve setting and power of two up to the cap. After one capture fails,
         every plan runs eagerly and unpadded."""
         def solve(t, b, a):
-            return self.kin.solve(t, b, a, move_base=move_base, iterations=iterations, base_weight=base_weight)
+            return self.kin.solve(t, b, a, move_base=move_base, iterations=iterations, base_weight=base_weight,
+                                  kernel=bool(self.cfg.ik_kernel))
 
+        if self.cfg.ik_kernel:
+            return solve(target, base, arm)
         rows = target.shape[0]
         padded = 1 << max(rows - 1, 0).bit_length()
         if (not self.cfg.cuda_graph or not target.is_cuda or rows == 0 or padded > graph_max_rows
@@ -718,7 +725,7 @@ class OracleArmPolicy:
 
     def _solve_arm(self, target: torch.Tensor, base: torch.Tensor, arm_seed: torch.Tensor) -> torch.Tensor:
         """(N, n_arm) arm-only IK towards the grasp-frame pose ``target`` (N, 7) from ``arm_seed``, the base fixed."""
-        return self.kin.solve(target, base, arm_seed, move_base=False, iterations=10)[1]
+        return self.kin.solve(target, base, arm_seed, move_base=False, iterations=10, kernel=bool(self.cfg.ik_kernel))[1]
 
     def _arm_targets(self, target: torch.Tensor, base: torch.Tensor, arm_q: torch.Tensor, arm_target: torch.Tensor,
                      scale: float, seed: torch.Tensor) -> torch.Tensor:

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+import warp as wp
 
 import newton
 from gamma_newton.utils.quaternions import quat_conjugate, quat_multiply, quat_rotate
@@ -338,7 +339,7 @@ class ArmKinematics:
 
     def solve(self, target: torch.Tensor, base: torch.Tensor, arm_q: torch.Tensor, *, move_base: bool = False,
               iterations: int = 50, damping: float = 0.05, rotation_weight: float = 0.3, symmetric: bool = True,
-              base_weight: float = 1.0, restarts: int = 0, seed: int = 0
+              base_weight: float = 1.0, restarts: int = 0, seed: int = 0, kernel: bool = False
               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """Damped least squares from (base, arm_q) towards the grasp-frame pose ``target``.
 
@@ -383,6 +384,9 @@ class ArmKinematics:
                 A restart replaces the caller's start only where it lowers the weighted error by more
                 than 1e-6 m^2 (about 1 mm), so a start that converges keeps its own IK branch.
             seed: seed of the restarts' random arm angles (deterministic per seed and device).
+            kernel: run the iterations as one Warp kernel launch (:mod:`gamma_newton.sim.ik_kernels`,
+                float32 only) instead of about 2,100 torch operators per iteration; the same rules,
+                with this torch path as its reference.
         Returns:
             base (N, 3), arm_q (N, num_arm), position error (N,) [m], angle error (N,) [rad] of the
             returned configuration.
@@ -396,9 +400,9 @@ class ArmKinematics:
             arm_seeds = self.arm_lower + (self.arm_upper - self.arm_lower) * u
             z = torch.cat([z, torch.cat([z[:, :NUM_BASE].repeat(restarts, 1), arm_seeds], -1)], 0)
             target = target.repeat(1 + restarts, 1)
-        z, pos_err, ang_err, cost = self._solve(target, z, move_base=move_base, iterations=iterations, damping=damping,
-                                                rotation_weight=rotation_weight, symmetric=symmetric,
-                                                base_weight=base_weight)
+        solve = self._solve_kernel if kernel else self._solve
+        z, pos_err, ang_err, cost = solve(target, z, move_base=move_base, iterations=iterations, damping=damping,
+                                          rotation_weight=rotation_weight, symmetric=symmetric, base_weight=base_weight)
         if restarts > 0:
             # (1 + restarts, N): restart-major, as built above.
             cost = cost.view(1 + restarts, n).clone()
@@ -455,3 +459,49 @@ class ArmKinematics:
             z = torch.cat([z[:, :first], z[:, first:] + dz], -1)
             z[:, NUM_BASE:] = torch.maximum(torch.minimum(z[:, NUM_BASE:], self.arm_upper), self.arm_lower)
         return best_z, best_pos, best_ang, best_cost
+
+    def _kernel_chain(self) -> tuple:
+        """The chain's steps as Warp arrays on this device (built on first use): kind, variable,
+        constant translation, constant rotation, motion axis."""
+        if getattr(self, "_chain_arrays", None) is None:
+            from gamma_newton.sim import ik_kernels
+
+            kinds = {"fixed": ik_kernels.STEP_FIXED, "prismatic": ik_kernels.STEP_PRISMATIC, "revolute": ik_kernels.STEP_REVOLUTE}
+            host = lambda t, size: np.zeros(size) if t is None else t.detach().double().cpu().numpy()  # noqa: E731
+            device = str(self.device)
+            self._chain_arrays = (
+                wp.array([kinds[s.kind] for s in self._steps], dtype=wp.int32, device=device),
+                wp.array([s.var for s in self._steps], dtype=wp.int32, device=device),
+                wp.array([host(s.pos, 3) for s in self._steps], dtype=wp.vec3, device=device),
+                wp.array([host(s.quat, 4) if s.quat is not None else (0.0, 0.0, 0.0, 1.0) for s in self._steps],
+                         dtype=wp.quat, device=device),
+                wp.array([host(s.axis, 3) for s in self._steps], dtype=wp.vec3, device=device),
+                wp.from_torch(self.arm_lower.contiguous()), wp.from_torch(self.arm_upper.contiguous()),
+            )
+        return self._chain_arrays
+
+    def _solve_kernel(self, target: torch.Tensor, z: torch.Tensor, *, move_base: bool, iterations: int, damping: float,
+                      rotation_weight: float, symmetric: bool, base_weight: float):
+        """:meth:`_solve` as one launch of :func:`gamma_newton.sim.ik_kernels.dls_solve` (float32)."""
+        from gamma_newton.sim import ik_kernels
+
+        if self.dtype != torch.float32:
+            raise ValueError(f"ArmKinematics.solve(kernel=True) runs in float32; this chain is {self.dtype}: "
+                             "pass kernel=False for the torch solve")
+        if self.num_vars > ik_kernels.MAX_VARS:
+            raise ValueError(f"ArmKinematics.solve(kernel=True) holds at most {ik_kernels.MAX_VARS} variables; this "
+                             f"chain has {self.num_vars}: pass kernel=False for the torch solve")
+        m = z.shape[0]
+        target = target.contiguous()
+        z = z.to(dtype=self.dtype).contiguous()
+        best_z = torch.empty_like(z)
+        errors = torch.empty((3, m), dtype=self.dtype, device=self.device)
+        if m > 0:
+            kind, var, pos, rot, axis, lower, upper = self._kernel_chain()
+            wp.launch(ik_kernels.dls_solve, dim=m, device=str(self.device),
+                      inputs=[wp.from_torch(target), wp.from_torch(z), kind, var, pos, rot, axis, lower, upper,
+                              self.num_vars, int(move_base), int(iterations), float(damping), float(rotation_weight),
+                              int(symmetric), float(base_weight), CLIP_POSITION, CLIP_ANGLE],
+                      outputs=[wp.from_torch(best_z), wp.from_torch(errors[0]), wp.from_torch(errors[1]),
+                               wp.from_torch(errors[2])])
+        return best_z, errors[0], errors[1], errors[2]
