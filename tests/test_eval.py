@@ -177,8 +177,8 @@ def test_eval_tool_with_the_oracle_writes_json_and_row(tmp_path):
     assert set(record["per_episode"]["oracle_path_found"]) <= {0.0, 1.0}  # the drive's planner: a path or none
     row = (out / "eval_b1z1_non_cluttered_scripted_oracle_ik.md").read_text()
     assert "| b1z1 | non_cluttered | Scripted oracle (IK) |" in row and "GraspSR" in row
-    assert record["first_episode"] == 0 and record["oracle_ik_cuda_graph"] == "off (eager)"  # CPU: no graphs
-    assert record["oracle_ik_kernel"] is True
+    assert record["first_episode"] == 0 and record["oracle_ik_kernel"] is True
+    assert record["oracle_ik_cuda_graph"] == "off (ik_kernel)"  # the kernel needs no graphs
     # The grasp-call diagnosis accounts for every call: its ground-truth matches are GraspSR's hits,
     # and each miss has one cause.
     diagnosis = record["grasp_call_diagnosis"]

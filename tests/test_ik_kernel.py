@@ -99,13 +99,23 @@ def test_restarts_pick_the_same_starts(kin):
         torch.testing.assert_close(b, a, atol=1e-4, rtol=1e-4)
 
 
-def test_a_target_without_finite_error_reports_infinite_errors_and_the_start(kin):
-    target, base, arm = _problems(kin, 8, seed=1)
+def test_rows_without_finite_error_report_infinite_errors_and_their_start(kin):
+    """A NaN target or a NaN start never reports success (as the torch solve); zero rows are no launch."""
+    target, base, arm = _problems(kin, 12, seed=1)
     target[:4] = float("nan")
-    out_base, out_arm, position_error, angle_error = kin.solve(target, base, arm, iterations=5, kernel=True)
+    arm[8:10, 0] = float("nan")
+    base[10:, 2] = float("nan")
+    reference, result = _both(kin, target, base, arm, iterations=5, move_base=True)
+    for a, b in zip(reference, result):
+        torch.testing.assert_close(b, a, atol=1e-4, rtol=1e-4, equal_nan=True)
+    position_error, angle_error = result[2], result[3]
     assert torch.isinf(position_error[:4]).all() and torch.isinf(angle_error[:4]).all()
-    torch.testing.assert_close(out_arm[:4], arm[:4])
-    assert torch.isfinite(position_error[4:]).all()
+    assert torch.isinf(position_error[8:]).all()
+    torch.testing.assert_close(result[1][:4], arm[:4])
+    torch.testing.assert_close(result[0][:4], base[:4])
+    assert torch.isfinite(position_error[4:8]).all()
+    empty = kin.solve(target[:0], base[:0], arm[:0], kernel=True)
+    assert [tuple(t.shape) for t in empty] == [(0, 3), (0, kin.num_arm), (0,), (0,)]
 
 
 def test_a_half_turned_target_is_the_same_grasp_and_asymmetric_solves_agree(kin):
@@ -117,7 +127,7 @@ def test_a_half_turned_target_is_the_same_grasp_and_asymmetric_solves_agree(kin)
     plain = kin.solve(target, base, arm, iterations=30, kernel=True)
     half = kin.solve(turned, base, arm, iterations=30, kernel=True)
     torch.testing.assert_close(half[1], plain[1], atol=1e-3, rtol=0.0)
-    asymmetric, reference = _both(kin, turned, base, arm, iterations=3, symmetric=False)
+    reference, asymmetric = _both(kin, turned, base, arm, iterations=3, symmetric=False)
     for a, b in zip(reference, asymmetric):  # within float32 rounding, which a redundant arm amplifies
         torch.testing.assert_close(b, a, atol=5e-4, rtol=0.0)
 

@@ -144,7 +144,8 @@ def main(cfg: DictConfig) -> None:
         record["oracle_misses"] = oracle_misses(results)
         ik = policy.arm_ik
         record["oracle_ik_kernel"] = bool(cfg.oracle.ik_kernel)
-        record["oracle_ik_cuda_graph"] = "captured" if ik.captured else (ik.failure or "off (eager)")
+        record["oracle_ik_cuda_graph"] = ("off (ik_kernel)" if cfg.oracle.ik_kernel else
+                                          "captured" if ik.captured else (ik.failure or "off (eager)"))
     (out / f"{stem}.json").write_text(json.dumps(record, indent=1))
     row = results_row(record)
     (out / f"{stem}.md").write_text(RESULTS_TABLE_HEADER + "\n" + row + "\n")

@@ -51,6 +51,17 @@ def _rotation_vector(q: wp.quat) -> wp.vec3:
 
 
 @wp.func
+def _clamp_keeping_nan(x: float, lower: float, upper: float) -> float:
+    """x clamped to [lower, upper] by comparisons, so NaN stays NaN (wp.min / wp.max would return the
+    other argument, as torch.minimum / maximum do not)."""
+    if x < lower:
+        return lower
+    if x > upper:
+        return upper
+    return x
+
+
+@wp.func
 def _end_pose(z: _vec_vars, kind: wp.array[wp.int32], var: wp.array[wp.int32], pos: wp.array[wp.vec3],
               rot: wp.array[wp.quat], axis: wp.array[wp.vec3]) -> wp.transform:
     """Grasp-frame pose of variables z: the steps composed from the world on."""
@@ -176,7 +187,7 @@ def dls_solve(target: wp.array2d[wp.float32], start: wp.array2d[wp.float32],
             if move_base != 0:
                 scale[v] = base_weight
         else:
-            z[v] = wp.max(wp.min(z[v], arm_upper[v - NUM_BASE]), arm_lower[v - NUM_BASE])
+            z[v] = _clamp_keeping_nan(z[v], arm_lower[v - NUM_BASE], arm_upper[v - NUM_BASE])
     kept_z = z
     kept_cost = float(wp.inf)
     kept_position = float(wp.inf)
@@ -225,7 +236,7 @@ def dls_solve(target: wp.array2d[wp.float32], start: wp.array2d[wp.float32],
         for v in range(num_vars):
             z[v] = z[v] + dz[v] * scale[v]
             if v >= NUM_BASE:
-                z[v] = wp.max(wp.min(z[v], arm_upper[v - NUM_BASE]), arm_lower[v - NUM_BASE])
+                z[v] = _clamp_keeping_nan(z[v], arm_lower[v - NUM_BASE], arm_upper[v - NUM_BASE])
     for v in range(num_vars):
         best_z[m, v] = kept_z[v]
     best_position_error[m] = kept_position

@@ -131,6 +131,8 @@ class ArmKinematics:
         self.arm_upper = arm_upper
         self.device = torch.device(device)
         self.dtype = dtype
+        self._chain_arrays: tuple | None = None
+        """The chain as Warp arrays for ``solve(kernel=True)`` (:meth:`_kernel_chain`, built on first use)."""
         # 180 deg about the grasp frame's own x axis: the parallel gripper's symmetry.
         self._half_turn_x = torch.tensor([1.0, 0.0, 0.0, 0.0], device=self.device, dtype=dtype)
 
@@ -463,7 +465,7 @@ class ArmKinematics:
     def _kernel_chain(self) -> tuple:
         """The chain's steps as Warp arrays on this device (built on first use): kind, variable,
         constant translation, constant rotation, motion axis."""
-        if getattr(self, "_chain_arrays", None) is None:
+        if self._chain_arrays is None:
             from gamma_newton.sim import ik_kernels
 
             kinds = {"fixed": ik_kernels.STEP_FIXED, "prismatic": ik_kernels.STEP_PRISMATIC, "revolute": ik_kernels.STEP_REVOLUTE}
@@ -498,7 +500,9 @@ class ArmKinematics:
         errors = torch.empty((3, m), dtype=self.dtype, device=self.device)
         if m > 0:
             kind, var, pos, rot, axis, lower, upper = self._kernel_chain()
-            wp.launch(ik_kernels.dls_solve, dim=m, device=str(self.device),
+            # On CUDA, on torch's current stream: ordered with the torch operations around it.
+            stream = wp.stream_from_torch(torch.cuda.current_stream(self.device)) if self.device.type == "cuda" else None
+            wp.launch(ik_kernels.dls_solve, dim=m, device=str(self.device), stream=stream,
                       inputs=[wp.from_torch(target), wp.from_torch(z), kind, var, pos, rot, axis, lower, upper,
                               self.num_vars, int(move_base), int(iterations), float(damping), float(rotation_weight),
                               int(symmetric), float(base_weight), CLIP_POSITION, CLIP_ANGLE],
