@@ -26,6 +26,7 @@ STEP_FIXED, STEP_PRISMATIC, STEP_REVOLUTE = 0, 1, 2
 
 _vec_vars = wp.types.vector(length=MAX_VARS, dtype=wp.float32)
 _mat6_vars = wp.types.matrix(shape=(6, MAX_VARS), dtype=wp.float32)
+_mat3_vars = wp.types.matrix(shape=(3, MAX_VARS), dtype=wp.float32)
 _mat66 = wp.types.matrix(shape=(6, 6), dtype=wp.float32)
 _vec6 = wp.types.vector(length=6, dtype=wp.float32)
 
@@ -62,32 +63,15 @@ def _clamp_keeping_nan(x: float, lower: float, upper: float) -> float:
 
 
 @wp.func
-def _end_pose(z: _vec_vars, kind: wp.array[wp.int32], var: wp.array[wp.int32], pos: wp.array[wp.vec3],
-              rot: wp.array[wp.quat], axis: wp.array[wp.vec3]) -> wp.transform:
-    """Grasp-frame pose of variables z: the steps composed from the world on."""
+def _chain(z: _vec_vars, kind: wp.array[wp.int32], var: wp.array[wp.int32], pos: wp.array[wp.vec3],
+           rot: wp.array[wp.quat], axis: wp.array[wp.vec3]):
+    """Grasp-frame pose (transform) of variables z, the steps composed from the world on, and its
+    (6, MAX_VARS) world-frame Jacobian (rows: linear, angular; columns of unused variables zero)."""
     p = wp.vec3(0.0)
     q = wp.quat_identity()
-    for s in range(kind.shape[0]):
-        k = kind[s]
-        if k == STEP_FIXED:
-            p = p + wp.quat_rotate(q, pos[s])
-            q = q * rot[s]
-        elif k == STEP_PRISMATIC:
-            p = p + wp.quat_rotate(q, axis[s] * z[var[s]])
-        else:
-            half = 0.5 * z[var[s]]
-            a = axis[s] * wp.sin(half)
-            q = q * wp.quat(a[0], a[1], a[2], wp.cos(half))
-    return wp.transform(p, wp.normalize(q))
-
-
-@wp.func
-def _jacobian(z: _vec_vars, end: wp.vec3, kind: wp.array[wp.int32], var: wp.array[wp.int32],
-              pos: wp.array[wp.vec3], rot: wp.array[wp.quat], axis: wp.array[wp.vec3]) -> _mat6_vars:
-    """(6, MAX_VARS) world-frame Jacobian of the grasp frame at ``end`` (rows: linear, angular)."""
-    jac = _mat6_vars()
-    p = wp.vec3(0.0)
-    q = wp.quat_identity()
+    axes = _mat3_vars()  # per variable: its motion axis in the world and a point on it
+    points = _mat3_vars()
+    revolute = _vec_vars()
     for s in range(kind.shape[0]):
         k = kind[s]
         if k == STEP_FIXED:
@@ -96,20 +80,28 @@ def _jacobian(z: _vec_vars, end: wp.vec3, kind: wp.array[wp.int32], var: wp.arra
         else:
             v = var[s]
             world_axis = wp.quat_rotate(q, axis[s])
+            for r in range(3):
+                axes[r, v] = world_axis[r]
+                points[r, v] = p[r]
             if k == STEP_PRISMATIC:
-                for r in range(3):
-                    jac[r, v] = world_axis[r]
-                    jac[r + 3, v] = 0.0
                 p = p + wp.quat_rotate(q, axis[s] * z[v])
             else:
-                linear = wp.cross(world_axis, end - p)
-                for r in range(3):
-                    jac[r, v] = linear[r]
-                    jac[r + 3, v] = world_axis[r]
+                revolute[v] = 1.0
                 half = 0.5 * z[v]
                 a = axis[s] * wp.sin(half)
                 q = q * wp.quat(a[0], a[1], a[2], wp.cos(half))
-    return jac
+    jac = _mat6_vars()
+    for v in range(MAX_VARS):
+        world_axis = wp.vec3(axes[0, v], axes[1, v], axes[2, v])
+        linear = world_axis
+        angular = wp.vec3(0.0)
+        if revolute[v] > 0.0:
+            linear = wp.cross(world_axis, p - wp.vec3(points[0, v], points[1, v], points[2, v]))
+            angular = world_axis
+        for r in range(3):
+            jac[r, v] = linear[r]
+            jac[r + 3, v] = angular[r]
+    return wp.transform(p, wp.normalize(q)), jac
 
 
 @wp.func
@@ -194,7 +186,7 @@ def dls_solve(target: wp.array2d[wp.float32], start: wp.array2d[wp.float32],
     kept_angle = float(wp.inf)
     damping_sq = damping * damping
     for it in range(iterations + 1):
-        pose = _end_pose(z, step_kind, step_var, step_pos, step_quat, step_axis)
+        pose, jac = _chain(z, step_kind, step_var, step_pos, step_quat, step_axis)
         p = wp.transform_get_translation(pose)
         q = wp.transform_get_rotation(pose)
         aim = target_q
@@ -216,7 +208,6 @@ def dls_solve(target: wp.array2d[wp.float32], start: wp.array2d[wp.float32],
         e_p = e_p * (clip_position / wp.max(position_error, clip_position))
         e_r = e_r * (clip_angle / wp.max(angle_error, clip_angle))
         e = _vec6(e_p[0], e_p[1], e_p[2], rotation_weight * e_r[0], rotation_weight * e_r[1], rotation_weight * e_r[2])
-        jac = _jacobian(z, p, step_kind, step_var, step_pos, step_quat, step_axis)
         for v in range(num_vars):
             for r in range(6):
                 w = 1.0
