@@ -57,7 +57,7 @@ def test_the_first_iterations_are_as_close_to_float64_as_the_torch_solve(chains,
 
     The 10 urad / 10 um floor: on CUDA the kernel's float32 sin / cos round differently from torch's,
     and after four iterations of Spot's redundant arm with the base moving the kernel's 99th
-    percentile was 7.3e-6 against torch's 1.8e-6 (an H100): float32 rounding, not a wrong step."""
+    percentile is about 7.3e-6 against torch's 1.8e-6 on an H100: float32 rounding, not a wrong step."""
     kin, kin64 = chains
     target, base, arm = _problems(kin, 256, seed=iterations)
     kw = dict(move_base=move_base, iterations=iterations, base_weight=0.5)
