@@ -331,11 +331,11 @@ reward:
     ground_truth_grasp:
       weight: 10.0
 train:
-  max_iterations: 1500
-  resume: /tmp/gn/train/model_585.pt
+  max_iterations: 280
+  resume: checkpoints/b1z1/reachmm/model_683.pt
   resume_widen_inputs: false
-  max_wall_s: 455.0
-  log_dir: /tmp/gn/train
+  max_wall_s: 890.0
+  log_dir: /tmp/gn/dtrain_r
   tf32: true
   cudnn_benchmark: false
   compile_encoders: true
